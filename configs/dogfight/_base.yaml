@@ -1,0 +1,39 @@
+# The paper's 2-agent dogfight ("2-Agent Dogfight Environment"): red learns against the scripted
+# blue expert. Values from the paper and the authors' public code: PPO, MLP 128x128 tanh,
+# gamma 0.999, 16 envs x 256 steps = 4096 per iteration, minibatch 256, 10 epochs, entropy 0.05,
+# evaluation every 25 policy iterations (10 deterministic episodes), 3e6 steps per learner,
+# exploitation after 6e5 steps, M = 5, a 10 x 10 MAP-Elites grid over (mean elevator, mean roll)
+# in [-1, 1]^2, 256 states, 2-Wasserstein kernel without the std term, bandit arms {0, 0.5}.
+# Diversity iterations: 20 as the paper states (the authors' public script used 10).
+seed: 0
+population: 5
+env:
+  id: pdo/Dogfight-v0
+  kwargs: {reward_mode: shaped}
+  num_envs: 16
+  eval_episodes: 10
+  descriptor: dogfight_elevator_roll
+learner:
+  algo: ppo
+  eval_interval: 25
+  ppo:
+    num_steps: 256
+    learning_rate: 3.0e-4
+    gamma: 0.999
+    gae_lambda: 0.95
+    minibatch_size: 256
+    update_epochs: 10
+    clip_coef: 0.2
+    ent_coef: 0.05
+    hidden_sizes: [128, 128]
+    activation: tanh
+archive: {kind: grid, dims: [10, 10], ranges: [[-1.0, 1.0], [-1.0, 1.0]]}
+diversity:
+  kernel: w2
+  include_std: false   # "without the Frobenius norm ... because we use deterministic evaluation"
+  beta: 0.99
+  learning_rate: 3.0e-4
+  epochs: 20
+  states_per_batch: 256
+exploitation: {interval_steps: 600000, start_steps: 600000}
+budget: {env_steps_per_learner: 3000000}

@@ -1,0 +1,2 @@
+extends: [_base.yaml, ../methods/dse_ucb.yaml]
+run_id: dogfight-dse-ucb

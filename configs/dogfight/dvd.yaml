@@ -1,0 +1,2 @@
+extends: [_base.yaml, ../methods/dvd.yaml]
+run_id: dogfight-dvd

@@ -1,0 +1,2 @@
+extends: [_base.yaml, ../methods/pbt.yaml]
+run_id: dogfight-pbt

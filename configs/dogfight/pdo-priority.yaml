@@ -1,0 +1,4 @@
+# PDO with the second archive of the paper: a fitness priority queue, no behaviour descriptor.
+extends: [_base.yaml, ../methods/pdo.yaml]
+run_id: dogfight-pdo-priority
+archive: {kind: priority, capacity: 10}

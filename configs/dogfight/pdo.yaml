@@ -1,0 +1,2 @@
+extends: [_base.yaml, ../methods/pdo.yaml]
+run_id: dogfight-pdo

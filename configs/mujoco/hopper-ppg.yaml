@@ -1,0 +1,8 @@
+# Single-learner PPG baseline.
+extends: _base.yaml
+run_id: hopper-ppg
+method: ppg
+population: 1
+diversity: {enabled: false}
+exploitation: {enabled: false}
+env: {id: Hopper-v5}

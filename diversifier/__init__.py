@@ -1,0 +1,1 @@
+"""Diversity learner role: maximises the surrogate determinant over the top agents of the archive."""

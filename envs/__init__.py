@@ -1,0 +1,1 @@
+"""Dogfight (JSBSim) and MuJoCo task helpers; importing registers ``pdo/Dogfight-v0``."""

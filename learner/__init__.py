@@ -1,0 +1,1 @@
+"""Reward learner role: PPO / PPG on Gymnasium tasks, evaluation, full learner state."""

@@ -1,0 +1,163 @@
+"""The only place that calls msgpack: bytes <-> Python values, tensors as dtype + shape + raw bytes.
+
+Nothing here ever unpickles. Tensors travel as little-endian raw bytes with an explicit dtype and
+shape, and decoding checks every one of those (allowed dtype, non-negative shape, byte count,
+size limit, finiteness) before a numpy array is built from them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import msgpack
+import numpy as np
+
+try:  # torch is a dependency, but keep the codec importable without it for light clients.
+    import torch
+except ImportError:  # pragma: no cover
+    torch = None
+
+#: dtypes that may cross a process boundary (little-endian numpy names).
+ALLOWED_DTYPES = ("float16", "float32", "float64", "int8", "int16", "int32", "int64", "uint8", "bool")
+#: default upper bound for one tensor and for one whole message (bytes).
+MAX_TENSOR_BYTES = 512 * 1024 * 1024
+MAX_MESSAGE_BYTES = 1024 * 1024 * 1024
+#: tag of an encoded tensor inside a generic value (archive files, agent payloads).
+TENSOR_TAG = "$tensor"
+
+
+class CodecError(ValueError):
+    """Raised for any payload that is not a well-formed PDO encoding."""
+
+
+def tensor_to_parts(value: Any) -> dict[str, Any]:
+    """Encode a numpy array or torch tensor as ``{"dtype", "shape", "data"}`` (little-endian)."""
+    if torch is not None and isinstance(value, torch.Tensor):
+        value = value.detach().cpu().numpy()
+    array = np.asarray(value)
+    name = array.dtype.name
+    if name not in ALLOWED_DTYPES:
+        raise CodecError(f"dtype {name!r} cannot be sent; allowed: {', '.join(ALLOWED_DTYPES)}")
+    little = np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<"))
+    return {"dtype": name, "shape": list(array.shape), "data": little.tobytes()}
+
+
+def tensor_from_parts(
+    parts: Mapping[str, Any],
+    *,
+    name: str = "tensor",
+    max_bytes: int = MAX_TENSOR_BYTES,
+    require_finite: bool = True,
+) -> np.ndarray:
+    """Decode and validate the output of :func:`tensor_to_parts`; returns a writable numpy array."""
+    if not isinstance(parts, Mapping) or set(parts) != {"dtype", "shape", "data"}:
+        raise CodecError(f"{name}: a tensor needs exactly the keys dtype, shape, data")
+    dtype, shape, data = parts["dtype"], parts["shape"], parts["data"]
+    if dtype not in ALLOWED_DTYPES:
+        raise CodecError(f"{name}: dtype {dtype!r} is not allowed")
+    if not isinstance(shape, list | tuple) or not all(isinstance(d, int) and d >= 0 for d in shape):
+        raise CodecError(f"{name}: shape must be a list of non-negative ints, got {shape!r}")
+    if not isinstance(data, bytes | bytearray):
+        raise CodecError(f"{name}: data must be bytes")
+    np_dtype = np.dtype(dtype).newbyteorder("<")
+    expected = math.prod(shape) * np_dtype.itemsize
+    if expected > max_bytes:
+        raise CodecError(f"{name}: {expected} bytes exceeds the limit of {max_bytes}")
+    if len(data) != expected:
+        raise CodecError(f"{name}: shape {list(shape)} of {dtype} needs {expected} bytes, got {len(data)}")
+    array = np.frombuffer(data, dtype=np_dtype).reshape(shape).astype(np.dtype(dtype), copy=True)
+    if require_finite and array.dtype.kind == "f" and not np.isfinite(array).all():
+        raise CodecError(f"{name}: contains NaN or infinite values")
+    return array
+
+
+def encode_tensor_dict(tensors: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Flat ``{name: tensor}`` -> ``{name: parts}``."""
+    return {str(k): tensor_to_parts(v) for k, v in tensors.items()}
+
+
+def decode_tensor_dict(parts: Mapping[str, Any], **kwargs: Any) -> dict[str, np.ndarray]:
+    """Inverse of :func:`encode_tensor_dict`, validating every tensor."""
+    if not isinstance(parts, Mapping):
+        raise CodecError("a tensor dict must be a map of name -> tensor")
+    return {str(k): tensor_from_parts(v, name=str(k), **kwargs) for k, v in parts.items()}
+
+
+def to_torch(tensors: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """numpy tensor dict -> torch tensor dict (shares memory)."""
+    return {k: torch.from_numpy(v) for k, v in tensors.items()}
+
+
+# ---------------------------------------------------------------- generic values (agents, files)
+
+
+def _is_tensor(value: Any) -> bool:
+    return isinstance(value, np.ndarray) or (torch is not None and isinstance(value, torch.Tensor))
+
+
+def encode_value(value: Any) -> Any:
+    """Turn a nested value of plain types and tensors into msgpack-ready plain types.
+
+    Supported: None, bool, int, float, str, bytes, list/tuple, dict with str keys, numpy arrays,
+    numpy scalars and torch tensors. Anything else raises ``TypeError`` naming the type.
+    """
+    if value is None or isinstance(value, bool | int | float | str | bytes):
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    if _is_tensor(value):
+        return {TENSOR_TAG: tensor_to_parts(value)}
+    if isinstance(value, list | tuple):
+        return [encode_value(v) for v in value]
+    if isinstance(value, Mapping):
+        if not all(isinstance(k, str) for k in value):
+            raise TypeError("only dicts with str keys can be encoded")
+        if TENSOR_TAG in value:
+            raise TypeError(f"the key {TENSOR_TAG!r} is reserved")
+        return {k: encode_value(v) for k, v in value.items()}
+    raise TypeError(f"cannot encode a value of type {type(value).__name__}")
+
+
+def decode_value(value: Any) -> Any:
+    """Inverse of :func:`encode_value`; tensors come back as numpy arrays."""
+    if isinstance(value, list):
+        return [decode_value(v) for v in value]
+    if isinstance(value, dict):
+        if TENSOR_TAG in value:
+            if len(value) != 1:
+                raise CodecError("a tagged tensor must be alone in its map")
+            return tensor_from_parts(value[TENSOR_TAG], require_finite=False)
+        return {k: decode_value(v) for k, v in value.items()}
+    return value
+
+
+# ---------------------------------------------------------------- msgpack
+
+
+def _refuse_ext(code: int, data: bytes) -> Any:
+    raise CodecError(f"msgpack extension type {code} is not part of the PDO encoding")
+
+
+def pack(obj: Any) -> bytes:
+    """msgpack-encode plain types (use :func:`encode_value` first for tensors)."""
+    return msgpack.packb(obj, use_bin_type=True)
+
+
+def unpack(data: bytes, *, max_bytes: int = MAX_MESSAGE_BYTES) -> Any:
+    """msgpack-decode with limits; any malformed, truncated or foreign payload raises CodecError."""
+    if not isinstance(data, bytes | bytearray | memoryview):
+        raise CodecError(f"expected bytes, got {type(data).__name__}")
+    if len(data) > max_bytes:
+        raise CodecError(f"payload of {len(data)} bytes exceeds the limit of {max_bytes}")
+    if len(data) == 0:
+        raise CodecError("empty payload")
+    try:
+        return msgpack.unpackb(
+            bytes(data), raw=False, strict_map_key=True, ext_hook=_refuse_ext, use_list=True
+        )
+    except CodecError:
+        raise
+    except Exception as exc:  # msgpack raises several unrelated types; all mean "not ours".
+        raise CodecError(f"not a valid msgpack payload ({type(exc).__name__}: {exc})") from None

@@ -1,0 +1,238 @@
+"""Typed configuration of a whole run: one pydantic model per component, composed into RunConfig.
+
+Every model forbids unknown keys, every field has a description and a range, and cross-field
+rules say what they expect. Files are YAML or TOML (see :mod:`pdo.config_loader`); defaults
+follow the paper's MuJoCo settings and the authors' public code.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+Method = Literal["ppo", "ppg", "pbt", "pdo", "dvd", "dse_ucb", "edo_cs"]
+#: methods that train one learner alone; the rest are population-based.
+SINGLE_LEARNER_METHODS = ("ppo", "ppg")
+#: methods that add lambda * det(K) to the reward objective, lambda picked by a bandit.
+BANDIT_METHODS = ("dvd", "dse_ucb", "edo_cs")
+
+_ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
+_RUN_ID = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+class StrictModel(BaseModel):
+    """Base: unknown keys are errors, assignments are validated too."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class EnvConfig(StrictModel):
+    id: str = Field("Hopper-v5", min_length=1, description="Gymnasium id, e.g. Hopper-v5 or pdo/Dogfight-v0.")
+    kwargs: dict[str, Any] = Field(default_factory=dict, description="Keyword arguments for gymnasium.make.")
+    num_envs: int = Field(16, ge=1, le=1024, description="Training env copies per learner (vectorised).")
+    eval_episodes: int = Field(10, ge=1, description="Episodes per evaluation (deterministic actions).")
+    descriptor: str | None = Field(
+        None, description="Behaviour descriptor function name (pdo.envs registry); None: no descriptor."
+    )
+
+
+class PPOConfig(StrictModel):
+    num_steps: int = Field(128, ge=1, description="Steps per env per rollout (batch = num_envs * num_steps).")
+    learning_rate: float = Field(3e-4, gt=0, le=1, description="Adam learning rate.")
+    anneal_lr: bool = Field(True, description="Linearly anneal the learning rate to 0 over the budget.")
+    gamma: float = Field(0.99, ge=0, le=1, description="Discount factor.")
+    gae_lambda: float = Field(0.95, ge=0, le=1, description="GAE lambda.")
+    minibatch_size: int = Field(64, ge=1, description="Samples per gradient step.")
+    update_epochs: int = Field(10, ge=1, description="Epochs over each rollout batch.")
+    clip_coef: float = Field(0.2, gt=0, description="PPO ratio clipping epsilon.")
+    clip_vloss: bool = Field(True, description="Clip the value loss as in the PPO reference code.")
+    ent_coef: float = Field(0.0, ge=0, description="Entropy bonus coefficient.")
+    vf_coef: float = Field(0.5, ge=0, description="Value loss coefficient.")
+    max_grad_norm: float = Field(0.5, gt=0, description="Global gradient-norm clip.")
+    norm_adv: bool = Field(True, description="Normalise advantages per minibatch.")
+    target_kl: float | None = Field(None, gt=0, description="Stop the epoch loop early above this KL.")
+    normalize_obs: bool = Field(True, description="Running mean/std observation normalisation.")
+    normalize_reward: bool = Field(True, description="Scale rewards by the running std of the return.")
+    obs_clip: float = Field(10.0, gt=0, description="Clip normalised observations to +-obs_clip.")
+    reward_clip: float = Field(10.0, gt=0, description="Clip scaled rewards to +-reward_clip.")
+    hidden_sizes: list[int] = Field([64, 64], min_length=1, description="MLP hidden layer widths.")
+    activation: Literal["tanh", "relu"] = Field("tanh", description="Hidden activation.")
+    init_log_std: float = Field(0.0, ge=-10, le=5, description="Initial state-independent log std.")
+
+    @field_validator("hidden_sizes")
+    @classmethod
+    def _positive_widths(cls, widths: list[int]) -> list[int]:
+        if any(w < 1 for w in widths):
+            raise ValueError("every hidden layer width must be >= 1")
+        return widths
+
+
+class PPGConfig(StrictModel):
+    """Phasic Policy Gradient (Cobbe et al. 2021); defaults from the authors' MuJoCo config."""
+
+    n_pi: int = Field(10, ge=1, description="Policy iterations between auxiliary phases.")
+    epoch_pi: int = Field(4, ge=1, description="Policy epochs per iteration.")
+    epoch_vf: int = Field(4, ge=1, description="Value epochs per iteration.")
+    epoch_aux: int = Field(6, ge=1, description="Auxiliary-phase epochs.")
+    beta_clone: float = Field(1.0, ge=0, description="Behaviour-cloning weight in the auxiliary loss.")
+    aux_minibatch_size: int = Field(256, ge=1, description="Samples per auxiliary gradient step.")
+    aux_learning_rate: float = Field(3e-4, gt=0, le=1, description="Adam learning rate, auxiliary phase.")
+
+
+class LearnerConfig(StrictModel):
+    algo: Literal["ppo", "ppg"] = Field("ppo", description="Base on-policy algorithm of every learner.")
+    ppo: PPOConfig = Field(default_factory=PPOConfig, description="PPO hyperparameters (PPG uses them too).")
+    ppg: PPGConfig = Field(default_factory=PPGConfig, description="PPG-only hyperparameters.")
+    eval_interval: int = Field(10, ge=1, description="Policy iterations between evaluations/submissions.")
+    device: str = Field("cpu", description="torch device of the learner.")
+    torch_threads: int = Field(1, ge=1, description="torch.set_num_threads in worker processes.")
+
+
+class GridArchiveConfig(StrictModel):
+    kind: Literal["grid"] = "grid"
+    dims: list[int] = Field(..., min_length=1, description="Cells per descriptor dimension.")
+    ranges: list[tuple[float, float]] = Field(..., min_length=1, description="(low, high) per dimension.")
+    qd_offset: float = Field(0.0, description="Subtracted from every fitness in the QD-score.")
+
+    @model_validator(mode="after")
+    def _check_shape(self) -> GridArchiveConfig:
+        if any(d < 1 for d in self.dims):
+            raise ValueError("dims: every dimension needs at least one cell")
+        if len(self.dims) != len(self.ranges):
+            raise ValueError(f"dims has {len(self.dims)} entries but ranges has {len(self.ranges)}")
+        for i, (low, high) in enumerate(self.ranges):
+            if not np.isfinite([low, high]).all() or low >= high:
+                raise ValueError(f"ranges[{i}]: need finite low < high, got ({low}, {high})")
+        return self
+
+
+class PriorityArchiveConfig(StrictModel):
+    kind: Literal["priority"] = "priority"
+    capacity: int = Field(10, ge=1, description="Agents kept: the best by fitness.")
+    qd_offset: float = Field(0.0, description="Subtracted from every fitness in the QD-score.")
+
+
+ArchiveConfig = Annotated[GridArchiveConfig | PriorityArchiveConfig, Field(discriminator="kind")]
+
+
+class DiversityConfig(StrictModel):
+    enabled: bool = Field(True, description="Run the auxiliary (diversity) phase.")
+    kernel: Literal["w2", "jsd"] = Field("w2", description="w2: Gaussian actions; jsd: discrete actions.")
+    include_std: bool = Field(True, description="Include the std term of the 2-Wasserstein distance.")
+    beta: float = Field(0.99, gt=0, lt=1, description="Smoothing of the surrogate det(beta K + (1-beta) I).")
+    learning_rate: float = Field(3e-4, gt=0, le=1, description="Adam learning rate of the diversity phase.")
+    epochs: int = Field(5, ge=1, description="Gradient steps per auxiliary phase.")
+    states_per_batch: int = Field(256, ge=1, description="States sampled from the learners per step.")
+    selection: Literal["top", "clustered"] = Field("top", description="How the M agents are chosen.")
+    state_buffer_size: int = Field(8192, ge=1, description="Recent learner states kept for sampling.")
+
+
+class ExploitationConfig(StrictModel):
+    enabled: bool = Field(True, description="Periodically replace the worst learner by an archive agent.")
+    interval_steps: int = Field(600_000, ge=1, description="Env steps of a learner between exploitations.")
+    start_steps: int = Field(0, ge=0, description="No exploitation before this many env steps.")
+    selection: Literal["uniform", "clustered"] = Field(
+        "uniform", description="How the replacing agent is drawn: uniformly (paper) or clustered (EDO-CS)."
+    )
+
+
+class BanditConfig(StrictModel):
+    """Picks the DvD trade-off lambda per iteration (DvD: Thompson, DSE-UCB / EDO-CS: UCB)."""
+
+    algorithm: Literal["thompson", "ucb"] = Field("thompson", description="Bandit over the arms.")
+    arms: list[float] = Field([0.0, 0.5], min_length=1, description="Candidate lambda values in [0, 1].")
+    ucb_c: float = Field(1.0, gt=0, description="UCB exploration constant.")
+
+    @field_validator("arms")
+    @classmethod
+    def _arms_in_unit_interval(cls, arms: list[float]) -> list[float]:
+        if any(not 0.0 <= a <= 1.0 for a in arms):
+            raise ValueError("every arm (lambda) must lie in [0, 1]")
+        return arms
+
+
+class BudgetConfig(StrictModel):
+    env_steps_per_learner: int = Field(1_000_000, ge=1, description="Training env steps of each learner.")
+    wall_time_s: float | None = Field(None, gt=0, description="Optional wall-clock limit of the run.")
+
+
+class LoggingConfig(StrictModel):
+    output_dir: Path = Field(Path("runs"), description="Parent of the run directory.")
+    tensorboard: bool = Field(True, description="Write TensorBoard scalars.")
+    csv: bool = Field(True, description="Write metrics CSV files.")
+    progress: bool = Field(True, description="Show a rich progress display.")
+    snapshot_interval_s: float = Field(60.0, gt=0, description="Seconds between archive snapshots.")
+
+
+class ZenohConfig(StrictModel):
+    listen: list[str] = Field(
+        ["tcp/127.0.0.1:7447"], description="Endpoints the coordinator's router listens on."
+    )
+    connect: list[str] = Field(default_factory=list, description="Router endpoints a worker connects to.")
+    multicast_scouting: bool = Field(False, description="Zenoh multicast scouting (off: explicit endpoints).")
+    lease_ms: int = Field(2500, ge=100, description="Transport lease: how fast a hung peer is noticed.")
+
+    @field_validator("listen", "connect")
+    @classmethod
+    def _endpoints(cls, endpoints: list[str]) -> list[str]:
+        for endpoint in endpoints:
+            if not _ENDPOINT.match(endpoint):
+                raise ValueError(f"{endpoint!r} is not a Zenoh endpoint like tcp/127.0.0.1:7447")
+        return endpoints
+
+
+class RunConfig(StrictModel):
+    """One experiment: method, population, env, learner, archive, diversity phase and plumbing."""
+
+    run_id: str = Field("default", min_length=1, max_length=64, description="Zenoh key prefix of the run.")
+    seed: int = Field(0, ge=0, description="Root seed; every process derives its own (seed_for).")
+    method: Method = Field("pdo", description="Algorithm: pdo or a baseline.")
+    population: int = Field(5, ge=1, le=256, description="Number of reward learners M.")
+    env: EnvConfig = Field(default_factory=EnvConfig)
+    learner: LearnerConfig = Field(default_factory=LearnerConfig)
+    archive: ArchiveConfig = Field(default_factory=PriorityArchiveConfig)
+    diversity: DiversityConfig = Field(default_factory=DiversityConfig)
+    exploitation: ExploitationConfig = Field(default_factory=ExploitationConfig)
+    bandit: BanditConfig = Field(default_factory=BanditConfig)
+    budget: BudgetConfig = Field(default_factory=BudgetConfig)
+    logging: LoggingConfig = Field(default_factory=LoggingConfig)
+    zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
+
+    @field_validator("run_id")
+    @classmethod
+    def _run_id_is_a_key_chunk(cls, run_id: str) -> str:
+        if not _RUN_ID.match(run_id):
+            raise ValueError("run_id may only hold letters, digits, '_', '-' and '.' (it is a Zenoh key chunk)")
+        return run_id
+
+    @property
+    def rollout_batch_size(self) -> int:
+        """Transitions per policy iteration of one learner."""
+        return self.env.num_envs * self.learner.ppo.num_steps
+
+    @model_validator(mode="after")
+    def _cross_field_rules(self) -> RunConfig:
+        if self.method in SINGLE_LEARNER_METHODS:
+            if self.population != 1:
+                raise ValueError(f"method {self.method} trains one learner: set population: 1")
+            if self.learner.algo != self.method:
+                raise ValueError(f"method {self.method} needs learner.algo: {self.method}")
+        if self.method == "pdo" and not self.diversity.enabled:
+            raise ValueError("method pdo needs diversity.enabled: true (without it, it is pbt)")
+        if self.method == "pbt" and self.diversity.enabled:
+            raise ValueError("method pbt is pdo without the auxiliary phase: set diversity.enabled: false")
+        if self.learner.ppo.minibatch_size > self.rollout_batch_size:
+            raise ValueError(
+                f"learner.ppo.minibatch_size ({self.learner.ppo.minibatch_size}) exceeds the rollout batch "
+                f"env.num_envs * learner.ppo.num_steps = {self.rollout_batch_size}"
+            )
+        return self
+
+    def seed_for(self, role: str, index: int = 0) -> int:
+        """A 32-bit seed for one process, derived from the run seed, the role and its index."""
+        role_code = int.from_bytes(role.encode()[:8].ljust(8, b"\0"), "little")
+        return int(np.random.SeedSequence([self.seed, role_code, index]).generate_state(1)[0])

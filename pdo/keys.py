@@ -1,0 +1,123 @@
+"""The Zenoh key space of a run: the only place that builds key expressions.
+
+Every key starts with ``pdo/<run_id>/``. See docs/protocol.md for who publishes, who answers
+and which message each key carries.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+ROLES = ("coordinator", "archive", "learner", "diversifier")
+_CHUNK = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+def _chunk(value: str | int, what: str) -> str:
+    text = str(value)
+    if not _CHUNK.match(text):
+        raise ValueError(f"{what} {text!r} may only hold letters, digits, '_', '-' and '.'")
+    return text
+
+
+@dataclass(frozen=True)
+class RunKeys:
+    """Key expressions of one run; ``RunKeys("exp1").archive_submit == "pdo/exp1/archive/submit"``."""
+
+    run_id: str
+
+    def __post_init__(self) -> None:
+        _chunk(self.run_id, "run_id")
+
+    @property
+    def prefix(self) -> str:
+        return f"pdo/{self.run_id}"
+
+    # --- archive service (queryables)
+    @property
+    def archive_submit(self) -> str:
+        """Query: AgentSubmission -> SubmitReply (acknowledged, so nothing is lost)."""
+        return f"{self.prefix}/archive/submit"
+
+    @property
+    def archive_stats(self) -> str:
+        """Query: JSON ArchiveStatsReply; also published after every change."""
+        return f"{self.prefix}/archive/stats"
+
+    @property
+    def archive_elites(self) -> str:
+        """Query: JSON EliteListing (metadata of every elite, no weights)."""
+        return f"{self.prefix}/archive/elites"
+
+    def archive_elite(self, elite_id: str) -> str:
+        """Query: one elite's full state (EliteStateReply)."""
+        return f"{self.prefix}/archive/elite/{_chunk(elite_id, 'elite id')}"
+
+    @property
+    def archive_select(self) -> str:
+        """Query: SelectRequest (sample / top / clustered) -> EliteBatchReply."""
+        return f"{self.prefix}/archive/select"
+
+    # --- learners
+    def learner(self, index: int) -> str:
+        return f"{self.prefix}/learner/{_chunk(index, 'learner index')}"
+
+    def learner_status(self, index: int) -> str:
+        """Pub: LearnerStatus (env steps, current fitness)."""
+        return f"{self.learner(index)}/status"
+
+    def learner_states(self, index: int) -> str:
+        """Pub: StateSample, recent rollout observations for the diversifier."""
+        return f"{self.learner(index)}/states"
+
+    def learner_command(self, index: int) -> str:
+        """Pub (coordinator -> learner): Command (exploit from an elite, stop)."""
+        return f"{self.learner(index)}/command"
+
+    @property
+    def learner_states_all(self) -> str:
+        return f"{self.prefix}/learner/*/states"
+
+    @property
+    def learner_status_all(self) -> str:
+        return f"{self.prefix}/learner/*/status"
+
+    # --- diversifier
+    @property
+    def diversifier_status(self) -> str:
+        """Pub: DiversifierStatus (phase count, start/end times, determinant)."""
+        return f"{self.prefix}/diversifier/status"
+
+    @property
+    def diversifier_command(self) -> str:
+        return f"{self.prefix}/diversifier/command"
+
+    # --- coordinator
+    @property
+    def coordinator_join(self) -> str:
+        """Query: JoinRequest -> JoinReply (the coordinator assigns learner indices)."""
+        return f"{self.prefix}/coordinator/join"
+
+    @property
+    def coordinator_status(self) -> str:
+        """Query: JSON RunStatus (live actors, like ``ray list actors``)."""
+        return f"{self.prefix}/coordinator/status"
+
+    # --- liveliness
+    def alive(self, role: str, index: int = 0) -> str:
+        """Liveliness token of one actor; it vanishes when the process dies."""
+        if role not in ROLES:
+            raise ValueError(f"unknown role {role!r}; expected one of {', '.join(ROLES)}")
+        return f"{self.prefix}/alive/{role}/{_chunk(index, 'index')}"
+
+    @property
+    def alive_all(self) -> str:
+        return f"{self.prefix}/alive/**"
+
+    @staticmethod
+    def parse_alive(key: str) -> tuple[str, int]:
+        """``pdo/<run>/alive/<role>/<i>`` -> ``(role, i)``."""
+        parts = str(key).split("/")
+        if len(parts) != 5 or parts[0] != "pdo" or parts[2] != "alive" or parts[3] not in ROLES:
+            raise ValueError(f"{key!r} is not a liveliness key")
+        return parts[3], int(parts[4])

@@ -1,0 +1,153 @@
+"""Policy and value networks shared by the learners and the diversifier.
+
+MLPs with orthogonal initialisation (gain sqrt(2) on hidden layers, 0.01 on the policy head,
+1 on value heads), as in the PPO reference implementation and CleanRL. Gaussian policies have a
+state-independent log-std parameter. Shapes: ``obs`` is ``(..., obs_dim)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+from torch.distributions import Categorical, Independent, Normal
+
+ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
+
+
+def _init(layer: nn.Linear, gain: float) -> nn.Linear:
+    nn.init.orthogonal_(layer.weight, gain)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+def mlp(
+    in_dim: int, hidden_sizes: Sequence[int], out_dim: int, activation: str = "tanh", out_gain: float = 1.0
+) -> nn.Sequential:
+    """Linear-activation stack ending in a linear layer of ``out_dim`` units."""
+    if activation not in ACTIVATIONS:
+        raise ValueError(f"unknown activation {activation!r}; expected one of {sorted(ACTIVATIONS)}")
+    layers: list[nn.Module] = []
+    width = in_dim
+    for hidden in hidden_sizes:
+        layers += [_init(nn.Linear(width, hidden), math.sqrt(2.0)), ACTIVATIONS[activation]()]
+        width = hidden
+    layers.append(_init(nn.Linear(width, out_dim), out_gain))
+    return nn.Sequential(*layers)
+
+
+class GaussianPolicy(nn.Module):
+    """Diagonal Gaussian policy: MLP mean, state-independent log std.
+
+    ``aux_value`` adds PPG's auxiliary value head on the policy trunk's output features.
+    """
+
+    discrete = False
+
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        hidden_sizes: Sequence[int] = (64, 64),
+        activation: str = "tanh",
+        init_log_std: float = 0.0,
+        aux_value: bool = False,
+    ) -> None:
+        super().__init__()
+        self.trunk = mlp(obs_dim, hidden_sizes[:-1], hidden_sizes[-1], activation, math.sqrt(2.0))
+        self.trunk.append(ACTIVATIONS[activation]())
+        self.mean_head = _init(nn.Linear(hidden_sizes[-1], action_dim), 0.01)
+        self.log_std = nn.Parameter(torch.full((action_dim,), float(init_log_std)))
+        self.aux_head = _init(nn.Linear(hidden_sizes[-1], 1), 1.0) if aux_value else None
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(..., obs_dim)`` -> means and stds, each ``(..., action_dim)``."""
+        mean = self.mean_head(self.trunk(obs))
+        return mean, self.log_std.exp().expand_as(mean)
+
+    def distribution(self, obs: torch.Tensor) -> Independent:
+        mean, std = self(obs)
+        return Independent(Normal(mean, std), 1)
+
+    def deterministic_action(self, obs: torch.Tensor) -> torch.Tensor:
+        return self(obs)[0]
+
+    def aux_value(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.aux_head is None:
+            raise RuntimeError("this policy was built without an auxiliary value head")
+        return self.aux_head(self.trunk(obs)).squeeze(-1)
+
+
+class CategoricalPolicy(nn.Module):
+    """Softmax policy over ``num_actions`` discrete actions."""
+
+    discrete = True
+
+    def __init__(
+        self,
+        obs_dim: int,
+        num_actions: int,
+        hidden_sizes: Sequence[int] = (64, 64),
+        activation: str = "tanh",
+        aux_value: bool = False,
+    ) -> None:
+        super().__init__()
+        self.trunk = mlp(obs_dim, hidden_sizes[:-1], hidden_sizes[-1], activation, math.sqrt(2.0))
+        self.trunk.append(ACTIVATIONS[activation]())
+        self.logits_head = _init(nn.Linear(hidden_sizes[-1], num_actions), 0.01)
+        self.aux_head = _init(nn.Linear(hidden_sizes[-1], 1), 1.0) if aux_value else None
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """``(..., obs_dim)`` -> action probabilities ``(..., num_actions)``."""
+        return torch.softmax(self.logits_head(self.trunk(obs)), dim=-1)
+
+    def distribution(self, obs: torch.Tensor) -> Categorical:
+        return Categorical(logits=self.logits_head(self.trunk(obs)))
+
+    def deterministic_action(self, obs: torch.Tensor) -> torch.Tensor:
+        return self(obs).argmax(-1)
+
+    def aux_value(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.aux_head is None:
+            raise RuntimeError("this policy was built without an auxiliary value head")
+        return self.aux_head(self.trunk(obs)).squeeze(-1)
+
+
+class ValueNet(nn.Module):
+    """State-value critic ``(..., obs_dim) -> (...)``."""
+
+    def __init__(self, obs_dim: int, hidden_sizes: Sequence[int] = (64, 64), activation: str = "tanh") -> None:
+        super().__init__()
+        self.net = mlp(obs_dim, hidden_sizes, 1, activation, 1.0)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs).squeeze(-1)
+
+
+Policy = GaussianPolicy | CategoricalPolicy
+
+
+def population_outputs(
+    policies: Sequence[Policy], obs: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor] | torch.Tensor:
+    """Differentiable action-distribution parameters of M policies on the same states.
+
+    ``obs``: ``(S, obs_dim)`` shared, or ``(M, S, obs_dim)`` when each policy sees the states
+    through its own observation normaliser. Returns ``(means, stds)`` of shape ``(M, S, A)`` for
+    Gaussian policies, or probabilities ``(M, S, A)`` for categorical ones.
+    """
+    if not policies:
+        raise ValueError("need at least one policy")
+    kinds = {p.discrete for p in policies}
+    if len(kinds) != 1:
+        raise ValueError("a population must be all Gaussian or all categorical")
+    if obs.dim() == 3 and obs.shape[0] != len(policies):
+        raise ValueError(f"obs has {obs.shape[0]} per-policy batches for {len(policies)} policies")
+    per_policy = [obs[i] if obs.dim() == 3 else obs for i in range(len(policies))]
+    outputs = [p(o) for p, o in zip(policies, per_policy, strict=True)]
+    if kinds == {True}:
+        return torch.stack(outputs)
+    means, stds = zip(*outputs, strict=True)
+    return torch.stack(means), torch.stack(stds)

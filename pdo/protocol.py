@@ -1,0 +1,399 @@
+"""Versioned wire messages: every value that crosses a process boundary is one of these.
+
+A message is a pydantic model encoded with msgpack as a map that carries its ``type`` and its
+``schema_version``. Tensors (weights, optimiser state, normaliser statistics, observations) are
+:class:`WireTensor`: dtype, shape and little-endian raw bytes, validated on decode (allowed
+dtype, byte count, size limit, finiteness). Nothing here unpickles. Replies meant for any Zenoh
+client (``stats``, ``elites``, ``status``) also have a JSON form (:func:`to_json`).
+
+Compatibility rule: a decoder accepts messages of its own schema version or older; a field
+added later must have a default, so older senders stay readable.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from typing import Any, ClassVar, Literal, TypeVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from . import codec
+
+SCHEMA_VERSION = 1
+MAX_TENSORS_PER_DICT = 4096
+
+Origin = Literal["reward", "diversity"]
+Role = Literal["coordinator", "archive", "learner", "diversifier"]
+
+
+class ProtocolError(ValueError):
+    """A payload that is not a valid PDO message (garbled, truncated, foreign, too new, invalid)."""
+
+
+def _finite(value: float | None, what: str) -> float | None:
+    if value is not None and not math.isfinite(value):
+        raise ValueError(f"{what} must be finite, got {value}")
+    return value
+
+
+class WireTensor(BaseModel):
+    """One tensor: dtype name, shape and raw little-endian bytes, checked on construction."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    dtype: str
+    shape: list[int]
+    data: bytes = Field(strict=True)
+
+    @model_validator(mode="after")
+    def _validate(self) -> WireTensor:
+        try:
+            self._view()
+        except codec.CodecError as exc:
+            raise ValueError(str(exc)) from None
+        return self
+
+    def _view(self) -> np.ndarray:
+        if self.dtype not in codec.ALLOWED_DTYPES:
+            raise codec.CodecError(f"dtype {self.dtype!r} is not allowed")
+        if any(d < 0 for d in self.shape):
+            raise codec.CodecError(f"shape {self.shape} has a negative dimension")
+        np_dtype = np.dtype(self.dtype).newbyteorder("<")
+        expected = math.prod(self.shape) * np_dtype.itemsize
+        if expected > codec.MAX_TENSOR_BYTES:
+            raise codec.CodecError(f"{expected} bytes exceeds the tensor limit of {codec.MAX_TENSOR_BYTES}")
+        if len(self.data) != expected:
+            raise codec.CodecError(f"shape {self.shape} of {self.dtype} needs {expected} bytes, got {len(self.data)}")
+        view = np.frombuffer(self.data, dtype=np_dtype).reshape(self.shape)
+        if view.dtype.kind == "f" and not np.isfinite(view).all():
+            raise codec.CodecError("tensor contains NaN or infinite values")
+        return view
+
+    @classmethod
+    def from_array(cls, value: Any) -> WireTensor:
+        return cls(**codec.tensor_to_parts(value))
+
+    def to_numpy(self) -> np.ndarray:
+        """A writable native-endian copy."""
+        return self._view().astype(np.dtype(self.dtype), copy=True)
+
+
+TensorDict = dict[str, WireTensor]
+
+
+def tensor_dict(tensors: Mapping[str, Any]) -> TensorDict:
+    """``{name: array or tensor}`` -> ``{name: WireTensor}``."""
+    return {str(k): WireTensor.from_array(v) for k, v in tensors.items()}
+
+
+def numpy_dict(tensors: Mapping[str, WireTensor]) -> dict[str, np.ndarray]:
+    return {k: v.to_numpy() for k, v in tensors.items()}
+
+
+def _check_tensor_dict(tensors: TensorDict, what: str) -> TensorDict:
+    if len(tensors) > MAX_TENSORS_PER_DICT:
+        raise ValueError(f"{what} holds {len(tensors)} tensors; the limit is {MAX_TENSORS_PER_DICT}")
+    if any(not k for k in tensors):
+        raise ValueError(f"{what}: tensor names must be non-empty")
+    return tensors
+
+
+class Message(BaseModel):
+    """Base of all messages; subclasses set ``TYPE`` and are registered for :func:`decode`."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    TYPE: ClassVar[str] = ""
+    JSON: ClassVar[bool] = False
+    schema_version: int = Field(SCHEMA_VERSION, ge=1)
+
+    _registry: ClassVar[dict[str, type[Message]]] = {}
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if cls.TYPE:
+            if cls.TYPE in Message._registry:
+                raise TypeError(f"message type {cls.TYPE!r} registered twice")
+            Message._registry[cls.TYPE] = cls
+
+
+# ---------------------------------------------------------------- archive
+
+
+class EliteInfo(BaseModel):
+    """Metadata of one archive elite (no weights)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    id: str = Field(min_length=1, max_length=128)
+    fitness: float
+    descriptor: list[float] | None = None
+    origin: Origin = "reward"
+    learner: int | None = Field(None, ge=0)
+    step: int = Field(0, ge=0)
+    time: float = 0.0
+    cell: int | None = Field(None, ge=0)
+
+    @field_validator("fitness", "time")
+    @classmethod
+    def _finite_number(cls, value: float) -> float:
+        return _finite(value, "value")
+
+    @field_validator("descriptor")
+    @classmethod
+    def _finite_descriptor(cls, value: list[float] | None) -> list[float] | None:
+        if value is not None and not all(math.isfinite(v) for v in value):
+            raise ValueError("descriptor must be finite")
+        return value
+
+
+class AgentSubmission(Message):
+    """Learner/diversifier -> archive: an evaluated agent with its full learner state."""
+
+    TYPE: ClassVar[str] = "agent_submission"
+    request_id: str = Field(min_length=1, max_length=128, description="Idempotency key of this submission.")
+    info: EliteInfo
+    state: TensorDict = Field(description="Policy, value, optimiser and normaliser tensors.")
+    state_version: int = Field(0, ge=0, description="Weights version (policy iterations) of the state.")
+
+    @field_validator("state")
+    @classmethod
+    def _state(cls, value: TensorDict) -> TensorDict:
+        return _check_tensor_dict(value, "state")
+
+
+class SubmitReply(Message):
+    TYPE: ClassVar[str] = "submit_reply"
+    request_id: str = Field(min_length=1, max_length=128)
+    elite_id: str = Field(min_length=1, max_length=128)
+    inserted: bool
+    cell: int | None = Field(None, ge=0)
+
+
+class ArchiveStatsReply(Message):
+    TYPE: ClassVar[str] = "archive_stats"
+    JSON: ClassVar[bool] = True
+    kind: Literal["grid", "priority"]
+    num_elites: int = Field(ge=0)
+    num_cells: int = Field(ge=1, description="Cells of the grid, or capacity of the priority queue.")
+    coverage: float = Field(ge=0, le=1)
+    qd_score: float
+    max_fitness: float | None = None
+    min_fitness: float | None = None
+    mean_fitness: float | None = None
+    num_submissions: int = Field(0, ge=0)
+    num_inserted: int = Field(0, ge=0)
+    time: float = 0.0
+
+    @field_validator("qd_score", "max_fitness", "min_fitness", "mean_fitness", "time")
+    @classmethod
+    def _finite_number(cls, value: float | None) -> float | None:
+        return _finite(value, "value")
+
+
+class EliteListing(Message):
+    TYPE: ClassVar[str] = "elite_listing"
+    JSON: ClassVar[bool] = True
+    kind: Literal["grid", "priority"]
+    dims: list[int] | None = None
+    elites: list[EliteInfo] = Field(default_factory=list)
+
+
+class SelectRequest(Message):
+    """Read agents: ``sample`` (exploitation), ``top`` or ``clustered`` (the diversifier)."""
+
+    TYPE: ClassVar[str] = "select_request"
+    mode: Literal["sample", "top", "clustered"]
+    k: int = Field(ge=1, le=4096)
+    seed: int | None = Field(None, ge=0)
+
+
+class EliteState(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    info: EliteInfo
+    state: TensorDict
+
+    @field_validator("state")
+    @classmethod
+    def _state(cls, value: TensorDict) -> TensorDict:
+        return _check_tensor_dict(value, "state")
+
+
+class EliteBatchReply(Message):
+    TYPE: ClassVar[str] = "elite_batch"
+    elites: list[EliteState] = Field(default_factory=list)
+
+
+class ErrorReply(Message):
+    TYPE: ClassVar[str] = "error"
+    JSON: ClassVar[bool] = True
+    error: str = Field(min_length=1)
+
+
+# ---------------------------------------------------------------- learners and diversifier
+
+
+class LearnerStatus(Message):
+    TYPE: ClassVar[str] = "learner_status"
+    JSON: ClassVar[bool] = True
+    learner: int = Field(ge=0)
+    env_steps: int = Field(ge=0)
+    iteration: int = Field(0, ge=0)
+    fitness: float | None = None
+    time: float = 0.0
+
+    @field_validator("fitness", "time")
+    @classmethod
+    def _finite_number(cls, value: float | None) -> float | None:
+        return _finite(value, "value")
+
+
+class StateSample(Message):
+    """Learner -> diversifier: recent raw (unnormalised) rollout observations, shape (N, obs_dim)."""
+
+    TYPE: ClassVar[str] = "state_sample"
+    learner: int = Field(ge=0)
+    env_steps: int = Field(ge=0)
+    obs: WireTensor
+
+    @field_validator("obs")
+    @classmethod
+    def _two_dimensional(cls, value: WireTensor) -> WireTensor:
+        if len(value.shape) != 2:
+            raise ValueError(f"obs must have shape (N, obs_dim), got {value.shape}")
+        return value
+
+
+class Command(Message):
+    """Coordinator -> worker."""
+
+    TYPE: ClassVar[str] = "command"
+    action: Literal["exploit", "stop"]
+    elite_id: str | None = Field(None, min_length=1, max_length=128)
+    reason: str = ""
+
+    @model_validator(mode="after")
+    def _exploit_needs_elite(self) -> Command:
+        if self.action == "exploit" and self.elite_id is None:
+            raise ValueError("an exploit command needs elite_id")
+        return self
+
+
+class DiversifierStatus(Message):
+    TYPE: ClassVar[str] = "diversifier_status"
+    JSON: ClassVar[bool] = True
+    phase: int = Field(ge=0)
+    started_at: float
+    ended_at: float | None = None
+    agents: list[str] = Field(default_factory=list)
+    logdet_before: float | None = None
+    logdet_after: float | None = None
+    submitted: int = Field(0, ge=0)
+    inserted: int = Field(0, ge=0)
+
+
+# ---------------------------------------------------------------- coordinator
+
+
+class JoinRequest(Message):
+    TYPE: ClassVar[str] = "join_request"
+    role: Role
+    host: str = Field(min_length=1, max_length=255)
+    pid: int = Field(ge=0)
+    requested_index: int | None = Field(None, ge=0)
+
+
+class JoinReply(Message):
+    TYPE: ClassVar[str] = "join_reply"
+    accepted: bool
+    index: int | None = Field(None, ge=0)
+    config_yaml: str = Field("", description="The run's resolved config, so remote workers need no file.")
+    reason: str = ""
+
+
+class ActorInfo(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    role: Role
+    index: int = Field(ge=0)
+    host: str = ""
+    pid: int = Field(0, ge=0)
+    alive: bool = True
+    env_steps: int = Field(0, ge=0)
+    fitness: float | None = None
+    restarts: int = Field(0, ge=0)
+
+
+class RunStatus(Message):
+    TYPE: ClassVar[str] = "run_status"
+    JSON: ClassVar[bool] = True
+    run_id: str
+    started_at: float
+    elapsed_s: float = Field(ge=0)
+    actors: list[ActorInfo] = Field(default_factory=list)
+
+
+# ---------------------------------------------------------------- encode / decode
+
+M = TypeVar("M", bound=Message)
+
+
+def message_types() -> dict[str, type[Message]]:
+    """Every registered message type by its wire name."""
+    return dict(Message._registry)
+
+
+def encode(message: Message) -> bytes:
+    """Message -> msgpack bytes (``type`` and ``schema_version`` included)."""
+    if not message.TYPE:
+        raise TypeError(f"{type(message).__name__} is not a concrete message")
+    return codec.pack({"type": message.TYPE, **message.model_dump(mode="python")})
+
+
+def to_json(message: Message) -> str:
+    """JSON form for replies any Zenoh client can read; only for messages without tensors."""
+    if not message.JSON:
+        raise TypeError(f"{message.TYPE} carries tensors and has no JSON form")
+    return json.dumps({"type": message.TYPE, **message.model_dump(mode="json")})
+
+
+def _validate(obj: Any, expected: type[M] | None) -> M:
+    if not isinstance(obj, dict):
+        raise ProtocolError(f"a PDO message is a map, got {type(obj).__name__}")
+    type_name = obj.get("type")
+    cls = Message._registry.get(type_name) if isinstance(type_name, str) else None
+    if cls is None:
+        raise ProtocolError(f"unknown message type {type_name!r}")
+    if expected is not None and cls is not expected:
+        raise ProtocolError(f"expected a {expected.TYPE} message, got {type_name}")
+    version = obj.get("schema_version", SCHEMA_VERSION)
+    if not isinstance(version, int) or version > SCHEMA_VERSION:
+        raise ProtocolError(
+            f"{type_name} has schema_version {version!r}; this build reads versions <= {SCHEMA_VERSION}"
+        )
+    fields = {k: v for k, v in obj.items() if k != "type"}
+    try:
+        return cls.model_validate(fields)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc']) or '(message)'}: {e['msg']}" for e in exc.errors()[:5]
+        )
+        raise ProtocolError(f"invalid {type_name} message: {problems}") from None
+
+
+def decode(data: bytes, expected: type[M] | None = None, *, max_bytes: int = codec.MAX_MESSAGE_BYTES) -> M:
+    """msgpack bytes -> validated message; anything else raises :class:`ProtocolError`."""
+    try:
+        obj = codec.unpack(data, max_bytes=max_bytes)
+    except codec.CodecError as exc:
+        raise ProtocolError(str(exc)) from None
+    return _validate(obj, expected)
+
+
+def from_json(text: str | bytes, expected: type[M] | None = None) -> M:
+    """Inverse of :func:`to_json`."""
+    try:
+        obj = json.loads(text)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ProtocolError(f"not valid JSON: {exc}") from None
+    return _validate(obj, expected)

@@ -1,0 +1,243 @@
+"""Every wire message round-trips; foreign, truncated, garbled and pickled payloads are refused."""
+
+import pickle
+import types
+import typing
+
+import msgpack
+import numpy as np
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import array_shapes, arrays
+from pydantic import BaseModel
+
+from pdo import codec, protocol
+from pdo.keys import RunKeys
+from pdo.protocol import (
+    AgentSubmission,
+    EliteInfo,
+    ProtocolError,
+    StateSample,
+    WireTensor,
+    decode,
+    encode,
+    from_json,
+    message_types,
+    to_json,
+)
+
+_DTYPES = ["float32", "float64", "int64", "int32", "uint8", "bool", "float16"]
+_names = st.text("abcdefghijklmnopqrstuvwxyz0123456789_./", min_size=1, max_size=20)
+_finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@st.composite
+def wire_tensors(draw, dims=None):
+    dtype = draw(st.sampled_from(_DTYPES))
+    shape = draw(array_shapes(min_dims=dims or 0, max_dims=dims or 3, min_side=0, max_side=4))
+    elements = st.floats(-1e4, 1e4, width=16 if dtype == "float16" else 32) if "float" in dtype else None
+    array = draw(arrays(np.dtype(dtype), shape, elements=elements))
+    return WireTensor.from_array(array)
+
+
+def _field_strategy(annotation, field=None):
+    """A hypothesis strategy for one pydantic field annotation (the subset our messages use)."""
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType):
+        return st.one_of(*(_field_strategy(a) for a in args))
+    if annotation is type(None):
+        return st.none()
+    if origin is typing.Literal:
+        return st.sampled_from(args)
+    if origin is list:
+        return st.lists(_field_strategy(args[0]), max_size=3)
+    if origin is dict:
+        return st.dictionaries(_names, _field_strategy(args[1]), max_size=3)
+    if annotation is WireTensor:
+        return wire_tensors(dims=2) if field == "obs" else wire_tensors()
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return _model_strategy(annotation)
+    if annotation is bool:
+        return st.booleans()
+    if annotation is int:
+        return st.integers(0, 2**40)
+    if annotation is float:
+        return _finite
+    if annotation is str:
+        return _names
+    raise NotImplementedError(annotation)
+
+
+_SPECIAL = {
+    "coverage": st.floats(0, 1),
+    "num_cells": st.integers(1, 10_000),
+    "elapsed_s": st.floats(0, 1e6),
+    "k": st.integers(1, 4096),
+}
+
+
+def _model_strategy(model):
+    """Candidates for every field; those the model's own (cross-field) validators refuse are rejected."""
+    fields = {
+        name: _SPECIAL.get(name, _field_strategy(info.annotation, name))
+        for name, info in model.model_fields.items()
+        if name != "schema_version"
+    }
+
+    def build(kwargs):
+        try:
+            return model.model_validate(kwargs)
+        except ValueError:
+            return None
+
+    return st.fixed_dictionaries(fields).map(build).filter(lambda m: m is not None)
+
+
+@pytest.mark.parametrize("message_type", sorted(message_types()))
+def test_every_message_round_trips(message_type):
+    model = message_types()[message_type]
+
+    @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+    @given(message=_model_strategy(model))
+    def check(message):
+        data = encode(message)
+        assert decode(data) == message
+        assert decode(data, model) == message
+        if model.JSON:
+            assert from_json(to_json(message), model) == message
+
+    check()
+
+
+def test_tensor_bytes_are_little_endian_and_exact():
+    array = np.arange(6, dtype=np.float32).reshape(2, 3)
+    wire = WireTensor.from_array(torch.from_numpy(array))
+    assert wire.shape == [2, 3] and wire.dtype == "float32"
+    assert wire.data == array.astype("<f4").tobytes()
+    big_endian = WireTensor.from_array(array.astype(">f4"))
+    np.testing.assert_array_equal(big_endian.to_numpy(), array)
+    assert big_endian.data == wire.data
+
+
+def _submission():
+    info = EliteInfo(id="a1", fitness=12.5, descriptor=[0.1, 0.9], origin="diversity", learner=2, step=100)
+    state = protocol.tensor_dict({"policy.w": np.ones((3, 2), np.float32), "steps": np.array(7)})
+    return AgentSubmission(request_id="r1", info=info, state=state)
+
+
+def test_pickle_payload_is_rejected_with_a_clear_error():
+    payload = pickle.dumps({"type": "agent_submission", "info": {}})
+    with pytest.raises(ProtocolError, match="not a valid msgpack payload|a PDO message is a map"):
+        decode(payload)
+
+
+@pytest.mark.parametrize("cut", [1, 5, 17, -1])
+def test_truncated_message_is_rejected(cut):
+    data = encode(_submission())
+    with pytest.raises(ProtocolError):
+        decode(data[:cut])
+
+
+def test_garbled_messages_are_rejected():
+    data = bytearray(encode(_submission()))
+    rng = np.random.default_rng(0)
+    refused = 0
+    for _ in range(200):
+        corrupt = bytearray(data)
+        for i in rng.integers(0, len(corrupt), size=4):
+            corrupt[i] = rng.integers(0, 256)
+        try:
+            decode(bytes(corrupt))
+        except ProtocolError:
+            refused += 1
+        # a corruption may still decode into a *valid* message; it must never raise anything else
+    assert refused > 100
+    with pytest.raises(ProtocolError, match="empty"):
+        decode(b"")
+    with pytest.raises(ProtocolError, match="map"):
+        decode(msgpack.packb([1, 2, 3]))
+    with pytest.raises(ProtocolError, match="unknown message type"):
+        decode(msgpack.packb({"type": "evil"}))
+    with pytest.raises(ProtocolError, match="extension type"):
+        decode(msgpack.packb(msgpack.ExtType(1, b"x")))
+
+
+def _raw(message):
+    return msgpack.unpackb(encode(message), raw=False)
+
+
+def test_bad_tensors_are_rejected_with_the_reason():
+    raw = _raw(_submission())
+    cases = {
+        "needs 24 bytes": lambda t: t.update(data=t["data"][:-1]),
+        "not allowed": lambda t: t.update(dtype="object"),
+        "negative": lambda t: t.update(shape=[-3, -2]),
+        "NaN or infinite": lambda t: t.update(data=np.full((3, 2), np.nan, np.float32).tobytes()),
+    }
+    for reason, mutate in cases.items():
+        broken = _raw(_submission())
+        mutate(broken["state"]["policy.w"])
+        with pytest.raises(ProtocolError, match=reason):
+            decode(msgpack.packb(broken, use_bin_type=True))
+    assert decode(msgpack.packb(raw, use_bin_type=True)) == _submission()
+
+
+def test_size_limits():
+    with pytest.raises(ProtocolError, match="exceeds the limit"):
+        decode(encode(_submission()), max_bytes=10)
+    raw = _raw(_submission())
+    raw["state"]["huge"] = {"dtype": "float64", "shape": [2**40], "data": b""}
+    with pytest.raises(ProtocolError, match="exceeds the tensor limit"):
+        decode(msgpack.packb(raw, use_bin_type=True))
+
+
+def test_newer_schema_and_wrong_type_are_refused():
+    raw = _raw(_submission())
+    raw["schema_version"] = protocol.SCHEMA_VERSION + 1
+    with pytest.raises(ProtocolError, match="schema_version"):
+        decode(msgpack.packb(raw, use_bin_type=True))
+    with pytest.raises(ProtocolError, match="expected a state_sample"):
+        decode(encode(_submission()), StateSample)
+    raw = _raw(_submission())
+    raw["unexpected"] = 1
+    with pytest.raises(ProtocolError, match="unexpected"):
+        decode(msgpack.packb(raw, use_bin_type=True))
+
+
+def test_state_sample_must_be_two_dimensional():
+    with pytest.raises(ValueError, match="obs_dim"):
+        StateSample(learner=0, env_steps=0, obs=WireTensor.from_array(np.zeros(3, np.float32)))
+
+
+def test_messages_with_tensors_have_no_json_form():
+    with pytest.raises(TypeError, match="no JSON form"):
+        to_json(_submission())
+
+
+def test_generic_values_round_trip_and_refuse_unknown_types():
+    value = {"w": np.arange(4.0), "t": torch.ones(2, dtype=torch.int32), "meta": [1, "x", None, 2.5]}
+    back = codec.decode_value(codec.unpack(codec.pack(codec.encode_value(value))))
+    np.testing.assert_array_equal(back["w"], np.arange(4.0))
+    np.testing.assert_array_equal(back["t"], np.ones(2, np.int32))
+    assert back["meta"] == [1, "x", None, 2.5]
+    with pytest.raises(TypeError, match="set"):
+        codec.encode_value({1, 2})
+
+
+def test_key_space():
+    keys = RunKeys("exp-1")
+    assert keys.archive_submit == "pdo/exp-1/archive/submit"
+    assert keys.archive_elite("abc") == "pdo/exp-1/archive/elite/abc"
+    assert keys.learner_states(3) == "pdo/exp-1/learner/3/states"
+    assert keys.alive("learner", 2) == "pdo/exp-1/alive/learner/2"
+    assert RunKeys.parse_alive(keys.alive("diversifier")) == ("diversifier", 0)
+    for bad in ("a/b", "*", "x y", ""):
+        with pytest.raises(ValueError):
+            RunKeys(bad)
+    with pytest.raises(ValueError, match="elite id"):
+        keys.archive_elite("../x")
+    with pytest.raises(ValueError, match="unknown role"):
+        keys.alive("oracle")
