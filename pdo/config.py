@@ -206,7 +206,7 @@ class RunConfig(StrictModel):
     @classmethod
     def _run_id_is_a_key_chunk(cls, run_id: str) -> str:
         if not _RUN_ID.match(run_id):
-            raise ValueError("run_id may only hold letters, digits, '_', '-' and '.' (it is a Zenoh key chunk)")
+            raise ValueError("run_id may only hold letters, digits, '_', '-' and '.' (a Zenoh key chunk)")
         return run_id
 
     @property

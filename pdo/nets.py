@@ -118,7 +118,9 @@ class CategoricalPolicy(nn.Module):
 class ValueNet(nn.Module):
     """State-value critic ``(..., obs_dim) -> (...)``."""
 
-    def __init__(self, obs_dim: int, hidden_sizes: Sequence[int] = (64, 64), activation: str = "tanh") -> None:
+    def __init__(
+        self, obs_dim: int, hidden_sizes: Sequence[int] = (64, 64), activation: str = "tanh"
+    ) -> None:
         super().__init__()
         self.net = mlp(obs_dim, hidden_sizes, 1, activation, 1.0)
 

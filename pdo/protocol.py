@@ -66,7 +66,9 @@ class WireTensor(BaseModel):
         if expected > codec.MAX_TENSOR_BYTES:
             raise codec.CodecError(f"{expected} bytes exceeds the tensor limit of {codec.MAX_TENSOR_BYTES}")
         if len(self.data) != expected:
-            raise codec.CodecError(f"shape {self.shape} of {self.dtype} needs {expected} bytes, got {len(self.data)}")
+            raise codec.CodecError(
+                f"shape {self.shape} of {self.dtype} needs {expected} bytes, got {len(self.data)}"
+            )
         view = np.frombuffer(self.data, dtype=np_dtype).reshape(self.shape)
         if view.dtype.kind == "f" and not np.isfinite(view).all():
             raise codec.CodecError("tensor contains NaN or infinite values")

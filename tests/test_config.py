@@ -97,11 +97,12 @@ def test_unreadable_and_malformed_files(tmp_path):
 def test_extends_and_overrides(tmp_path):
     _write(tmp_path, "population: 3\nlearner: {ppo: {learning_rate: 0.001, gamma: 0.9}}", "base.yaml")
     child = _write(tmp_path, "extends: base.yaml\nlearner: {ppo: {gamma: 0.95}}")
-    config = load_config(child, overrides=["seed=7", "diversity.epochs=9", "archive={kind: priority, capacity: 3}"])
+    overrides = ["seed=7", "diversity.epochs=9", "archive={kind: priority, capacity: 3}"]
+    config = load_config(child, overrides=overrides)
     assert config.population == 3 and config.seed == 7 and config.diversity.epochs == 9
     assert config.learner.ppo.learning_rate == 0.001 and config.learner.ppo.gamma == 0.95
     assert config.archive.capacity == 3
-    with pytest.raises(ConfigError, match="section.field=value"):
+    with pytest.raises(ConfigError, match=r"section\.field=value"):
         load_config(child, overrides=["nonsense"])
     loop = _write(tmp_path, "extends: loop.yaml", "loop.yaml")
     with pytest.raises(ConfigError, match="cycle"):

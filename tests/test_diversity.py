@@ -142,7 +142,8 @@ def test_gaussian_kernel_is_invariant_to_rescaling_the_action_space(seed, includ
 
 @pytest.mark.parametrize("include_std", [True, False])
 def test_identical_policies_have_similarity_one_without_nan(include_std):
-    means = torch.zeros(3, 4, 2, dtype=torch.float64, requires_grad=True)  # constant, identical: zero variance
+    # constant and identical: the variance normaliser is zero
+    means = torch.zeros(3, 4, 2, dtype=torch.float64, requires_grad=True)
     stds = torch.ones(3, 4, 2, dtype=torch.float64)
     kernel = kernel_matrix_gaussian(means, stds, include_std)
     assert torch.equal(kernel, torch.ones(3, 3, dtype=torch.float64))

@@ -130,7 +130,7 @@ def _submission():
 
 def test_pickle_payload_is_rejected_with_a_clear_error():
     payload = pickle.dumps({"type": "agent_submission", "info": {}})
-    with pytest.raises(ProtocolError, match="not a valid msgpack payload|a PDO message is a map"):
+    with pytest.raises(ProtocolError, match=r"not a valid msgpack payload|a PDO message is a map"):
         decode(payload)
 
 
