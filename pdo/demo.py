@@ -117,7 +117,7 @@ def run_demo(config: RunConfig, steps: int, console: Console) -> dict[str, float
     policies = [_make_policy(config, env) for _ in range(m)]
     episodes = config.env.eval_episodes
 
-    archive = PriorityArchive(capacity=2 * m)
+    archive = PriorityArchive(capacity=m)  # full: a diversified agent must beat the worst to enter
     for i, policy in enumerate(policies):
         fitness = evaluate(policy, env, episodes, config.seed, mean, std)
         archive.add(copy.deepcopy(policy), fitness, elite_id=f"reward-{i}", origin="reward", learner=i)

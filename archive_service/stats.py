@@ -1,0 +1,62 @@
+"""Summary statistics of an archive, computed from its elites."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True, slots=True)
+class ArchiveStats:
+    """A snapshot of an archive's contents.
+
+    Attributes:
+        num_elites: number of elites held.
+        coverage: ``num_elites / num_cells_or_capacity``, in [0, 1].
+        qd_score: sum over elites of ``fitness - qd_offset`` (0.0 when empty).
+        max_fitness, min_fitness, mean_fitness: over the elites held; None when empty.
+        num_cells_or_capacity: grid cell count, or priority queue capacity.
+        num_adds: valid ``add`` calls since construction or ``clear()`` (rejected inputs that
+            raised ValueError are not counted).
+        num_inserted: of those, how many entered the archive.
+    """
+
+    num_elites: int
+    coverage: float
+    qd_score: float
+    max_fitness: float | None
+    min_fitness: float | None
+    mean_fitness: float | None
+    num_cells_or_capacity: int
+    num_adds: int
+    num_inserted: int
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict of the fields (JSON-ready: ints, floats and None only)."""
+        return dataclasses.asdict(self)
+
+
+def compute_stats(
+    fitnesses: Sequence[float], *, slots: int, qd_offset: float, num_adds: int, num_inserted: int
+) -> ArchiveStats:
+    """Build :class:`ArchiveStats` from the fitnesses of the elites held.
+
+    ``math.fsum`` keeps the sums exact up to the final rounding, so the result does not depend
+    on the order elites are stored in and does not drift over a long run (it is recomputed,
+    not maintained incrementally).
+    """
+    n = len(fitnesses)
+    return ArchiveStats(
+        num_elites=n,
+        coverage=n / slots,
+        qd_score=math.fsum(f - qd_offset for f in fitnesses),
+        max_fitness=max(fitnesses) if n else None,
+        min_fitness=min(fitnesses) if n else None,
+        mean_fitness=math.fsum(fitnesses) / n if n else None,
+        num_cells_or_capacity=slots,
+        num_adds=num_adds,
+        num_inserted=num_inserted,
+    )
