@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from pdo.archive_service import Archive, ArchiveStats, Elite, GridArchive, PriorityArchive
 from pdo.archive_service.persistence import archive_to_document
-
 from pdo.codec import pack
 
 QD_OFFSET = -10.0

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+
 from pdo.archive_service import (
     SCHEMA_VERSION,
     Archive,
@@ -25,7 +26,6 @@ from pdo.archive_service import (
 )
 from pdo.archive_service import persistence as persistence_module
 from pdo.archive_service.persistence import archive_to_document
-
 from pdo.codec import pack, unpack
 
 FIXTURE = Path(__file__).parent / "data" / "archive_v1_grid.pdoa"

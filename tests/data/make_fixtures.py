@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
 from pdo.archive_service import SCHEMA_VERSION, GridArchive
 
 HERE = Path(__file__).resolve().parent
