@@ -18,15 +18,13 @@ To change the format: bump :data:`SCHEMA_VERSION` and add ``MIGRATIONS[old] = fn
 
 from __future__ import annotations
 
-import contextlib
 import os
-import stat
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pdo.codec import CodecError, decode_value, encode_value, pack, unpack
+from pdo.files import atomic_write_bytes
 
 if TYPE_CHECKING:
     from .base import Archive
@@ -43,7 +41,6 @@ _ELITE_KEYS = frozenset(
     {"id", "agent", "fitness", "descriptor", "origin", "learner", "step", "time", "cell", "seq"}
 )
 _DOC_KEYS = frozenset({"format", "schema_version", "kind", "params", "counters", "elites"})
-_CHUNK_BYTES = 8 * 1024 * 1024
 _KINDS: dict[str, type[Archive]] = {}
 
 
@@ -127,53 +124,6 @@ def document_to_archive(doc: Any) -> Archive:
 
 
 # ---------------------------------------------------------------- files
-
-
-def _write_all(fd: int, data: bytes | memoryview) -> None:
-    """Write every byte of ``data`` to ``fd`` in chunks (``os.write`` may write less)."""
-    view = memoryview(data)
-    while view:
-        written = os.write(fd, view[:_CHUNK_BYTES])
-        view = view[written:]
-
-
-def _fsync_directory(directory: str) -> None:
-    # Makes the rename itself durable; directories cannot be opened for fsync on Windows.
-    if os.name == "nt":  # pragma: no cover
-        return
-    fd = os.open(directory, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
-    """Replace ``path`` with ``data`` so that readers see the old or the new file, never a mix.
-
-    Temp file ``.<name>.<random>.tmp`` in the same directory (so ``os.replace`` is an atomic
-    rename on one filesystem), written, fsynced, renamed onto ``path``, then the directory is
-    fsynced. On any exception the temp file is removed and ``path`` is untouched. A process
-    killed mid-write can leave a stale temp file behind, never a damaged ``path``.
-    """
-    target = os.path.abspath(os.fspath(path))
-    directory, name = os.path.split(target)
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=directory)
-    try:
-        try:
-            # mkstemp creates 0600; keep the replaced file's mode, else the usual 0644.
-            mode = stat.S_IMODE(os.stat(target).st_mode) if os.path.exists(target) else 0o644
-            os.fchmod(fd, mode)
-            _write_all(fd, data)
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    _fsync_directory(directory)
 
 
 def save_archive(archive: Archive, path: str | os.PathLike[str]) -> None:

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import torch
 
+from pdo import files as files_module
 from pdo.archive_service import (
     SCHEMA_VERSION,
     Archive,
@@ -157,7 +158,7 @@ def test_failed_save_keeps_old_file_and_removes_temp(tmp_path: Path, monkeypatch
     old = make("grid")
     old.save(path)
     before = path.read_bytes()
-    real_write_all = persistence_module._write_all
+    real_write_all = files_module._write_all
 
     def half_then_fail(fd: int, data) -> None:
         real_write_all(fd, memoryview(data)[: len(data) // 2])
@@ -167,9 +168,9 @@ def test_failed_save_keeps_old_file_and_removes_temp(tmp_path: Path, monkeypatch
         raise OSError(f"{failure} failed (simulated)")
 
     if failure == "write":
-        monkeypatch.setattr(persistence_module, "_write_all", half_then_fail)
+        monkeypatch.setattr(files_module, "_write_all", half_then_fail)
     else:
-        monkeypatch.setattr(persistence_module.os, failure, boom)
+        monkeypatch.setattr(files_module.os, failure, boom)
     with pytest.raises(OSError, match="simulated"):
         make("priority").save(path)
     monkeypatch.undo()
