@@ -1,0 +1,122 @@
+"""The full learner state PBT exploitation copies, as a flat ``{name: ndarray}`` tensor dict.
+
+Names: ``policy.*`` and ``value.*`` (network weights), ``optim.<param index>.<key>`` (Adam
+moments and step counts) and ``optim.lr``, ``obs_norm.*`` and ``reward_norm.*`` (running
+statistics, the running return included), ``counters.env_steps`` / ``counters.iteration``, and
+``rng.numpy`` / ``rng.torch`` (uint8 bytes). The dict goes over the wire as
+:func:`pdo.protocol.tensor_dict` and to disk with :func:`save_checkpoint`; neither pickles.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from pdo.codec import decode_value, encode_value, pack, unpack
+from pdo.files import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from .ppo import PPOLearner
+
+_PCG_KEYS = ("state", "inc")
+
+
+def _numpy_rng_bytes(rng: np.random.Generator) -> np.ndarray:
+    state = rng.bit_generator.state
+    if state["bit_generator"] != "PCG64":
+        raise ValueError(f"only PCG64 generators are carried, got {state['bit_generator']}")
+    words = [state["state"][k].to_bytes(16, "little") for k in _PCG_KEYS]
+    extra = [state["has_uint32"].to_bytes(1, "little"), state["uinteger"].to_bytes(4, "little")]
+    return np.frombuffer(b"".join(words + extra), np.uint8).copy()
+
+
+def _restore_numpy_rng(rng: np.random.Generator, data: np.ndarray) -> None:
+    raw = bytes(np.asarray(data, np.uint8))
+    if len(raw) != 37:
+        raise ValueError("rng.numpy must hold 37 bytes of PCG64 state")
+    rng.bit_generator.state = {
+        "bit_generator": "PCG64",
+        "state": {k: int.from_bytes(raw[16 * i : 16 * (i + 1)], "little") for i, k in enumerate(_PCG_KEYS)},
+        "has_uint32": raw[32],
+        "uinteger": int.from_bytes(raw[33:37], "little"),
+    }
+
+
+def learner_state(learner: PPOLearner) -> dict[str, np.ndarray]:
+    """Snapshot everything that defines the learner's future, as numpy arrays."""
+    out: dict[str, np.ndarray] = {}
+    for prefix, module in (("policy", learner.policy), ("value", learner.value)):
+        for name, tensor in module.state_dict().items():
+            out[f"{prefix}.{name}"] = tensor.detach().cpu().numpy().copy()
+    optim = learner.optimizer.state_dict()
+    for index, slots in optim["state"].items():
+        for key, tensor in slots.items():
+            out[f"optim.{index}.{key}"] = torch.as_tensor(tensor).detach().cpu().numpy().copy()
+    out["optim.lr"] = np.array([group["lr"] for group in optim["param_groups"]], np.float64)
+    normalisers = (("obs_norm", learner.obs_normalizer.stats), ("reward_norm", learner.reward_scaler.stats))
+    for prefix, stats in normalisers:
+        for key, value in stats.state_dict().items():
+            out[f"{prefix}.{key}"] = np.asarray(value, np.float64)
+    out["reward_norm.returns"] = learner.reward_scaler.returns.copy()
+    out["counters.env_steps"] = np.array(learner.env_steps, np.int64)
+    out["counters.iteration"] = np.array(learner.iteration, np.int64)
+    out["rng.numpy"] = _numpy_rng_bytes(learner.rng)
+    out["rng.torch"] = torch.get_rng_state().numpy().copy()
+    return out
+
+
+def _section(state: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:
+    return {k[len(prefix) + 1 :]: v for k, v in state.items() if k.startswith(prefix + ".")}
+
+
+def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray]) -> None:
+    """Copy a :func:`learner_state` snapshot into ``learner`` (exploitation, resume).
+
+    Everything is validated against the learner's own shapes before anything changes, so a
+    state from an incompatible network raises ValueError and leaves the learner untouched.
+    """
+    policy = {k: torch.as_tensor(v) for k, v in _section(state, "policy").items()}
+    value = {k: torch.as_tensor(v) for k, v in _section(state, "value").items()}
+    for name, module, given in (("policy", learner.policy, policy), ("value", learner.value, value)):
+        own = module.state_dict()
+        if set(own) != set(given) or any(own[k].shape != given[k].shape for k in own):
+            raise ValueError(f"the {name} tensors do not match this learner's network")
+    optim = learner.optimizer.state_dict()
+    slots: dict[int, dict[str, torch.Tensor]] = {}
+    for key, tensor in _section(state, "optim").items():
+        if key == "lr":
+            continue
+        index, slot = key.split(".", 1)
+        slots.setdefault(int(index), {})[slot] = torch.as_tensor(tensor).clone()
+    lrs = np.asarray(state["optim.lr"], np.float64)
+    if len(lrs) != len(optim["param_groups"]):
+        raise ValueError("optimiser parameter groups do not match")
+    learner.policy.load_state_dict(policy)
+    learner.value.load_state_dict(value)
+    for group, lr in zip(optim["param_groups"], lrs, strict=True):
+        group["lr"] = float(lr)
+    optim["state"] = slots
+    learner.optimizer.load_state_dict(optim)
+    learner.obs_normalizer.stats.load_state_dict(_section(state, "obs_norm"))
+    reward = _section(state, "reward_norm")
+    learner.reward_scaler.stats.load_state_dict({k: reward[k] for k in ("mean", "var", "count")})
+    learner.reward_scaler.returns = np.asarray(reward["returns"], np.float64).copy()
+    learner.env_steps = int(state["counters.env_steps"])
+    learner.iteration = int(state["counters.iteration"])
+    _restore_numpy_rng(learner.rng, state["rng.numpy"])
+    torch.set_rng_state(torch.as_tensor(state["rng.torch"], dtype=torch.uint8))
+
+
+def save_checkpoint(state: dict[str, np.ndarray], path: str | Path) -> None:
+    """Write a learner state atomically (msgpack of dtype/shape/raw bytes, never pickle)."""
+    atomic_write_bytes(path, pack(encode_value(state)))
+
+
+def load_checkpoint(path: str | Path) -> dict[str, np.ndarray]:
+    state = decode_value(unpack(Path(path).read_bytes()))
+    if not isinstance(state, dict) or not all(isinstance(v, np.ndarray) for v in state.values()):
+        raise ValueError(f"{path}: not a learner checkpoint")
+    return state

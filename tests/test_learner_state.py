@@ -1,0 +1,64 @@
+"""Learner state: everything exploitation copies survives the wire and a checkpoint file."""
+
+import numpy as np
+import pytest
+import torch
+
+from pdo import protocol
+from pdo.config import RunConfig
+from pdo.learner.ppo import PPOLearner
+from pdo.learner.state import learner_state, load_checkpoint, load_learner_state, save_checkpoint
+
+
+def _config(hidden=(16, 16)):
+    return RunConfig(
+        method="ppo", population=1,
+        env={"id": "Pendulum-v1", "num_envs": 2, "eval_episodes": 1},
+        learner={"algo": "ppo", "ppo": {"num_steps": 32, "minibatch_size": 16, "update_epochs": 2,
+                                        "hidden_sizes": list(hidden)}},
+        budget={"env_steps_per_learner": 10_000},
+    )
+
+
+def _params(learner):
+    return [p.detach().clone() for p in [*learner.policy.parameters(), *learner.value.parameters()]]
+
+
+def test_copied_learner_makes_the_same_update():
+    a, b = PPOLearner(_config(), seed=0), PPOLearner(_config(), seed=99)
+    a.train_iteration()
+    a.train_iteration()
+    rollout = a.collect_rollout()
+    info = protocol.EliteInfo(id="a", fitness=0.0)
+    state = protocol.tensor_dict(learner_state(a))
+    submission = protocol.AgentSubmission(request_id="r", info=info, state=state)
+    wire = protocol.encode(submission)
+    load_learner_state(b, protocol.numpy_dict(protocol.decode(wire).state))
+    assert b.env_steps == a.env_steps and b.iteration == a.iteration
+    np.testing.assert_array_equal(b.obs_normalizer.stats.mean, a.obs_normalizer.stats.mean)
+    before = _params(a)
+    a.update(rollout)
+    b.update(rollout)
+    assert any(not torch.equal(p0, p1) for p0, p1 in zip(before, _params(a), strict=True))
+    for pa, pb in zip(_params(a), _params(b), strict=True):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0)
+    a.close()
+    b.close()
+
+
+def test_checkpoint_round_trip_and_mismatch_leaves_learner_unchanged(tmp_path):
+    a = PPOLearner(_config(), seed=0)
+    a.train_iteration()
+    save_checkpoint(learner_state(a), tmp_path / "ckpt.pdoc")
+    state = load_checkpoint(tmp_path / "ckpt.pdoc")
+    for key, value in learner_state(a).items():
+        if key != "rng.torch":
+            np.testing.assert_array_equal(state[key], value)
+    other = PPOLearner(_config(hidden=(8,)), seed=1)
+    before = _params(other)
+    with pytest.raises(ValueError, match="do not match"):
+        load_learner_state(other, state)
+    for p0, p1 in zip(before, _params(other), strict=True):
+        assert torch.equal(p0, p1)
+    a.close()
+    other.close()
