@@ -18,13 +18,24 @@ def normalize_advantages(advantages: torch.Tensor, eps: float = 1e-8) -> torch.T
 
 
 def clipped_policy_loss(
-    new_logprobs: torch.Tensor, old_logprobs: torch.Tensor, advantages: torch.Tensor, clip_coef: float
+    new_logprobs: torch.Tensor,
+    old_logprobs: torch.Tensor,
+    advantages: torch.Tensor,
+    clip_coef: float,
+    diagnose: bool = True,
 ) -> PolicyLoss:
-    """``-E[min(r A, clip(r, 1-eps, 1+eps) A)]`` with ``r = exp(new - old)``."""
+    """``-E[min(r A, clip(r, 1-eps, 1+eps) A)]`` with ``r = exp(new - old)``.
+
+    ``diagnose=False`` skips the KL and clip-fraction diagnostics (NaN), which cost a sixth of
+    a small network's minibatch step on CPU.
+    """
     log_ratio = new_logprobs - old_logprobs
     ratio = log_ratio.exp()
     unclipped = ratio * advantages
     clipped = ratio.clamp(1.0 - clip_coef, 1.0 + clip_coef) * advantages
+    if not diagnose:
+        nan = torch.full((), float("nan"))
+        return PolicyLoss(-torch.min(unclipped, clipped).mean(), nan, nan)
     with torch.no_grad():
         approx_kl = ((ratio - 1.0) - log_ratio).mean()
         clip_fraction = ((ratio - 1.0).abs() > clip_coef).float().mean()

@@ -10,6 +10,7 @@ plus bootstrapping of time-limit truncations.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -19,9 +20,12 @@ import torch
 from pdo.config import RunConfig
 from pdo.nets import CategoricalPolicy, GaussianPolicy, ValueNet
 
+from .batches import minibatches
 from .gae import compute_gae
 from .losses import clipped_policy_loss, normalize_advantages, value_loss
 from .normalization import ObservationNormalizer, RewardScaler
+
+DIAGNOSTICS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")
 
 
 def make_vector_env(config: RunConfig, num_envs: int, seed: int) -> gym.vector.SyncVectorEnv:
@@ -54,6 +58,11 @@ class Rollout:
     raw_obs: np.ndarray  # unnormalised, for the diversifier's state samples
     episode_returns: list[float] = field(default_factory=list)
 
+    def flat(self) -> dict[str, torch.Tensor]:
+        """The training tensors with time and env dims merged."""
+        names = ("obs", "actions", "logprobs", "values", "advantages", "returns")
+        return {name: getattr(self, name).flatten(0, 1) for name in names}
+
 
 class PPOLearner:
     """One reward learner: its envs, networks, optimiser, normalisers and counters."""
@@ -68,9 +77,9 @@ class PPOLearner:
         self.discrete = isinstance(action_space, gym.spaces.Discrete)
         self.policy = build_policy(config, obs_space, action_space, aux_value=config.learner.algo == "ppg")
         self.value = ValueNet(int(np.prod(obs_space.shape)), ppo.hidden_sizes, ppo.activation)
-        self.optimizer = torch.optim.Adam(
-            [*self.policy.parameters(), *self.value.parameters()], lr=ppo.learning_rate, eps=1e-5
-        )
+        self._parameters = [*self.policy.parameters(), *self.value.parameters()]
+        # fused Adam: one kernel for all tensors; on CPU the per-tensor loop costs a fifth of the update
+        self.optimizer = torch.optim.Adam(self._parameters, lr=ppo.learning_rate, eps=1e-5, fused=True)
         self.obs_normalizer = ObservationNormalizer(obs_space.shape, ppo.obs_clip, ppo.normalize_obs)
         self.reward_scaler = RewardScaler(
             config.env.num_envs, ppo.gamma, ppo.reward_clip, ppo.normalize_reward
@@ -81,11 +90,6 @@ class PPOLearner:
         self._raw_obs, _ = self.envs.reset(seed=seed)
 
     # ------------------------------------------------------------------ acting
-
-    def _act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        dist = self.policy.distribution(obs)
-        action = dist.sample()
-        return action, dist.log_prob(action)
 
     def _env_action(self, action: torch.Tensor) -> np.ndarray:
         if self.discrete:
@@ -101,7 +105,7 @@ class PPOLearner:
         finished: list[float] = []
         for _ in range(steps):
             obs = torch.as_tensor(self.obs_normalizer(self._raw_obs, update=True))
-            action, logprob = self._act(obs)
+            action, logprob = self.policy.sample(obs)
             value = self.value(obs)
             next_raw, reward, terminated, truncated, info = self.envs.step(self._env_action(action))
             self._episode_return += reward
@@ -142,51 +146,62 @@ class PPOLearner:
             for group in self.optimizer.param_groups:
                 group["lr"] = frac * ppo.learning_rate
 
-    def update(self, rollout: Rollout) -> dict[str, float]:
-        """Clipped PPO epochs over the rollout; returns the last epoch's mean statistics."""
+    def _generator(self) -> torch.Generator:
+        """Minibatch order from the learner's own (state-carried) numpy generator."""
+        return torch.Generator().manual_seed(int(self.rng.integers(2**63)))
+
+    def _ppo_loss(
+        self, batch: dict[str, torch.Tensor], with_value: bool = True, diagnose: bool = True
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The clipped objective (plus value loss) of one minibatch, and its diagnostics when asked."""
         ppo = self.config.learner.ppo
-        flat = {
-            "obs": rollout.obs.flatten(0, 1),
-            "actions": rollout.actions.flatten(0, 1),
-            "logprobs": rollout.logprobs.flatten(0, 1),
-            "values": rollout.values.flatten(0, 1),
-            "advantages": rollout.advantages.flatten(0, 1),
-            "returns": rollout.returns.flatten(0, 1),
-        }
-        size = flat["obs"].shape[0]
-        generator = torch.Generator().manual_seed(int(self.rng.integers(2**63)))
-        stats: dict[str, list[float]] = {"policy_loss": [], "value_loss": [], "entropy": [], "approx_kl": [],
-                                         "clip_fraction": []}
+        logprobs, entropy = self.policy.evaluate_actions(batch["obs"], batch["actions"])
+        advantages = batch["advantages"]
+        if ppo.norm_adv and len(advantages) > 1:
+            advantages = normalize_advantages(advantages)
+        pg = clipped_policy_loss(logprobs, batch["logprobs"], advantages, ppo.clip_coef, diagnose)
+        entropy = entropy.mean()
+        loss = pg.loss - ppo.ent_coef * entropy
+        v_loss = torch.zeros(())
+        if with_value:
+            v_loss = self._value_loss(batch)
+            loss = loss + ppo.vf_coef * v_loss
+        if not diagnose:
+            return loss, None
+        diagnostics = torch.stack([pg.loss.detach(), v_loss.detach(), entropy.detach(), pg.approx_kl,
+                                   pg.clip_fraction])
+        return loss, diagnostics
+
+    def _value_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        ppo = self.config.learner.ppo
+        clip = ppo.clip_coef if ppo.clip_vloss else None
+        return value_loss(self.value(batch["obs"]), batch["values"], batch["returns"], clip)
+
+    def _step(self, loss: torch.Tensor, optimizer: torch.optim.Optimizer | None = None) -> None:
+        optimizer = optimizer or self.optimizer
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self._parameters, self.config.learner.ppo.max_grad_norm, foreach=True)
+        optimizer.step()
+
+    def update(self, rollout: Rollout) -> dict[str, float]:
+        """Clipped PPO epochs over the rollout.
+
+        Diagnostics (and the ``target_kl`` early stop) come from the last minibatch of each
+        epoch, as in CleanRL; returns those of the last epoch.
+        """
+        ppo = self.config.learner.ppo
+        data, generator = rollout.flat(), self._generator()
+        last = math.ceil(len(data["obs"]) / ppo.minibatch_size) - 1
+        diagnostics = torch.zeros(len(DIAGNOSTICS))
         for _ in range(ppo.update_epochs):
-            order = torch.randperm(size, generator=generator)
-            for start in range(0, size, ppo.minibatch_size):
-                idx = order[start : start + ppo.minibatch_size]
-                dist = self.policy.distribution(flat["obs"][idx])
-                advantages = flat["advantages"][idx]
-                if ppo.norm_adv and len(idx) > 1:
-                    advantages = normalize_advantages(advantages)
-                pg = clipped_policy_loss(
-                    dist.log_prob(flat["actions"][idx]), flat["logprobs"][idx], advantages, ppo.clip_coef
-                )
-                v_loss = value_loss(
-                    self.value(flat["obs"][idx]), flat["values"][idx], flat["returns"][idx],
-                    ppo.clip_coef if ppo.clip_vloss else None,
-                )
-                entropy = dist.entropy().mean()
-                loss = pg.loss + ppo.vf_coef * v_loss - ppo.ent_coef * entropy
-                self.optimizer.zero_grad()
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(
-                    [*self.policy.parameters(), *self.value.parameters()], ppo.max_grad_norm
-                )
-                self.optimizer.step()
-                for key, value in (("policy_loss", pg.loss), ("value_loss", v_loss), ("entropy", entropy),
-                                   ("approx_kl", pg.approx_kl), ("clip_fraction", pg.clip_fraction)):
-                    stats[key].append(float(value.detach()))
-            epoch_kl = np.mean(stats["approx_kl"][-max(1, size // ppo.minibatch_size) :])
-            if ppo.target_kl is not None and epoch_kl > ppo.target_kl:
+            for index, batch in enumerate(minibatches(data, ppo.minibatch_size, generator)):
+                loss, measured = self._ppo_loss(batch, diagnose=index == last)
+                self._step(loss)
+                diagnostics = measured if measured is not None else diagnostics
+            if ppo.target_kl is not None and diagnostics[3] > ppo.target_kl:
                 break
-        return {k: float(np.mean(v)) for k, v in stats.items()}
+        return dict(zip(DIAGNOSTICS, diagnostics.tolist(), strict=True))
 
     def train_iteration(self) -> tuple[Rollout, dict[str, float]]:
         """One policy iteration: anneal, collect, update."""

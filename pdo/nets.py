@@ -15,6 +15,8 @@ from torch import nn
 from torch.distributions import Categorical, Independent, Normal
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
+_LOG_2PI = math.log(2.0 * math.pi)
+_LOG_2PI_E = math.log(2.0 * math.pi * math.e)
 
 
 def _init(layer: nn.Linear, gain: float) -> nn.Linear:
@@ -71,6 +73,22 @@ class GaussianPolicy(nn.Module):
         mean, std = self(obs)
         return Independent(Normal(mean, std), 1)
 
+    def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Actions and their log-probabilities (closed form: no distribution objects)."""
+        mean = self.mean_head(self.trunk(obs))
+        action = mean + self.log_std.exp() * torch.randn_like(mean)
+        return action, self._log_prob(mean, action)
+
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Log-probabilities of ``actions`` and the entropy, both ``(...)``."""
+        mean = self.mean_head(self.trunk(obs))
+        entropy = (0.5 * _LOG_2PI_E + self.log_std).sum().expand(mean.shape[:-1])
+        return self._log_prob(mean, actions), entropy
+
+    def _log_prob(self, mean: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        z = (actions - mean) * torch.exp(-self.log_std)
+        return -0.5 * z.square().sum(-1) - self.log_std.sum() - 0.5 * mean.shape[-1] * _LOG_2PI
+
     def deterministic_action(self, obs: torch.Tensor) -> torch.Tensor:
         return self(obs)[0]
 
@@ -105,6 +123,17 @@ class CategoricalPolicy(nn.Module):
 
     def distribution(self, obs: torch.Tensor) -> Categorical:
         return Categorical(logits=self.logits_head(self.trunk(obs)))
+
+    def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        log_probs = torch.log_softmax(self.logits_head(self.trunk(obs)), dim=-1)
+        action = torch.multinomial(log_probs.exp().reshape(-1, log_probs.shape[-1]), 1)
+        action = action.reshape(log_probs.shape[:-1])
+        return action, log_probs.gather(-1, action.unsqueeze(-1)).squeeze(-1)
+
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        log_probs = torch.log_softmax(self.logits_head(self.trunk(obs)), dim=-1)
+        entropy = -(log_probs.exp() * log_probs).sum(-1)
+        return log_probs.gather(-1, actions.long().unsqueeze(-1)).squeeze(-1), entropy
 
     def deterministic_action(self, obs: torch.Tensor) -> torch.Tensor:
         return self(obs).argmax(-1)

@@ -1,0 +1,43 @@
+"""Closed-form log-probabilities and entropies equal torch.distributions'."""
+
+import torch
+
+from pdo.nets import CategoricalPolicy, GaussianPolicy, population_outputs
+
+
+def test_gaussian_fast_paths_match_torch_distributions():
+    torch.manual_seed(0)
+    policy = GaussianPolicy(5, 3, (16,), init_log_std=-0.5)
+    with torch.no_grad():
+        policy.log_std.copy_(torch.tensor([-1.0, 0.0, 0.7]))
+    obs, actions = torch.randn(7, 5), torch.randn(7, 3)
+    logp, entropy = policy.evaluate_actions(obs, actions)
+    dist = policy.distribution(obs)
+    torch.testing.assert_close(logp, dist.log_prob(actions))
+    torch.testing.assert_close(entropy, dist.entropy())
+    action, sampled_logp = policy.sample(obs)
+    torch.testing.assert_close(sampled_logp, dist.log_prob(action))
+
+
+def test_categorical_fast_paths_match_torch_distributions():
+    torch.manual_seed(0)
+    policy = CategoricalPolicy(4, 5, (16,))
+    obs, actions = torch.randn(9, 4), torch.randint(0, 5, (9,))
+    logp, entropy = policy.evaluate_actions(obs, actions)
+    dist = policy.distribution(obs)
+    torch.testing.assert_close(logp, dist.log_prob(actions))
+    torch.testing.assert_close(entropy, dist.entropy())
+    action, sampled_logp = policy.sample(obs)
+    assert action.shape == (9,)
+    torch.testing.assert_close(sampled_logp, dist.log_prob(action))
+    torch.testing.assert_close(policy(obs).sum(-1), torch.ones(9))
+
+
+def test_population_outputs_shapes():
+    policies = [GaussianPolicy(4, 2, (8,)) for _ in range(3)]
+    means, stds = population_outputs(policies, torch.randn(10, 4))
+    assert means.shape == stds.shape == (3, 10, 2)
+    means, _ = population_outputs(policies, torch.randn(3, 10, 4))
+    assert means.shape == (3, 10, 2)
+    probs = population_outputs([CategoricalPolicy(4, 6, (8,)) for _ in range(2)], torch.randn(5, 4))
+    assert probs.shape == (2, 5, 6)
