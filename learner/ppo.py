@@ -146,6 +146,10 @@ class PPOLearner:
             for group in self.optimizer.param_groups:
                 group["lr"] = frac * ppo.learning_rate
 
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        """Every optimiser whose state is part of the learner state, by state-dict prefix."""
+        return {"optim": self.optimizer}
+
     def _generator(self) -> torch.Generator:
         """Minibatch order from the learner's own (state-carried) numpy generator."""
         return torch.Generator().manual_seed(int(self.rng.integers(2**63)))

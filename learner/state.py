@@ -1,7 +1,8 @@
 """The full learner state PBT exploitation copies, as a flat ``{name: ndarray}`` tensor dict.
 
-Names: ``policy.*`` and ``value.*`` (network weights), ``optim.<param index>.<key>`` (Adam
-moments and step counts) and ``optim.lr``, ``obs_norm.*`` and ``reward_norm.*`` (running
+Names: ``policy.*`` and ``value.*`` (network weights), ``<optimiser>.<param index>.<key>``
+(Adam moments and step counts) and ``<optimiser>.lr`` for each of ``learner.optimizers()``
+(``optim``; PPG adds ``aux_optim``), ``obs_norm.*`` and ``reward_norm.*`` (running
 statistics, the running return included), ``counters.env_steps`` / ``counters.iteration``, and
 ``rng.numpy`` / ``rng.torch`` (uint8 bytes). The dict goes over the wire as
 :func:`pdo.protocol.tensor_dict` and to disk with :func:`save_checkpoint`; neither pickles.
@@ -51,11 +52,12 @@ def learner_state(learner: PPOLearner) -> dict[str, np.ndarray]:
     for prefix, module in (("policy", learner.policy), ("value", learner.value)):
         for name, tensor in module.state_dict().items():
             out[f"{prefix}.{name}"] = tensor.detach().cpu().numpy().copy()
-    optim = learner.optimizer.state_dict()
-    for index, slots in optim["state"].items():
-        for key, tensor in slots.items():
-            out[f"optim.{index}.{key}"] = torch.as_tensor(tensor).detach().cpu().numpy().copy()
-    out["optim.lr"] = np.array([group["lr"] for group in optim["param_groups"]], np.float64)
+    for prefix, optimizer in learner.optimizers().items():
+        optim = optimizer.state_dict()
+        for index, slots in optim["state"].items():
+            for key, tensor in slots.items():
+                out[f"{prefix}.{index}.{key}"] = torch.as_tensor(tensor).detach().cpu().numpy().copy()
+        out[f"{prefix}.lr"] = np.array([group["lr"] for group in optim["param_groups"]], np.float64)
     normalisers = (("obs_norm", learner.obs_normalizer.stats), ("reward_norm", learner.reward_scaler.stats))
     for prefix, stats in normalisers:
         for key, value in stats.state_dict().items():
@@ -72,6 +74,10 @@ def _section(state: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]
     return {k[len(prefix) + 1 :]: v for k, v in state.items() if k.startswith(prefix + ".")}
 
 
+def _flat_params(optim_state: dict) -> list[int]:
+    return [i for group in optim_state["param_groups"] for i in group["params"]]
+
+
 def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray]) -> None:
     """Copy a :func:`learner_state` snapshot into ``learner`` (exploitation, resume).
 
@@ -84,23 +90,31 @@ def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray]) -> Non
         own = module.state_dict()
         if set(own) != set(given) or any(own[k].shape != given[k].shape for k in own):
             raise ValueError(f"the {name} tensors do not match this learner's network")
-    optim = learner.optimizer.state_dict()
-    slots: dict[int, dict[str, torch.Tensor]] = {}
-    for key, tensor in _section(state, "optim").items():
-        if key == "lr":
-            continue
-        index, slot = key.split(".", 1)
-        slots.setdefault(int(index), {})[slot] = torch.as_tensor(tensor).clone()
-    lrs = np.asarray(state["optim.lr"], np.float64)
-    if len(lrs) != len(optim["param_groups"]):
-        raise ValueError("optimiser parameter groups do not match")
+    obs_norm = _section(state, "obs_norm")
+    if np.shape(obs_norm.get("mean")) != learner.obs_normalizer.stats.mean.shape:
+        raise ValueError("the observation statistics do not match this learner's observations")
+    optimizer_states = {}
+    for prefix, optimizer in learner.optimizers().items():
+        optim = optimizer.state_dict()
+        slots: dict[int, dict[str, torch.Tensor]] = {}
+        for key, tensor in _section(state, prefix).items():
+            if key != "lr":
+                index, slot = key.split(".", 1)
+                slots.setdefault(int(index), {})[slot] = torch.as_tensor(tensor).clone()
+        if f"{prefix}.lr" not in state:
+            raise ValueError(f"the state has no {prefix} optimiser")
+        lrs = np.asarray(state[f"{prefix}.lr"], np.float64)
+        if len(lrs) != len(optim["param_groups"]) or any(i >= len(_flat_params(optim)) for i in slots):
+            raise ValueError(f"the {prefix} optimiser state does not match this learner's parameters")
+        for group, lr in zip(optim["param_groups"], lrs, strict=True):
+            group["lr"] = float(lr)
+        optim["state"] = slots
+        optimizer_states[prefix] = optim
     learner.policy.load_state_dict(policy)
     learner.value.load_state_dict(value)
-    for group, lr in zip(optim["param_groups"], lrs, strict=True):
-        group["lr"] = float(lr)
-    optim["state"] = slots
-    learner.optimizer.load_state_dict(optim)
-    learner.obs_normalizer.stats.load_state_dict(_section(state, "obs_norm"))
+    for prefix, optimizer in learner.optimizers().items():
+        optimizer.load_state_dict(optimizer_states[prefix])
+    learner.obs_normalizer.stats.load_state_dict(obs_norm)
     reward = _section(state, "reward_norm")
     learner.reward_scaler.stats.load_state_dict({k: reward[k] for k in ("mean", "var", "count")})
     learner.reward_scaler.returns = np.asarray(reward["returns"], np.float64).copy()

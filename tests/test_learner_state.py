@@ -62,3 +62,32 @@ def test_checkpoint_round_trip_and_mismatch_leaves_learner_unchanged(tmp_path):
         assert torch.equal(p0, p1)
     a.close()
     other.close()
+
+
+def test_ppg_state_carries_both_optimisers_and_improves_on_cartpole():
+    from pdo.learner.ppg import PPGLearner
+
+    config = RunConfig(
+        method="ppg", population=1,
+        env={"id": "CartPole-v1", "num_envs": 4, "eval_episodes": 5},
+        learner={"algo": "ppg", "ppo": {"num_steps": 128, "minibatch_size": 128, "ent_coef": 0.01,
+                                        "learning_rate": 2.5e-4},
+                 "ppg": {"n_pi": 4, "epoch_pi": 2, "epoch_vf": 2, "epoch_aux": 2, "aux_minibatch_size": 256}},
+        budget={"env_steps_per_learner": 30_000},
+    )
+    learner = PPGLearner(config, seed=0)
+    before = learner.evaluate()
+    aux_phases = 0
+    while learner.env_steps < 20_000:
+        _, stats = learner.train_iteration()
+        aux_phases += "aux_kl" in stats
+    after = learner.evaluate()
+    assert aux_phases == learner.iteration // 4 and after > 150 and after > 5 * before, (before, after)
+    state = learner_state(learner)
+    assert any(k.startswith("aux_optim.") for k in state)
+    copy = PPGLearner(config, seed=5)
+    load_learner_state(copy, state)
+    torch.testing.assert_close(copy.aux_optimizer.state_dict()["state"][0]["exp_avg"],
+                               learner.aux_optimizer.state_dict()["state"][0]["exp_avg"])
+    learner.close()
+    copy.close()

@@ -41,3 +41,16 @@ def test_population_outputs_shapes():
     assert means.shape == (3, 10, 2)
     probs = population_outputs([CategoricalPolicy(4, 6, (8,)) for _ in range(2)], torch.randn(5, 4))
     assert probs.shape == (2, 5, 6)
+
+
+def test_policy_kl_matches_torch_distributions():
+    from torch.distributions import Categorical, Normal, kl_divergence
+
+    from pdo.learner.ppg import policy_kl
+
+    torch.manual_seed(0)
+    m1, m2, s1, s2 = torch.randn(6, 3), torch.randn(6, 3), torch.rand(6, 3) + 0.1, torch.rand(6, 3) + 0.1
+    expected = kl_divergence(Normal(m1, s1), Normal(m2, s2)).sum(-1)
+    torch.testing.assert_close(policy_kl((m1, s1), (m2, s2), discrete=False), expected)
+    p, q = torch.softmax(torch.randn(6, 4), -1), torch.softmax(torch.randn(6, 4), -1)
+    torch.testing.assert_close(policy_kl(p, q, discrete=True), kl_divergence(Categorical(p), Categorical(q)))
