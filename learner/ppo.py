@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from pdo.config import RunConfig
+from pdo.envs.descriptors import EpisodeRecord, get_descriptor
 from pdo.nets import CategoricalPolicy, GaussianPolicy, ValueNet
 
 from .batches import minibatches
@@ -43,6 +44,14 @@ def build_policy(config: RunConfig, obs_space: gym.Space, action_space: gym.Spac
         return CategoricalPolicy(obs_dim, int(action_space.n), ppo.hidden_sizes, ppo.activation, aux_value)
     action_dim = int(np.prod(action_space.shape))
     return GaussianPolicy(obs_dim, action_dim, ppo.hidden_sizes, ppo.activation, ppo.init_log_std, aux_value)
+
+
+@dataclass
+class Evaluation:
+    fitness: float  # mean return over the episodes
+    descriptor: np.ndarray | None
+    returns: list[float]
+    lengths: list[int]
 
 
 @dataclass
@@ -218,24 +227,31 @@ class PPOLearner:
     # ------------------------------------------------------------------ evaluation
 
     @torch.no_grad()
-    def evaluate(self, episodes: int | None = None, seed: int | None = None) -> float:
-        """Mean return of deterministic episodes on a fresh env, normalisers frozen."""
+    def evaluate(self, episodes: int | None = None, seed: int | None = None) -> Evaluation:
+        """The paper's evaluation: mean return of deterministic episodes (the Gaussian mean) on
+        a fresh env with frozen normalisers, and the task's behaviour descriptor."""
         episodes = episodes or self.config.env.eval_episodes
         seed = self.seed + 10_000 if seed is None else seed
         env = gym.make(self.config.env.id, **self.config.env.kwargs)
-        returns = []
+        records = []
         for episode in range(episodes):
-            raw, _ = env.reset(seed=seed + episode)
-            total, done = 0.0, False
+            raw, info = env.reset(seed=seed + episode)
+            actions, total, done = [], 0.0, False
             while not done:
                 obs = torch.as_tensor(self.obs_normalizer(raw[None]))
-                action = self.policy.deterministic_action(obs)[0]
-                raw, reward, terminated, truncated, _ = env.step(self._env_action(action[None])[0])
+                action = self._env_action(self.policy.deterministic_action(obs))[0]
+                raw, reward, terminated, truncated, info = env.step(action)
+                actions.append(action)
                 total += float(reward)
                 done = terminated or truncated
-            returns.append(total)
+            records.append(EpisodeRecord(np.asarray(actions), info, len(actions), total))
         env.close()
-        return float(np.mean(returns))
+        descriptor = None
+        if self.config.env.descriptor is not None:
+            describe = get_descriptor(self.config.env.descriptor)
+            descriptor = np.mean([describe(r) for r in records], axis=0)
+        returns = [r.total_return for r in records]
+        return Evaluation(float(np.mean(returns)), descriptor, returns, [r.length for r in records])
 
     def close(self) -> None:
         self.envs.close()

@@ -20,13 +20,13 @@ def _config(**ppo):
 def test_ppo_improves_clearly_on_cartpole():
     torch.set_num_threads(1)
     learner = PPOLearner(_config(), seed=0)
-    before = learner.evaluate()
+    before = learner.evaluate().fitness
     returns = []
     while learner.env_steps < 20_000:
         rollout, stats = learner.train_iteration()
         returns += rollout.episode_returns
         assert np.isfinite(list(stats.values())).all()
-    after = learner.evaluate()
+    after = learner.evaluate().fitness
     learner.close()
     assert after > 150 and after > 5 * before, (before, after)
     assert np.mean(returns[-10:]) > 2 * np.mean(returns[:10])

@@ -76,12 +76,12 @@ def test_ppg_state_carries_both_optimisers_and_improves_on_cartpole():
         budget={"env_steps_per_learner": 30_000},
     )
     learner = PPGLearner(config, seed=0)
-    before = learner.evaluate()
+    before = learner.evaluate().fitness
     aux_phases = 0
     while learner.env_steps < 20_000:
         _, stats = learner.train_iteration()
         aux_phases += "aux_kl" in stats
-    after = learner.evaluate()
+    after = learner.evaluate().fitness
     assert aux_phases == learner.iteration // 4 and after > 150 and after > 5 * before, (before, after)
     state = learner_state(learner)
     assert any(k.startswith("aux_optim.") for k in state)
