@@ -1,0 +1,148 @@
+"""``pdo-train``: one learner alone (PPO or PPG) with progress, TensorBoard, CSV and checkpoints.
+
+    pdo-train configs/mujoco/hopper-ppo.yaml [--set budget.env_steps_per_learner=300000]
+    pdo-train configs/mujoco/hopper-ppo.yaml --resume      # continue from the last checkpoint
+
+The run directory (``logging.output_dir / run_id`` unless ``--run-dir``) holds the resolved
+``config.yaml``, ``metrics.csv`` (env steps, wall time, evaluation return, descriptor),
+TensorBoard scalars under ``tb/``, ``checkpoints/last.pdoc`` and ``best.pdoc``, and
+``learning_curve.png``. A resumed run restores the full learner state; its env copies start
+fresh episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from pdo.config import RunConfig
+from pdo.config_loader import load_config, save_config
+from pdo.plots import plot_learning_curve
+
+from .factory import make_learner
+from .ppo import PPOLearner
+from .state import learner_state, load_checkpoint, load_learner_state, save_checkpoint
+
+CSV_FIELDS = ("env_steps", "iteration", "wall_time", "eval_return", "eval_return_std", "descriptor")
+WALL_TIME_KEY = "train.wall_time"
+
+
+class TrainLogger:
+    """CSV rows and TensorBoard scalars of one run."""
+
+    def __init__(self, run_dir: Path, config: RunConfig) -> None:
+        self.csv_path = run_dir / "metrics.csv"
+        fresh = not self.csv_path.exists()
+        self._csv = open(self.csv_path, "a", newline="")  # noqa: SIM115 (closed in close())
+        self._writer = csv.DictWriter(self._csv, fieldnames=CSV_FIELDS)
+        if fresh:
+            self._writer.writeheader()
+        self._tb = None
+        if config.logging.tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._tb = SummaryWriter(str(run_dir / "tb"))
+
+    def scalars(self, values: dict[str, float], step: int) -> None:
+        if self._tb is not None:
+            for key, value in values.items():
+                if np.isfinite(value):
+                    self._tb.add_scalar(key, value, step)
+
+    def evaluation(self, row: dict[str, object]) -> None:
+        self._writer.writerow(row)
+        self._csv.flush()
+
+    def close(self) -> None:
+        self._csv.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
+def train(config: RunConfig, run_dir: Path, resume: bool = False, console: Console | None = None) -> dict:
+    """Train one learner to its budget; returns the final evaluation and throughput."""
+    console = console or Console()
+    torch.set_num_threads(config.learner.torch_threads)
+    checkpoints = run_dir / "checkpoints"
+    if (checkpoints / "last.pdoc").exists() and not resume:
+        raise SystemExit(f"{run_dir} already holds a checkpoint: pass --resume, or choose another --run-dir")
+    checkpoints.mkdir(parents=True, exist_ok=True)
+    save_config(config, run_dir / "config.yaml")
+    learner = make_learner(config, config.seed_for("learner", 0))
+    wall_offset, best = 0.0, -np.inf
+    if resume:
+        state = load_checkpoint(checkpoints / "last.pdoc")
+        wall_offset = float(state.pop(WALL_TIME_KEY, 0.0))
+        load_learner_state(learner, state)
+        console.print(f"resumed from {checkpoints / 'last.pdoc'} at {learner.env_steps} env steps")
+    logger = TrainLogger(run_dir, config)
+    budget = config.budget.env_steps_per_learner
+    started = time.perf_counter()
+    first_steps = learner.env_steps
+    evaluation = None
+    columns = [TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+               TextColumn("{task.fields[status]}")]
+    with Progress(*columns, console=console, disable=not config.logging.progress) as progress:
+        task = progress.add_task(config.run_id, total=budget, completed=learner.env_steps, status="")
+        while learner.env_steps < budget:
+            rollout, stats = learner.train_iteration()
+            elapsed = time.perf_counter() - started
+            fps = (learner.env_steps - first_steps) / max(elapsed, 1e-9)
+            scalars = {f"learner/{k}": v for k, v in stats.items()} | {"learner/fps": fps}
+            if rollout.episode_returns:
+                scalars["learner/episode_return"] = float(np.mean(rollout.episode_returns))
+            logger.scalars(scalars, learner.env_steps)
+            done = learner.env_steps >= budget
+            if learner.iteration % config.learner.eval_interval == 0 or done:
+                evaluation = learner.evaluate()
+                best = _record(learner, evaluation, logger, checkpoints, wall_offset + elapsed, best)
+            last = f"eval {evaluation.fitness:.1f}" if evaluation else "eval -"
+            progress.update(task, completed=learner.env_steps, status=f"{fps:.0f} steps/s  {last}")
+    logger.close()
+    learner.close()
+    plot_learning_curve(logger.csv_path, run_dir / "learning_curve.png", title=config.run_id)
+    return {"env_steps": learner.env_steps, "eval_return": evaluation.fitness if evaluation else None,
+            "steps_per_s": (learner.env_steps - first_steps) / max(time.perf_counter() - started, 1e-9)}
+
+
+def _record(learner: PPOLearner, evaluation, logger: TrainLogger, checkpoints: Path, wall: float,
+            best: float) -> float:
+    descriptor = "" if evaluation.descriptor is None else " ".join(f"{d:.4f}" for d in evaluation.descriptor)
+    logger.evaluation({
+        "env_steps": learner.env_steps, "iteration": learner.iteration, "wall_time": f"{wall:.2f}",
+        "eval_return": f"{evaluation.fitness:.4f}", "eval_return_std": f"{np.std(evaluation.returns):.4f}",
+        "descriptor": descriptor,
+    })
+    logger.scalars({"learner/eval_return": evaluation.fitness}, learner.env_steps)
+    state = learner_state(learner) | {WALL_TIME_KEY: np.array(wall)}
+    save_checkpoint(state, checkpoints / "last.pdoc")
+    if evaluation.fitness > best:
+        save_checkpoint(state, checkpoints / "best.pdoc")
+        best = evaluation.fitness
+    return best
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="pdo-train", description=__doc__.splitlines()[0])
+    parser.add_argument("config", help="run config file (YAML or TOML)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
+    parser.add_argument("--run-dir", type=Path, help="default: logging.output_dir / run_id")
+    parser.add_argument("--resume", action="store_true", help="continue from checkpoints/last.pdoc")
+    args = parser.parse_args(argv)
+    config = load_config(args.config, args.set)
+    run_dir = args.run_dir or Path(config.logging.output_dir) / config.run_id
+    console = Console()
+    result = train(config, run_dir, resume=args.resume, console=console)
+    console.print(f"{result['env_steps']} env steps, final evaluation {result['eval_return']:.1f}, "
+                  f"{result['steps_per_s']:.0f} steps/s; run directory {run_dir}")
+
+
+if __name__ == "__main__":
+    main()
