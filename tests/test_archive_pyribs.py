@@ -84,10 +84,8 @@ def test_random_streams_match_pyribs(dims, ranges, offset, seed) -> None:
     span = high - low
     edges = edge_values(dims, ranges)
     for i in range(400):
-        if i % 5 == 0:  # exact bin edges and their neighbours
-            m = edges[rng.integers(len(edges))]
-        else:  # including descriptors outside the ranges
-            m = rng.uniform(low - 0.5 * span, high + 0.5 * span)
+        # exact bin edges and their neighbours, or anything including descriptors outside the ranges
+        m = edges[rng.integers(len(edges))] if i % 5 == 0 else rng.uniform(low - 0.5 * span, high + 0.5 * span)
         # Rounded fitness makes ties frequent, exercising the strictly-greater rule.
         f = float(np.round(rng.normal(0, 3), 0 if i % 2 else 6))
         status = int(ribs.add_single([i], f, m)["status"])

@@ -1,0 +1,90 @@
+"""The scripted blue pilot: bank-to-turn pursuit in the spirit of the paper's expert.
+
+The paper's expert "controls the elevator and rudder in order to minimize the antenna train
+angle and the distance from the red agent. It decelerates and applies brakes when the aspect
+angle is below 30 degrees and the distance is less than 3 km. The above action takes a
+definite value of 0.9, and the remaining values are uniformly sampled from [-0.1, 0.1]."
+Taken literally this does not fly a JSBSim F-16 (rudder barely turns it; it crashes or parks
+behind its target), so, as documented in docs/dogfight.md:
+
+* it turns by banking and pulling: roll the lift vector onto the line of sight (aileron), pull
+  in proportion to the line of sight's elevation above the nose (elevator), and use the rudder
+  only for small azimuth errors near the nose;
+* "the definite value of 0.9" is the saturation of every command it decides; a volume the
+  current rule leaves undecided (the rudder away from the nose) is drawn from U[-0.1, 0.1];
+* throttle: afterburner (0.9) by default; idle and speedbrake (-0.9) while on red's tail
+  (aspect < 30 deg), inside 3 km and closing faster than a closure that shrinks with the range
+  (``(range - standoff_m) / closure_time_s``), so that it settles behind red instead of
+  overshooting;
+* a low-altitude guard (and a ceiling guard) levels the wings and pulls up (or pushes over).
+
+Pure: it sees only the two aircraft's kinematics (what red's observation holds) and its own rng.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import Engagement
+
+
+@dataclass(frozen=True)
+class ExpertParams:
+    command: float = 0.9  # the paper's "definite value"
+    noise: float = 0.1  # undecided volumes ~ U[-noise, noise]
+    roll_gain: float = 1.2  # aileron per rad of bank error
+    roll_damping: float = 0.25  # aileron per rad/s of roll rate
+    pitch_gain: float = 2.5  # elevator per rad of line-of-sight elevation above the nose
+    yaw_gain: float = 3.0  # rudder per rad of azimuth error (near the nose only)
+    rudder_cone_deg: float = 8.0
+    level_cone_deg: float = 3.0  # inside it, hold the wings rather than chase the bank error
+    brake_aspect_deg: float = 30.0
+    brake_range_m: float = 3000.0
+    standoff_m: float = 450.0  # the range it slows down towards while on red's tail
+    closure_time_s: float = 8.0
+    floor_guard_m: float = 1200.0  # start recovering this far above the floor
+    ceiling_guard_m: float = 800.0
+    max_dive_deg: float = 35.0  # below the floor guard's double, never dive steeper
+
+
+def expert_action(
+    e: Engagement,
+    rng: np.random.Generator,
+    floor_m: float,
+    ceiling_m: float,
+    params: ExpertParams = ExpertParams(),
+) -> np.ndarray:
+    """The 4-D action (brake-and-throttle, elevator, roll, rudder) for ``e.own`` chasing ``e.other``."""
+    own, c = e.own, params.command
+    x, y, z = own.to_body(e.los)
+    off_boresight = math.atan2(math.hypot(y, z), x)
+    # bank error: the roll that puts the line of sight in the plane of symmetry above the nose
+    bank_error = math.atan2(y, -z) if off_boresight > math.radians(params.level_cone_deg) else -own.roll * 0.5
+    aileron = params.roll_gain * bank_error - params.roll_damping * own.body_rates[0]
+    elevation = math.atan2(-z, math.hypot(x, y)) if x > 0 else math.pi / 2  # behind: pull hard
+    elevator = -params.pitch_gain * elevation * max(0.0, math.cos(bank_error))
+    if off_boresight < math.radians(params.rudder_cone_deg):
+        rudder = params.yaw_gain * math.atan2(y, x)
+    else:
+        rudder = rng.uniform(-params.noise, params.noise)
+
+    throttle = c
+    if e.aspect < math.radians(params.brake_aspect_deg) and e.range_m < params.brake_range_m:
+        wanted_closure = (e.range_m - params.standoff_m) / params.closure_time_s
+        if e.closing_mps > wanted_closure:
+            throttle = -c
+
+    altitude = own.altitude
+    climb_angle = -math.asin(max(-1.0, min(1.0, own.velocity[2] / max(own.speed, 1.0))))
+    if altitude < floor_m + params.floor_guard_m or (
+        altitude < floor_m + 2 * params.floor_guard_m and climb_angle < -math.radians(params.max_dive_deg)
+    ):
+        aileron = -params.roll_gain * own.roll - params.roll_damping * own.body_rates[0]
+        elevator = -c if abs(own.roll) < math.radians(60) else 0.0
+        throttle = c
+    elif altitude > ceiling_m - params.ceiling_guard_m:
+        elevator = 0.5 * c
+    return np.clip(np.array([throttle, elevator, aileron, rudder]), -c, c)

@@ -1,0 +1,146 @@
+"""Air-combat geometry in a local north-east-down (NED) frame.
+
+Body axes: x out of the nose, y out of the right wing, z down. Angles in radians.
+* Antenna train angle (ATA) of A on T: angle between A's nose and the line of sight A -> T.
+* Aspect angle (AA) of T seen from A: angle between T's nose and the line of sight A -> T, so
+  0 when A sits on T's tail and pi when they meet head-on. (AA of T from A = pi - ATA of T on A.)
+
+Plain ``math`` on 3-tuples: per env step this runs a few dozen times on 3-vectors, where numpy's
+per-call overhead would cost more than the flight dynamics.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+Vector = tuple[float, float, float]
+#: WGS84 for the flat-earth arena around its origin.
+_A, _E2 = 6378137.0, 6.69437999014e-3
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """What either aircraft reveals: position and velocity (NED, m and m/s), attitude, body rates."""
+
+    position: Vector
+    velocity: Vector
+    roll: float
+    pitch: float
+    heading: float
+    body_rates: Vector  # p, q, r (rad/s)
+
+    @property
+    def altitude(self) -> float:
+        return -self.position[2]
+
+    @property
+    def speed(self) -> float:
+        return math.sqrt(_dot(self.velocity, self.velocity))
+
+    def body_to_ned(self) -> tuple[Vector, Vector, Vector]:
+        """Rows of ``R`` with ``v_ned = R v_body`` (aerospace z-y-x rotation sequence)."""
+        cr, sr = math.cos(self.roll), math.sin(self.roll)
+        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
+        ch, sh = math.cos(self.heading), math.sin(self.heading)
+        return (
+            (cp * ch, sr * sp * ch - cr * sh, cr * sp * ch + sr * sh),
+            (cp * sh, sr * sp * sh + cr * ch, cr * sp * sh - sr * ch),
+            (-sp, sr * cp, cr * cp),
+        )
+
+    def nose(self) -> Vector:
+        cp = math.cos(self.pitch)
+        return (cp * math.cos(self.heading), cp * math.sin(self.heading), -math.sin(self.pitch))
+
+    def to_body(self, v: Vector) -> Vector:
+        r = self.body_to_ned()
+        return tuple(r[0][i] * v[0] + r[1][i] * v[1] + r[2][i] * v[2] for i in range(3))
+
+
+def _dot(a: Vector, b: Vector) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _sub(a: Vector, b: Vector) -> Vector:
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _angle(a: Vector, b: Vector) -> float:
+    norm = math.sqrt(_dot(a, a) * _dot(b, b))
+    return 0.0 if norm == 0.0 else math.acos(max(-1.0, min(1.0, _dot(a, b) / norm)))
+
+
+@dataclass(frozen=True)
+class Engagement:
+    """Everything an observation, a lock check, a reward or the expert needs, computed once."""
+
+    own: Kinematics
+    other: Kinematics
+    los: Vector  # NED, own -> other
+    range_m: float
+    ata: float  # own on other
+    threat_ata: float  # other on own
+    closing_mps: float  # positive while the range shrinks
+
+    @classmethod
+    def of(cls, own: Kinematics, other: Kinematics) -> Engagement:
+        los = _sub(other.position, own.position)
+        rng = math.sqrt(_dot(los, los))
+        closing = 0.0 if rng == 0.0 else -_dot(_sub(other.velocity, own.velocity), los) / rng
+        back = (-los[0], -los[1], -los[2])
+        return cls(own, other, los, rng, _angle(own.nose(), los), _angle(other.nose(), back), closing)
+
+    @property
+    def aspect(self) -> float:
+        """Aspect angle of the other aircraft seen from own (0: own on its tail)."""
+        return math.pi - self.threat_ata
+
+    def flipped(self) -> Engagement:
+        return Engagement(self.other, self.own, (-self.los[0], -self.los[1], -self.los[2]), self.range_m,
+                          self.threat_ata, self.ata, self.closing_mps)
+
+    def own_locks(self, cone_rad: float, max_range_m: float) -> bool:
+        """The paper's lock: the other inside own nose cone and within range."""
+        return self.range_m <= max_range_m and self.ata <= cone_rad
+
+    def other_locks(self, cone_rad: float, max_range_m: float) -> bool:
+        return self.range_m <= max_range_m and self.threat_ata <= cone_rad
+
+
+def antenna_train_angle(attacker: Kinematics, target: Kinematics) -> float:
+    return Engagement.of(attacker, target).ata
+
+
+def aspect_angle(attacker: Kinematics, target: Kinematics) -> float:
+    return Engagement.of(attacker, target).aspect
+
+
+def distance(a: Kinematics, b: Kinematics) -> float:
+    return Engagement.of(a, b).range_m
+
+
+def locks(attacker: Kinematics, target: Kinematics, cone_rad: float, max_range_m: float) -> bool:
+    return Engagement.of(attacker, target).own_locks(cone_rad, max_range_m)
+
+
+@lru_cache(maxsize=8)
+def _radii(lat0_deg: float) -> tuple[float, float]:
+    """Meridian and east-west (prime vertical times cos lat) radii of curvature at the origin."""
+    lat0 = math.radians(lat0_deg)
+    sin2 = math.sin(lat0) ** 2
+    meridian = _A * (1 - _E2) / (1 - _E2 * sin2) ** 1.5
+    return meridian, _A / math.sqrt(1 - _E2 * sin2) * math.cos(lat0)
+
+
+def geodetic_to_ned(lat_deg: float, lon_deg: float, alt_m: float, origin: tuple[float, float]) -> Vector:
+    """Flat-earth NED position relative to the arena origin (error < 1 m over tens of km)."""
+    meridian, parallel = _radii(origin[0])
+    return (math.radians(lat_deg - origin[0]) * meridian, math.radians(lon_deg - origin[1]) * parallel, -alt_m)
+
+
+def ned_to_geodetic(north: float, east: float, origin: tuple[float, float]) -> tuple[float, float]:
+    """Inverse of :func:`geodetic_to_ned` for the horizontal position (geodetic degrees)."""
+    meridian, parallel = _radii(origin[0])
+    return origin[0] + math.degrees(north / meridian), origin[1] + math.degrees(east / parallel)

@@ -1,0 +1,70 @@
+"""The ego-relative observation, the same function for either pilot (so blue sees what red sees)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import Engagement, Kinematics
+
+SPEED_SCALE = 340.0  # m/s, about Mach 1 at altitude
+RANGE_SCALE = 10_000.0  # m
+
+#: names of the observation components, in order (documented in DogfightEnv's docstring).
+OBSERVATION_NAMES = (
+    "own_height_above_floor", "own_north", "own_east", "own_speed",
+    "own_sin_roll", "own_cos_roll", "own_sin_pitch", "own_cos_pitch", "own_sin_heading", "own_cos_heading",
+    "own_roll_rate", "own_pitch_rate", "own_yaw_rate", "own_climb_rate",
+    "los_body_x", "los_body_y", "los_body_z",
+    "rel_velocity_body_x", "rel_velocity_body_y", "rel_velocity_body_z",
+    "range", "cos_ata", "sin_ata", "cos_aa", "sin_aa", "cos_threat_ata", "sin_threat_ata",
+    "other_height_above_floor", "other_speed", "other_sin_roll", "other_cos_roll", "other_sin_pitch",
+    "other_cos_pitch", "sin_rel_heading", "cos_rel_heading",
+    "own_lock_count", "other_lock_count", "time",
+)
+
+
+@dataclass(frozen=True)
+class Arena:
+    floor_m: float
+    ceiling_m: float
+    half_width_m: float
+
+    def height(self, k: Kinematics) -> float:
+        return (k.altitude - self.floor_m) / (self.ceiling_m - self.floor_m)
+
+    def contains(self, k: Kinematics) -> bool:
+        north, east, _ = k.position
+        return (self.floor_m <= k.altitude <= self.ceiling_m and abs(north) <= self.half_width_m
+                and abs(east) <= self.half_width_m)
+
+
+def observe(
+    e: Engagement, own_locks: int, other_locks: int, step: int, arena: Arena, lock_limit: int, max_steps: int
+) -> np.ndarray:
+    """38 floats, each roughly in [-1, 1] in normal flight (see OBSERVATION_NAMES), from own's side."""
+    own, other = e.own, e.other
+    los = own.to_body(e.los)
+    relative = (other.velocity[0] - own.velocity[0], other.velocity[1] - own.velocity[1],
+                other.velocity[2] - own.velocity[2])
+    rel_velocity = own.to_body(relative)
+    rel_heading = other.heading - own.heading
+    p, q, r = own.body_rates
+    return np.array([
+        arena.height(own), own.position[0] / arena.half_width_m, own.position[1] / arena.half_width_m,
+        own.speed / SPEED_SCALE,
+        math.sin(own.roll), math.cos(own.roll), math.sin(own.pitch), math.cos(own.pitch),
+        math.sin(own.heading), math.cos(own.heading),
+        p / math.pi, q / math.pi, r / math.pi, -own.velocity[2] / SPEED_SCALE,
+        los[0] / RANGE_SCALE, los[1] / RANGE_SCALE, los[2] / RANGE_SCALE,
+        rel_velocity[0] / SPEED_SCALE, rel_velocity[1] / SPEED_SCALE, rel_velocity[2] / SPEED_SCALE,
+        e.range_m / RANGE_SCALE,
+        math.cos(e.ata), math.sin(e.ata), math.cos(e.aspect), math.sin(e.aspect),
+        math.cos(e.threat_ata), math.sin(e.threat_ata),
+        arena.height(other), other.speed / SPEED_SCALE,
+        math.sin(other.roll), math.cos(other.roll), math.sin(other.pitch), math.cos(other.pitch),
+        math.sin(rel_heading), math.cos(rel_heading),
+        own_locks / lock_limit, other_locks / lock_limit, step / max_steps,
+    ], dtype=np.float32)

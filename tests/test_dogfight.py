@@ -1,0 +1,223 @@
+"""The JSBSim dogfight: Gymnasium's checks, the paper's lock and end rules, reward terms, the expert."""
+
+import copy
+import math
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import pdo.envs  # noqa: F401  (registers pdo/Dogfight-v0)
+from pdo.envs.dogfight.aircraft import controls_from_action
+from pdo.envs.dogfight.env import DogfightEnv
+from pdo.envs.dogfight.geometry import Engagement, Kinematics, geodetic_to_ned, ned_to_geodetic
+from pdo.envs.dogfight.observation import OBSERVATION_NAMES
+from pdo.envs.dogfight.pilots import straight_and_level
+from pdo.envs.dogfight.recording import plot_trajectories, to_acmi
+
+
+def _ic(north=0.0, east=0.0, alt=6000.0, heading=0.0, speed=250.0):
+    return {"north_m": north, "east_m": east, "alt_m": alt, "heading_deg": heading, "speed_mps": speed}
+
+
+def _first_step(red, blue, **kwargs):
+    env = DogfightEnv(**kwargs)
+    env.reset(seed=0, options={"red": red, "blue": blue})
+    return env.step(np.zeros(4))
+
+
+def test_gymnasium_env_checker_passes_with_determinism():
+    check_env(DogfightEnv(), skip_render_check=True)
+    assert gym.make("pdo/Dogfight-v0").unwrapped.observation_space.shape == (len(OBSERVATION_NAMES),)
+
+
+def test_a_fresh_env_pickles_and_copies():
+    for clone in (pickle.loads(pickle.dumps(DogfightEnv(lock_range_m=900.0))), copy.deepcopy(DogfightEnv())):
+        obs, _ = clone.reset(seed=3)
+        assert clone.observation_space.contains(obs)
+    assert pickle.loads(pickle.dumps(DogfightEnv(lock_range_m=900.0))).lock_range_m == 900.0
+
+
+@pytest.mark.parametrize("mode", ["shaped", "eval"])
+def test_reward_terms_sum_to_the_reward(mode):
+    env = DogfightEnv(reward_mode=mode, max_steps=200)
+    env.reset(seed=1)
+    rng = np.random.default_rng(1)
+    done = False
+    while not done:
+        _, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 4))
+        assert reward == pytest.approx(info["reward_eval"] + info["reward_shaping"], abs=1e-12)
+        assert info["eval_reward"] == info["reward_eval"]
+        if mode == "eval":
+            assert info["reward_shaping"] == 0.0
+        done = terminated or truncated
+
+
+def test_shaping_is_potential_based():
+    """With shaping_gamma = 1 the shaping terms telescope to Phi(last) - Phi(first)."""
+    env = DogfightEnv(shaping_gamma=1.0, max_steps=120)
+    env.reset(seed=2, options={"red": _ic(), "blue": _ic(north=3000.0, heading=90.0)})
+    first = env._phi(env.engagement)
+    total, done = 0.0, False
+    while not done:
+        _, _, terminated, truncated, info = env.step(np.array([0.0, -0.05, 0.0, 0.0]))
+        total += info["reward_shaping"]
+        done = terminated or truncated
+    last = 0.0 if terminated else env._phi(env.engagement)
+    assert total == pytest.approx(last - first, abs=1e-9)
+
+
+def test_red_500m_behind_blue_locks_it():
+    _, reward, _, _, info = _first_step(_ic(), _ic(north=500.0), reward_mode="eval")
+    assert info["red_locks_blue"] and not info["blue_locks_red"]
+    assert reward == 1.0 and info["red_lock_count"] == 1
+
+
+def test_no_lock_at_1500m_or_15_degrees_off_the_nose():
+    _, _, _, _, far = _first_step(_ic(), _ic(north=1500.0))
+    assert not far["red_locks_blue"]
+    off = math.radians(15)
+    _, _, _, _, aside = _first_step(_ic(), _ic(north=500 * math.cos(off), east=500 * math.sin(off)))
+    assert not aside["red_locks_blue"] and aside["ata_deg"] > 10
+
+
+def test_head_on_at_800m_both_lock():
+    _, reward, _, _, info = _first_step(_ic(), _ic(north=800.0, heading=180.0), reward_mode="eval")
+    assert info["red_locks_blue"] and info["blue_locks_red"] and reward == 0.0
+
+
+def test_below_the_floor_ends_the_episode_with_the_penalty():
+    _, reward, terminated, truncated, info = _first_step(_ic(alt=900.0), _ic(north=5000.0), reward_mode="eval")
+    assert terminated and not truncated
+    assert info["termination"] == "red_out_of_bounds" and reward == -1000.0
+    assert info["descriptor"].shape == (2,)
+
+
+@pytest.mark.parametrize("counting", ["cumulative", "consecutive"])
+def test_lock_limit_ends_the_episode(counting):
+    env = DogfightEnv(lock_limit=5, lock_counting=counting, reward_mode="eval")
+    env.reset(seed=0, options={"red": _ic(), "blue": _ic(north=400.0, speed=250.0)})
+    steps = 0
+    for _ in range(1, 7):
+        _, _, terminated, _, info = env.step(np.zeros(4))
+        steps += 1
+        if terminated:
+            break
+    assert terminated and steps == 6 and info["termination"] == "blue_locked_out"
+
+
+def test_time_limit_truncates_and_reports_the_descriptor():
+    env = DogfightEnv(max_steps=5)
+    env.reset(seed=0, options={"red": _ic(), "blue": _ic(north=5000.0, heading=180.0)})
+    actions = [np.array([0.0, 0.2, -0.4, 0.0]), np.array([0.0, 0.4, 0.8, 0.0])] * 2 + [np.array([0, 3.0, 0, 0])]
+    for action in actions:
+        _, _, terminated, truncated, info = env.step(action)
+    assert truncated and not terminated and info["termination"] == "time_limit"
+    np.testing.assert_allclose(info["descriptor"], [(0.2 + 0.4 + 0.2 + 0.4 + 1.0) / 5, (-0.4 + 0.8 - 0.4 + 0.8) / 5])
+
+
+@pytest.mark.parametrize(
+    "options",
+    [{"red": {"north_m": 0}}, {"red": _ic() | {"speed_mps": 5.0}}, {"green": _ic()}, {"blue": "x"},
+     {"red": _ic() | {"alt_m": float("nan")}}, {"red": _ic() | {"extra": 1}}],
+)
+def test_invalid_options_are_refused(options):
+    with pytest.raises(ValueError):
+        DogfightEnv().reset(seed=0, options=options)
+
+
+def test_bad_actions_and_arguments_are_refused():
+    env = DogfightEnv()
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(4))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="4 finite"):
+        env.step(np.array([0.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="reward_mode"):
+        DogfightEnv(reward_mode="dense")
+
+
+def test_expert_chases_and_locks_a_straight_and_level_red_without_crashing():
+    env = DogfightEnv(reward_mode="eval", lock_limit=10**6, max_steps=900, half_width_m=100_000.0)
+    behind = -2500 * math.sqrt(0.5)  # 2.5 km behind red, 30 degrees off its heading, 500 m lower
+    env.reset(seed=4, options={"red": _ic(heading=45.0), "blue": _ic(behind, behind, alt=5500.0, heading=75.0)})
+    pilot, rng = straight_and_level(6000.0), np.random.default_rng(0)
+    blue_locks, done, lowest = 0, False, 1e9
+    while not done:
+        _, _, terminated, truncated, info = env.step(pilot(env.kinematics()[0], rng))
+        blue_locks += info["blue_locks_red"]
+        lowest = min(lowest, env.kinematics()[1].altitude)
+        done = terminated or truncated
+    assert truncated and info["termination"] == "time_limit"
+    assert blue_locks > 300, blue_locks  # a third of the episode on red's tail
+    assert lowest > 1500
+
+
+def test_seeded_episodes_are_reproducible():
+    def run(seed):
+        env = DogfightEnv()
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(0)
+        trace = [obs]
+        for _ in range(30):
+            trace.append(env.step(rng.uniform(-1, 1, 4))[0])
+        return np.array(trace)
+
+    np.testing.assert_array_equal(run(7), run(7))
+    assert not np.array_equal(run(7), run(8))
+
+
+def test_action_mapping():
+    assert controls_from_action([0.0, -0.3, 0.5, 0.1]) == (0.5, 0.0, -0.3, 0.5, 0.1)
+    assert controls_from_action([-0.9, 0, 0, 0])[:2] == pytest.approx((0.05, 1.0))  # idle + speedbrake
+    assert controls_from_action([2.0, 0, 0, 0])[0] == 1.0  # clipped: full afterburner
+
+
+def _k(position, heading_deg, pitch_deg=0.0, roll_deg=0.0, speed=250.0):
+    h, p = math.radians(heading_deg), math.radians(pitch_deg)
+    velocity = (speed * math.cos(p) * math.cos(h), speed * math.cos(p) * math.sin(h), -speed * math.sin(p))
+    return Kinematics(tuple(position), velocity, math.radians(roll_deg), p, h, (0.0, 0.0, 0.0))
+
+
+def test_geometry_by_hand():
+    red, blue = _k((0, 0, -5000), 0.0), _k((1000, 0, -5000), 0.0)
+    e = Engagement.of(red, blue)
+    assert e.range_m == pytest.approx(1000) and e.ata == pytest.approx(0) and e.aspect == pytest.approx(0)
+    assert e.threat_ata == pytest.approx(math.pi) and e.closing_mps == pytest.approx(0)
+    side = Engagement.of(_k((0, 0, -5000), 90.0), blue)  # red faces east, blue is due north
+    assert math.degrees(side.ata) == pytest.approx(90)
+    assert side.own.to_body(side.los) == pytest.approx((0.0, -1000.0, 0.0), abs=1e-9)  # on the left wing
+    rolled = _k((0, 0, -5000), 0.0, roll_deg=90.0)  # right wing down: body y points down
+    assert rolled.to_body((0.0, 0.0, 100.0)) == pytest.approx((0.0, 100.0, 0.0), abs=1e-9)
+    rotation = np.array(_k((0, 0, 0), 33.0, 12.0, -40.0).body_to_ned())
+    np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-12)
+    flipped = e.flipped()
+    assert flipped.ata == pytest.approx(e.threat_ata) and flipped.own is blue
+
+
+def test_geodetic_round_trip():
+    origin = (35.0, 139.0)
+    north, east, down = geodetic_to_ned(*ned_to_geodetic(12_345.0, -6_789.0, origin), 3000.0, origin)
+    assert (north, east, down) == pytest.approx((12_345.0, -6_789.0, -3000.0), abs=1e-6)
+
+
+def test_recording_plots_and_exports_to_tacview(tmp_path):
+    env = DogfightEnv(record=True, max_steps=40)
+    env.reset(seed=0, options={"red": _ic(), "blue": _ic(north=600.0)})
+    done = False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(np.zeros(4))
+        done = terminated or truncated
+    recording = env.recording
+    assert len(recording.steps) == 41 and any(recording.red_locks)
+    assert plot_trajectories(recording, tmp_path / "t.png").stat().st_size > 10_000
+    lines = to_acmi(recording, tmp_path / "t.acmi").read_text().splitlines()
+    assert lines[0] == "FileType=text/acmi/tacview" and lines[1] == "FileVersion=2.1"
+    frames = [line for line in lines if line.startswith("#")]
+    assert len(frames) == 41 and frames[1] == "#0.10"
+    first_red = next(line for line in lines if line.startswith("101,"))
+    lon, lat, alt = (float(v) for v in first_red.split("T=")[1].split(",")[0].split("|")[:3])
+    assert abs(lon) < 1e-6 and abs(lat) < 1e-6 and alt == pytest.approx(6000, abs=1)
+    assert "Color=Red" in first_red and sum(line.startswith("102,") for line in lines) == 41
