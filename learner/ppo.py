@@ -232,7 +232,7 @@ class PPOLearner:
         a fresh env with frozen normalisers, and the task's behaviour descriptor."""
         episodes = episodes or self.config.env.eval_episodes
         seed = self.seed + 10_000 if seed is None else seed
-        env = gym.make(self.config.env.id, **self.config.env.kwargs)
+        env = gym.make(self.config.env.id, **(self.config.env.kwargs | self.config.env.eval_kwargs))
         records = []
         for episode in range(episodes):
             raw, info = env.reset(seed=seed + episode)

@@ -33,6 +33,10 @@ class StrictModel(BaseModel):
 class EnvConfig(StrictModel):
     id: str = Field("Hopper-v5", min_length=1, description="Gymnasium id, e.g. Hopper-v5 or pdo/Dogfight-v0.")
     kwargs: dict[str, Any] = Field(default_factory=dict, description="Keyword arguments for gymnasium.make.")
+    eval_kwargs: dict[str, Any] = Field(
+        default_factory=dict,
+        description="Overrides of kwargs for evaluation envs (the dogfight evaluates with reward_mode: eval).",
+    )
     num_envs: int = Field(16, ge=1, le=1024, description="Training env copies per learner (vectorised).")
     eval_episodes: int = Field(10, ge=1, description="Episodes per evaluation (deterministic actions).")
     descriptor: str | None = Field(

@@ -221,3 +221,21 @@ def test_recording_plots_and_exports_to_tacview(tmp_path):
     lon, lat, alt = (float(v) for v in first_red.split("T=")[1].split(",")[0].split("|")[:3])
     assert abs(lon) < 1e-6 and abs(lat) < 1e-6 and alt == pytest.approx(6000, abs=1)
     assert "Color=Red" in first_red and sum(line.startswith("102,") for line in lines) == 41
+
+
+def test_ppo_learner_trains_and_evaluates_on_the_dogfight():
+    from pdo.config_loader import load_config
+    from pdo.learner.ppo import PPOLearner
+
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    config = load_config(root / "configs/dogfight/ppo.yaml", [
+        "env.num_envs=2", "env.eval_episodes=1", "env.kwargs.max_steps=60", "learner.ppo.num_steps=32",
+        "learner.ppo.minibatch_size=32", "learner.ppo.update_epochs=1",
+    ])
+    learner = PPOLearner(config, seed=0)
+    _, stats = learner.train_iteration()
+    evaluation = learner.evaluate()
+    learner.close()
+    assert np.isfinite(list(stats.values())).all()
+    assert evaluation.descriptor.shape == (2,) and (np.abs(evaluation.descriptor) <= 1).all()
+    assert evaluation.fitness == float(int(evaluation.fitness))  # the eval reward: whole lock steps

@@ -9,7 +9,8 @@ seed: 0
 population: 5
 env:
   id: pdo/Dogfight-v0
-  kwargs: {reward_mode: shaped}
+  kwargs: {reward_mode: shaped}    # dense potential-based shaping while training
+  eval_kwargs: {reward_mode: eval}  # the paper's reward (+1 lock, -1 locked, -1000 out) for fitness
   num_envs: 16
   eval_episodes: 10
   descriptor: dogfight_elevator_roll
