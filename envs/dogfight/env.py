@@ -189,7 +189,7 @@ class DogfightEnv(gym.Env):
         self._expert_rng = np.random.default_rng(int(self.np_random.integers(2**63)))
         self._step = 0
         self._red_locks = self._blue_locks = 0  # counts: red locking blue, blue locking red
-        self._action_sum = np.zeros(4)
+        self._action_sum = [0.0, 0.0, 0.0, 0.0]
         self._engagement = Engagement.of(self._red.kinematics(), self._blue.kinematics())
         self._potential = self._phi(self._engagement)
         self.recording = EpisodeRecording(self.origin, self.decimation / self.sim_hz) if self.record else None
@@ -220,16 +220,19 @@ class DogfightEnv(gym.Env):
     def step(self, action):
         if self._red is None:
             raise RuntimeError("call reset() before step()")
-        action = np.asarray(action, np.float64)
-        if action.shape != (4,) or not np.isfinite(action).all():
+        values = np.asarray(action, np.float64)
+        if values.shape != (4,) or not np.isfinite(values).all():
             raise ValueError(f"action must be 4 finite numbers, got {action!r}")
-        self._red.apply(action)
+        clipped = [min(1.0, max(-1.0, v)) for v in values.tolist()]
+        self._red.apply(clipped)
         self._blue.apply(self._blue_action(self._engagement))
+        red_run, blue_run = self._red.fdm.run, self._blue.fdm.run
         for _ in range(self.decimation):
-            self._red.run()
-            self._blue.run()
+            red_run()
+            blue_run()
         self._step += 1
-        self._action_sum += np.clip(action, -1.0, 1.0)
+        self._action_sum[1] += clipped[1]
+        self._action_sum[2] += clipped[2]
         e = self._engagement = Engagement.of(self._red.kinematics(), self._blue.kinematics())
         red, blue = e.own, e.other
         red_locks = e.own_locks(self.lock_cone, self.lock_range_m)
@@ -264,7 +267,7 @@ class DogfightEnv(gym.Env):
             self.recording.add(self._step, red, blue, red_locks, blue_locks)
         info = self._info(e, red_locks, blue_locks, eval_reward, shaping)
         if terminated or truncated:
-            info["descriptor"] = (self._action_sum[1:3] / self._step).astype(np.float64)
+            info["descriptor"] = np.array(self._action_sum[1:3]) / self._step
             info["termination"] = cause
         return self._observe(e), eval_reward + shaping, terminated, truncated, info
 

@@ -87,4 +87,4 @@ def expert_action(
         throttle = c
     elif altitude > ceiling_m - params.ceiling_guard_m:
         elevator = 0.5 * c
-    return np.clip(np.array([throttle, elevator, aileron, rudder]), -c, c)
+    return np.array([min(c, max(-c, v)) for v in (throttle, elevator, aileron, rudder)])
