@@ -5,7 +5,7 @@ locks red, how long red locks blue, and whether blue (or red) crashes.
 
 Episodes run to the paper's end conditions with two changes, so that the share of locked steps
 over the full 3000 steps shows: the lock limit is lifted (the default env ends an episode once
-red has been locked for 1000 steps) and the horizontal box is widened to +-100 km (a red that
+red has been locked for 1000 steps) and the horizontal box is widened to +-200 km (a red that
 flies straight at 250-350 m/s leaves the default +-20 km box within about a minute).
 """
 
@@ -22,7 +22,7 @@ from pdo.envs.dogfight.pilots import constant_bank_turn, straight_and_level, uni
 
 
 def run_episode(pilot_name: str, seed: int, max_steps: int) -> dict:
-    env = DogfightEnv(reward_mode="eval", lock_limit=10**6, max_steps=max_steps, half_width_m=100_000.0)
+    env = DogfightEnv(reward_mode="eval", lock_limit=10**6, max_steps=max_steps, half_width_m=200_000.0)
     env.reset(seed=seed)
     red, _ = env.kinematics()
     pilot = {"straight and level": straight_and_level(red.altitude),

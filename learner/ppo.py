@@ -18,10 +18,10 @@ import numpy as np
 import torch
 
 from pdo.config import RunConfig
-from pdo.envs.descriptors import EpisodeRecord, get_descriptor
 from pdo.nets import CategoricalPolicy, GaussianPolicy, ValueNet
 
 from .batches import minibatches
+from .evaluation import Evaluation, env_action, evaluate_policy
 from .gae import compute_gae
 from .losses import clipped_policy_loss, normalize_advantages, value_loss
 from .normalization import ObservationNormalizer, RewardScaler
@@ -44,14 +44,6 @@ def build_policy(config: RunConfig, obs_space: gym.Space, action_space: gym.Spac
         return CategoricalPolicy(obs_dim, int(action_space.n), ppo.hidden_sizes, ppo.activation, aux_value)
     action_dim = int(np.prod(action_space.shape))
     return GaussianPolicy(obs_dim, action_dim, ppo.hidden_sizes, ppo.activation, ppo.init_log_std, aux_value)
-
-
-@dataclass
-class Evaluation:
-    fitness: float  # mean return over the episodes
-    descriptor: np.ndarray | None
-    returns: list[float]
-    lengths: list[int]
 
 
 @dataclass
@@ -101,10 +93,7 @@ class PPOLearner:
     # ------------------------------------------------------------------ acting
 
     def _env_action(self, action: torch.Tensor) -> np.ndarray:
-        if self.discrete:
-            return action.numpy()
-        space = self.envs.single_action_space
-        return np.clip(action.numpy(), space.low, space.high)
+        return env_action(action, self.envs.single_action_space)
 
     @torch.no_grad()
     def collect_rollout(self) -> Rollout:
@@ -226,32 +215,10 @@ class PPOLearner:
 
     # ------------------------------------------------------------------ evaluation
 
-    @torch.no_grad()
     def evaluate(self, episodes: int | None = None, seed: int | None = None) -> Evaluation:
-        """The paper's evaluation: mean return of deterministic episodes (the Gaussian mean) on
-        a fresh env with frozen normalisers, and the task's behaviour descriptor."""
-        episodes = episodes or self.config.env.eval_episodes
+        """The paper's evaluation of this learner's current policy (see :func:`evaluate_policy`)."""
         seed = self.seed + 10_000 if seed is None else seed
-        env = gym.make(self.config.env.id, **(self.config.env.kwargs | self.config.env.eval_kwargs))
-        records = []
-        for episode in range(episodes):
-            raw, info = env.reset(seed=seed + episode)
-            actions, total, done = [], 0.0, False
-            while not done:
-                obs = torch.as_tensor(self.obs_normalizer(raw[None]))
-                action = self._env_action(self.policy.deterministic_action(obs))[0]
-                raw, reward, terminated, truncated, info = env.step(action)
-                actions.append(action)
-                total += float(reward)
-                done = terminated or truncated
-            records.append(EpisodeRecord(np.asarray(actions), info, len(actions), total))
-        env.close()
-        descriptor = None
-        if self.config.env.descriptor is not None:
-            describe = get_descriptor(self.config.env.descriptor)
-            descriptor = np.mean([describe(r) for r in records], axis=0)
-        returns = [r.total_return for r in records]
-        return Evaluation(float(np.mean(returns)), descriptor, returns, [r.length for r in records])
+        return evaluate_policy(self.config, self.policy, self.obs_normalizer, episodes, seed)
 
     def close(self) -> None:
         self.envs.close()

@@ -1,0 +1,150 @@
+"""The archive service's logic without transport: submissions in, replies out, nothing lost.
+
+* Every accepted submission is journaled (fsync) before it is acknowledged; snapshots of the
+  whole archive are atomic and truncate the journal; on start the last snapshot is loaded and
+  the journal replayed. So an acknowledged elite survives the service being killed.
+* Submissions are idempotent: the elite id is the submission's ``request_id``, so a sender
+  that retries after a lost reply gets the same answer and nothing is inserted twice.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pdo import protocol
+from pdo.config import ArchiveConfig, GridArchiveConfig
+from pdo.protocol import (
+    AgentSubmission,
+    ArchiveStatsReply,
+    EliteBatchReply,
+    EliteInfo,
+    EliteListing,
+    EliteState,
+    SelectRequest,
+    SubmitReply,
+)
+
+from .base import Archive
+from .elite import Elite
+from .grid import GridArchive
+from .journal import Journal
+from .persistence import load_archive
+from .priority import PriorityArchive
+
+log = logging.getLogger(__name__)
+SNAPSHOT_NAME = "archive.pdoa"
+JOURNAL_NAME = "archive.journal"
+
+
+def make_archive(config: ArchiveConfig) -> Archive:
+    if isinstance(config, GridArchiveConfig):
+        return GridArchive(config.dims, [tuple(r) for r in config.ranges], qd_offset=config.qd_offset)
+    return PriorityArchive(config.capacity, qd_offset=config.qd_offset)
+
+
+def elite_info(elite: Elite) -> EliteInfo:
+    return EliteInfo(
+        id=elite.id, fitness=elite.fitness, descriptor=None if elite.descriptor is None else list(elite.descriptor),
+        origin=elite.origin, learner=elite.learner, step=elite.step, time=elite.time, cell=elite.cell,
+    )
+
+
+class ArchiveBook:
+    def __init__(self, config: ArchiveConfig, directory: str | Path, seed: int = 0) -> None:
+        self.config = config
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.rng = np.random.default_rng(seed)
+        self.num_submissions = 0
+        self._rejected: set[str] = set()  # request ids answered "not inserted" (idempotent replies)
+        snapshot = self.directory / SNAPSHOT_NAME
+        self.archive = load_archive(snapshot) if snapshot.exists() else make_archive(config)
+        replayed = 0
+        for record in Journal.read(self.directory / JOURNAL_NAME):
+            replayed += self._insert(record)
+        if replayed:
+            log.info("replayed %d journaled elites", replayed)
+        self.journal = Journal(self.directory / JOURNAL_NAME)
+        self.dirty = replayed > 0
+
+    def _insert(self, record: dict) -> bool:
+        if record["id"] in self.archive:
+            return False
+        return self.archive.add(
+            {"state": record["state"], "state_version": int(record["state_version"])}, record["fitness"],
+            record["descriptor"], elite_id=record["id"], origin=record["origin"], learner=record["learner"],
+            step=int(record["step"]), time=record["time"],
+        )
+
+    # ------------------------------------------------------------------ requests
+
+    def submit(self, submission: AgentSubmission) -> SubmitReply:
+        info, key = submission.info, submission.request_id
+        if key in self.archive:
+            return SubmitReply(request_id=key, elite_id=key, inserted=True, cell=self.archive.get(key).cell)
+        if key in self._rejected:
+            return SubmitReply(request_id=key, elite_id=key, inserted=False)
+        record = {
+            "id": key, "state": protocol.numpy_dict(submission.state), "state_version": submission.state_version,
+            "fitness": info.fitness, "descriptor": info.descriptor, "origin": info.origin, "learner": info.learner,
+            "step": info.step, "time": info.time or time.time(),
+        }
+        self.num_submissions += 1
+        # insert in memory, journal (fsync), then acknowledge: a crash before the journal write
+        # leaves the submission unacknowledged, and the sender retries it after the restart
+        inserted = self._insert(record)
+        if inserted:
+            self.journal.append(record)
+            self.dirty = True
+        else:
+            self._rejected.add(key)
+        return SubmitReply(request_id=key, elite_id=key, inserted=inserted,
+                           cell=self.archive.get(key).cell if inserted else None)
+
+    def stats(self) -> ArchiveStatsReply:
+        s = self.archive.stats()
+        return ArchiveStatsReply(
+            kind=self.archive.kind, num_elites=s.num_elites, num_cells=s.num_cells_or_capacity, coverage=s.coverage,
+            qd_score=s.qd_score, max_fitness=s.max_fitness, min_fitness=s.min_fitness, mean_fitness=s.mean_fitness,
+            num_submissions=self.num_submissions, num_inserted=s.num_inserted, time=time.time(),
+        )
+
+    def listing(self) -> EliteListing:
+        dims = list(self.config.dims) if isinstance(self.config, GridArchiveConfig) else None
+        return EliteListing(kind=self.archive.kind, dims=dims, elites=[elite_info(e) for e in self.archive])
+
+    def _state(self, elite: Elite) -> EliteState:
+        return EliteState(info=elite_info(elite), state=protocol.tensor_dict(elite.agent["state"]))
+
+    def elite(self, elite_id: str) -> EliteBatchReply:
+        return EliteBatchReply(elites=[self._state(self.archive.get(elite_id))])
+
+    def select(self, request: SelectRequest) -> EliteBatchReply:
+        if len(self.archive) == 0:
+            return EliteBatchReply(elites=[])
+        rng = np.random.default_rng(request.seed) if request.seed is not None else self.rng
+        if request.mode == "top":
+            chosen = self.archive.top(request.k)
+        elif request.mode == "sample":
+            chosen = self.archive.sample(request.k, rng)
+        else:
+            chosen = self.archive.select_clustered(request.k, rng)
+        return EliteBatchReply(elites=[self._state(e) for e in chosen])
+
+    # ------------------------------------------------------------------ persistence
+
+    def snapshot(self) -> Path:
+        """Atomic snapshot of the whole archive, then the journal it makes redundant is emptied."""
+        path = self.directory / SNAPSHOT_NAME
+        self.archive.save(path)
+        self.journal.truncate()
+        self.dirty = False
+        return path
+
+    def close(self) -> None:
+        self.snapshot()
+        self.journal.close()

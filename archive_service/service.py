@@ -1,0 +1,55 @@
+"""The archive service process: an ArchiveBook behind Zenoh queryables (see docs/protocol.md)."""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from pathlib import Path
+
+from pdo import protocol
+from pdo.config import RunConfig
+from pdo.keys import RunKeys
+from pdo.protocol import AgentSubmission, SelectRequest
+from pdo.transport import QueryServer, open_client, publish, publisher
+
+from .book import ArchiveBook
+
+log = logging.getLogger(__name__)
+
+
+def run_archive_service(config: RunConfig, run_dir: Path, connect: list[str] | None = None,
+                        stop: threading.Event | None = None) -> None:
+    """Serve until ``stop`` is set (SIGTERM/SIGINT in the worker entry point); snapshot on the way out."""
+    stop = stop or threading.Event()
+    keys = RunKeys(config.run_id)
+    book = ArchiveBook(config.archive, run_dir / "archive", seed=config.seed_for("archive"))
+    session = open_client(config.zenoh, connect)
+    server = QueryServer(session)
+    server.add(keys.archive_submit, lambda payload, _: book.submit(protocol.decode(payload, AgentSubmission)))
+    server.add(keys.archive_stats, lambda payload, _: book.stats(), json_replies=True)
+    server.add(keys.archive_elites, lambda payload, _: book.listing(), json_replies=True)
+    server.add(f"{keys.prefix}/archive/elite/*", lambda payload, key: book.elite(key.rsplit("/", 1)[1]))
+    server.add(keys.archive_select, lambda payload, _: book.select(protocol.decode(payload, SelectRequest)))
+    stats_out = publisher(session, keys.archive_stats)
+    token = session.liveliness().declare_token(keys.alive("archive"))
+    last_snapshot = last_stats = time.monotonic()
+    try:
+        while not stop.is_set():
+            if server.poll() == 0:
+                time.sleep(0.002)
+            now = time.monotonic()
+            if book.dirty and now - last_snapshot >= config.logging.snapshot_interval_s:
+                book.snapshot()
+                last_snapshot = now
+            if now - last_stats >= 1.0:
+                publish(stats_out, book.stats())
+                last_stats = now
+        server.poll()  # answer what is already queued before shutting down
+    finally:
+        book.close()
+        token.undeclare()
+        server.close()
+        stats_out.undeclare()
+        session.close()
+        log.info("archive service stopped; snapshot in %s", run_dir / "archive")

@@ -1,0 +1,171 @@
+"""Thin Zenoh plumbing shared by every process: sessions, typed queries, queryables, publishers.
+
+All payloads are :mod:`pdo.protocol` messages (msgpack) or their JSON form; nothing else goes on
+the wire. Facts (zenoh-python 1.10): a session in ``mode: router`` routes between clients, so
+no zenohd is needed; multicast scouting is off and endpoints are explicit; large payloads go
+with ``CongestionControl.BLOCK``; a ``Query`` must be dropped (``with query:``) or the caller
+waits for its timeout; every session must be closed or interpreter exit can hang.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+from collections.abc import Callable
+from typing import TypeVar
+
+import zenoh
+
+from . import protocol
+from .config import ZenohConfig
+from .protocol import ErrorReply, Message, ProtocolError
+
+log = logging.getLogger(__name__)
+M = TypeVar("M", bound=Message)
+
+
+class TransportError(RuntimeError):
+    """A query that got no valid reply (timeout, no queryable, or an error reply)."""
+
+
+def session_config(mode: str, zconfig: ZenohConfig, listen: list[str] | None = None,
+                   connect: list[str] | None = None) -> zenoh.Config:
+    config = zenoh.Config()
+    config.insert_json5("mode", json.dumps(mode))
+    config.insert_json5("scouting/multicast/enabled", json.dumps(zconfig.multicast_scouting))
+    config.insert_json5("transport/link/tx/lease", json.dumps(zconfig.lease_ms))
+    if listen:
+        config.insert_json5("listen/endpoints", json.dumps(listen))
+    if connect:
+        config.insert_json5("connect/endpoints", json.dumps(connect))
+    return config
+
+
+def open_router(zconfig: ZenohConfig) -> zenoh.Session:
+    """The coordinator's session: it *is* the router other processes connect to."""
+    return zenoh.open(session_config("router", zconfig, listen=zconfig.listen))
+
+
+def open_client(zconfig: ZenohConfig, connect: list[str] | None = None) -> zenoh.Session:
+    """A worker's session: a client of the router(s) in ``connect`` (default: the listen endpoints)."""
+    return zenoh.open(session_config("client", zconfig, connect=connect or zconfig.connect or zconfig.listen))
+
+
+def _decode_any(data: bytes) -> Message:
+    try:
+        return protocol.decode(data)
+    except ProtocolError:
+        return protocol.from_json(data)  # the JSON form (stats, listings, errors)
+
+
+def request(session: zenoh.Session, key: str, message: Message | None, expected: type[M],
+            timeout: float = 10.0) -> M:
+    """Send one query, return the first valid reply as ``expected``; raise TransportError otherwise."""
+    payload = protocol.encode(message) if message is not None else None
+    problems = []
+    for reply in session.get(key, payload=payload, timeout=timeout):
+        if reply.ok is None:
+            problems.append(reply.err.payload.to_bytes()[:200].decode(errors="replace"))
+            continue
+        try:
+            decoded = _decode_any(reply.ok.payload.to_bytes())
+        except ProtocolError as exc:
+            problems.append(str(exc))
+            continue
+        if isinstance(decoded, expected):
+            return decoded
+        if isinstance(decoded, ErrorReply):
+            raise TransportError(f"{key}: {decoded.error}")
+        problems.append(f"unexpected {decoded.TYPE} reply")
+    detail = f" ({'; '.join(problems)})" if problems else ""
+    raise TransportError(f"{key}: no valid reply within {timeout} s{detail}")
+
+
+def request_json(session: zenoh.Session, key: str, timeout: float = 5.0) -> dict:
+    """A query answered in JSON (stats, elites, status): the decoded object, for any client."""
+    for reply in session.get(key, timeout=timeout):
+        if reply.ok is not None:
+            return json.loads(reply.ok.payload.to_bytes())
+    raise TransportError(f"{key}: no reply within {timeout} s")
+
+
+Handler = Callable[[bytes | None, str], Message]
+
+
+class QueryServer:
+    """Queryables answered from the owner's thread: ``poll()`` drains their channels.
+
+    Keeping every handler on one thread means the state behind them needs no lock, and Zenoh's
+    own threads never block on a handler (a slow fsync, say). A handler that raises ValueError
+    (bad input) answers with an ErrorReply and changes nothing.
+    """
+
+    def __init__(self, session: zenoh.Session) -> None:
+        self._session = session
+        self._entries: list[tuple[object, Handler, bool]] = []
+
+    def add(self, key: str, handler: Handler, json_replies: bool = False) -> None:
+        queryable = self._session.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
+        self._entries.append((queryable, handler, json_replies))
+
+    def poll(self) -> int:
+        handled = 0
+        for queryable, handler, json_replies in self._entries:
+            while (query := queryable.try_recv()) is not None:
+                self._answer(query, handler, json_replies)
+                handled += 1
+        return handled
+
+    @staticmethod
+    def _answer(query: zenoh.Query, handler: Handler, json_replies: bool) -> None:
+        with query:
+            payload = query.payload.to_bytes() if query.payload is not None else None
+            try:
+                reply = handler(payload, str(query.key_expr))
+            except (ValueError, KeyError, ProtocolError) as exc:
+                reply = ErrorReply(error=str(exc) or type(exc).__name__)
+            except Exception as exc:  # a bug must not kill the service
+                log.exception("handler for %s failed", query.key_expr)
+                reply = ErrorReply(error=f"internal error: {type(exc).__name__}: {exc}")
+            data = protocol.to_json(reply).encode() if json_replies and reply.JSON else protocol.encode(reply)
+            query.reply(query.key_expr, data)
+
+    def close(self) -> None:
+        for queryable, _, _ in self._entries:
+            queryable.undeclare()
+        self._entries.clear()
+
+
+class Latest:
+    """Keeps the newest decoded message per key from a subscription (a ring of one per key)."""
+
+    def __init__(self, session: zenoh.Session, key: str, expected: type[M]) -> None:
+        self._lock = threading.Lock()
+        self._values: dict[str, M] = {}
+        self._expected = expected
+        self._subscriber = session.declare_subscriber(key, self._on_sample)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        try:
+            message = protocol.decode(sample.payload.to_bytes(), self._expected)
+        except ProtocolError:
+            log.warning("dropped a malformed %s on %s", self._expected.TYPE, sample.key_expr)
+            return
+        with self._lock:
+            self._values[str(sample.key_expr)] = message
+
+    def snapshot(self) -> dict[str, M]:
+        with self._lock:
+            return dict(self._values)
+
+    def close(self) -> None:
+        self._subscriber.undeclare()
+
+
+def publisher(session: zenoh.Session, key: str):
+    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+
+
+def publish(pub, message: Message) -> None:
+    pub.put(protocol.encode(message))
