@@ -78,8 +78,10 @@ def _flat_params(optim_state: dict) -> list[int]:
     return [i for group in optim_state["param_groups"] for i in group["params"]]
 
 
-def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray]) -> None:
-    """Copy a :func:`learner_state` snapshot into ``learner`` (exploitation, resume).
+def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray], exploit: bool = False) -> None:
+    """Copy a :func:`learner_state` snapshot into ``learner`` (``exploit=True``: PBT exploitation,
+    which takes weights, optimiser and normaliser statistics but keeps the learner's own env-step
+    counters and random streams; otherwise everything, as for a resume).
 
     Everything is validated against the learner's own shapes before anything changes, so a
     state from an incompatible network raises ValueError and leaves the learner untouched.
@@ -118,6 +120,8 @@ def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray]) -> Non
     reward = _section(state, "reward_norm")
     learner.reward_scaler.stats.load_state_dict({k: reward[k] for k in ("mean", "var", "count")})
     learner.reward_scaler.returns = np.asarray(reward["returns"], np.float64).copy()
+    if exploit:
+        return
     learner.env_steps = int(state["counters.env_steps"])
     learner.iteration = int(state["counters.iteration"])
     _restore_numpy_rng(learner.rng, state["rng.numpy"])

@@ -81,8 +81,11 @@ def kernel_matrix_gaussian(means: torch.Tensor, stds: torch.Tensor, include_std:
     then ``K = mean_s K(s)``. The variance normaliser ``v_a`` replaces the RBF length-scale (the
     paper's "variance normalization to eliminate sigma^2"): it is the variance of action
     dimension ``a`` under the mixture of all policies over all sampled states,
-    ``Var_{i,s}(mean) + include_std * E_{i,s}[std^2]`` (law of total variance), detached so
-    that the diversity gradient moves the policies, not the yardstick. Rescaling any action
+    ``Var_{i,s}(mean) + E_{i,s}[std^2]`` (law of total variance), detached so that the
+    diversity gradient moves the policies, not the yardstick. The std term stays in the
+    yardstick even when ``include_std`` drops it from the distance: normalising by the spread of
+    the means alone would call a nearly identical population (tiny spread) maximally diverse
+    after a tiny change. Rescaling any action
     dimension rescales both the distances and ``v_a``, so ``K`` does not change. Each ``K(s)``
     is a Gaussian kernel on the vectors ``(mean / sqrt(v), std / sqrt(v))``, hence PSD, and so
     is their mean. The authors' code normalised by the population variance at each state
@@ -96,9 +99,7 @@ def kernel_matrix_gaussian(means: torch.Tensor, stds: torch.Tensor, include_std:
     action_dim = means.shape[-1]
     with torch.no_grad():
         flat_means = means.reshape(-1, action_dim)
-        variance = flat_means.var(dim=0, unbiased=False)
-        if include_std:
-            variance = variance + stds.reshape(-1, action_dim).square().mean(dim=0)
+        variance = flat_means.var(dim=0, unbiased=False) + stds.reshape(-1, action_dim).square().mean(dim=0)
         variance = variance.clamp_min(VARIANCE_FLOOR)
     squared = (means.unsqueeze(1) - means.unsqueeze(0)).square()  # (M, M, S, A)
     if include_std:

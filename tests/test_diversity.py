@@ -82,9 +82,7 @@ def test_w2_squared_matches_general_closed_form(seed, dim):
 def _gaussian_kernel_loop(means, stds, include_std):
     """Loop version of the documented formula, in numpy."""
     m, s, a = means.shape
-    variance = means.reshape(-1, a).var(axis=0)
-    if include_std:
-        variance = variance + (stds.reshape(-1, a) ** 2).mean(axis=0)
+    variance = means.reshape(-1, a).var(axis=0) + (stds.reshape(-1, a) ** 2).mean(axis=0)
     variance = np.maximum(variance, 1e-8)
     kernel = np.zeros((m, m))
     for i in range(m):
@@ -142,13 +140,21 @@ def test_gaussian_kernel_is_invariant_to_rescaling_the_action_space(seed, includ
 
 @pytest.mark.parametrize("include_std", [True, False])
 def test_identical_policies_have_similarity_one_without_nan(include_std):
-    # constant and identical: the variance normaliser is zero
+    # constant, identical and deterministic: the variance normaliser is zero
     means = torch.zeros(3, 4, 2, dtype=torch.float64, requires_grad=True)
-    stds = torch.ones(3, 4, 2, dtype=torch.float64)
+    stds = torch.zeros(3, 4, 2, dtype=torch.float64)
     kernel = kernel_matrix_gaussian(means, stds, include_std)
     assert torch.equal(kernel, torch.ones(3, 3, dtype=torch.float64))
     surrogate_logdet(kernel, 0.99).backward()
     assert torch.isfinite(means.grad).all()
+
+
+def test_a_tiny_change_to_an_identical_population_stays_similar():
+    """The yardstick includes the policies' own noise, not only the spread of their means."""
+    means, stds = torch.zeros(3, 8, 2, dtype=torch.float64), torch.ones(3, 8, 2, dtype=torch.float64)
+    means[1] += 1e-3
+    kernel = kernel_matrix_gaussian(means, stds, include_std=False)
+    assert kernel.min() > 0.999
 
 
 def test_kernel_dispatch_and_bad_shapes():

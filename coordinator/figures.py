@@ -1,0 +1,56 @@
+"""The run's figures: archive heatmap (the paper's Fig. "archives") and the metric curves."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from pdo.plots import read_csv_columns
+
+
+def archive_heatmap(listing: dict, path: Path) -> Path | None:
+    """Fitness of each cell of a 2-D grid archive (empty cells blank); None for other archives."""
+    dims = listing.get("dims")
+    if listing.get("kind") != "grid" or not dims or len(dims) != 2:
+        return None
+    grid = np.full(dims, np.nan)
+    for elite in listing["elites"]:
+        grid[np.unravel_index(elite["cell"], dims)] = elite["fitness"]
+    figure, axes = plt.subplots(figsize=(5.5, 4.5))
+    image = axes.imshow(grid, cmap="viridis", origin="upper")
+    axes.set_xlabel("descriptor 2 bin (dogfight: roll)")
+    axes.set_ylabel("descriptor 1 bin (dogfight: elevator)")
+    figure.colorbar(image, ax=axes, label="fitness")
+    axes.set_title(f"archive: {int(np.isfinite(grid).sum())} of {grid.size} cells")
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path
+
+
+def metric_curves(csv_path: Path, path: Path) -> Path:
+    """Best/mean/min archive fitness, coverage and QD-score against wall time."""
+    data = read_csv_columns(csv_path, ["elapsed_s", "max_fitness", "mean_fitness", "min_fitness", "coverage",
+                                       "qd_score"])
+    figure, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for key in ("max_fitness", "mean_fitness", "min_fitness"):
+        if data[key]:
+            axes[0].plot(data["elapsed_s"][-len(data[key]):], data[key], label=key.split("_")[0])
+    axes[0].set_title("archive fitness")
+    axes[0].legend()
+    axes[1].plot(data["elapsed_s"], data["coverage"])
+    axes[1].set_title("coverage")
+    axes[2].plot(data["elapsed_s"], data["qd_score"])
+    axes[2].set_title("QD-score")
+    for ax in axes:
+        ax.set_xlabel("seconds")
+        ax.grid(alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path

@@ -1,0 +1,294 @@
+"""``pdo-coordinator``: host the Zenoh router, run PDO's processes, drive exploitation, log.
+
+    pdo-coordinator                                  # the embedded default (Hopper-v5, M = 2)
+    pdo-coordinator configs/smoke/pdo-pendulum.yaml --set budget.env_steps_per_learner=4096
+    pdo-coordinator CONFIG --no-local-learners       # learners join from other hosts (pdo-worker)
+
+The run directory (``logging.output_dir / run_id``) receives the resolved config, the archive
+snapshots and journal, per-learner checkpoints, worker logs, ``metrics.csv`` (archive stats over
+time), ``events.csv`` (exploitations, restarts), TensorBoard scalars and the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import logging
+import signal
+import socket
+import threading
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
+
+from pdo.config import RunConfig
+from pdo.config_loader import config_from_mapping, load_config, save_config
+from pdo.keys import RunKeys
+from pdo.protocol import (
+    ActorInfo,
+    ArchiveStatsReply,
+    Command,
+    DiversifierStatus,
+    EliteBatchReply,
+    LearnerStatus,
+    RunStatus,
+    SelectRequest,
+)
+from pdo.transport import Latest, QueryServer, TransportError, open_router, publish, publisher, request, request_json
+
+from .defaults import default_config
+from .exploitation import ExploitationSchedule
+from .figures import archive_heatmap, metric_curves
+from .supervisor import Supervisor
+
+log = logging.getLogger(__name__)
+METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "max_fitness", "mean_fitness", "min_fitness",
+           "num_submissions", "num_inserted", "min_learner_steps", "diversity_phases")
+
+
+class Coordinator:
+    def __init__(self, config: RunConfig, run_dir: Path, local_learners: bool = True, max_restarts: int = 3,
+                 console: Console | None = None) -> None:
+        self.config, self.run_dir, self.local_learners = config, run_dir, local_learners
+        self.console = console or Console()
+        self.keys = RunKeys(config.run_id)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        self.config_path = save_config(config, run_dir / "config.yaml")
+        self.session = open_router(config.zenoh)
+        self.statuses = Latest(self.session, self.keys.learner_status_all, LearnerStatus)
+        self.diversifier = Latest(self.session, self.keys.diversifier_status, DiversifierStatus)
+        self.server = QueryServer(self.session)
+        self.server.add(self.keys.coordinator_status, lambda payload, _: self.run_status(), json_replies=True)
+        self.commands = {i: publisher(self.session, self.keys.learner_command(i)) for i in range(config.population)}
+        self.diversifier_command = publisher(self.session, self.keys.diversifier_command)
+        self.supervisor = Supervisor(self.config_path, run_dir, config.zenoh.listen, max_restarts)
+        self.schedule = ExploitationSchedule(config.exploitation, config.population)
+        self.started = time.time()
+        self.stats: ArchiveStatsReply | None = None
+        self._metrics = self._open_csv("metrics.csv", METRICS)
+        self._events = self._open_csv("events.csv", ("time", "event", "role", "index", "detail"))
+        self._tb = None
+        if config.logging.tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._tb = SummaryWriter(str(run_dir / "tb"))
+
+    def _open_csv(self, name: str, fields):
+        path = self.run_dir / name
+        fresh = not path.exists()
+        handle = open(path, "a", newline="")  # noqa: SIM115 (closed in close())
+        writer = csv.writer(handle)
+        if fresh:
+            writer.writerow(fields)
+        return handle, writer
+
+    def event(self, event: str, role: str = "", index: int | str = "", detail: str = "") -> None:
+        handle, writer = self._events
+        writer.writerow([f"{time.time():.3f}", event, role, index, detail])
+        handle.flush()
+
+    # ------------------------------------------------------------------ the run
+
+    def run(self, stop: threading.Event) -> dict:
+        self.supervisor.start("archive")
+        self._wait_for_archive(stop)
+        if self.local_learners:
+            for index in range(self.config.population):
+                self.supervisor.start("learner", index)
+        if self.config.method == "pdo":
+            self.supervisor.start("diversifier")
+        last_stats = 0.0
+        with Live(self._table(), console=self.console, refresh_per_second=2,
+                  transient=not self.config.logging.progress) as live:
+            while not stop.is_set() and not self._learners_done():
+                self.server.poll()
+                for worker in self.supervisor.check():
+                    self.event("restart", worker.role, worker.index, f"exit {worker.exits[-1]}")
+                self._exploit_if_due()
+                if time.monotonic() - last_stats >= 2.0:
+                    self._record_stats()
+                    last_stats = time.monotonic()
+                    if self.config.logging.progress:
+                        live.update(self._table())
+                if self.config.budget.wall_time_s and time.time() - self.started > self.config.budget.wall_time_s:
+                    break
+                time.sleep(0.05)
+        return self._finish()
+
+    def _wait_for_archive(self, stop: threading.Event, timeout: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not stop.is_set():
+            try:
+                self.stats = request(self.session, self.keys.archive_stats, None, ArchiveStatsReply, timeout=2.0)
+                return
+            except TransportError:
+                self.supervisor.check()
+                if time.monotonic() > deadline:
+                    raise RuntimeError("the archive service did not come up; see logs/archive-0.log") from None
+                time.sleep(0.2)
+
+    def _learners_done(self) -> bool:
+        learners = [w for (role, _), w in self.supervisor.workers.items() if role == "learner"]
+        if self.local_learners:
+            return bool(learners) and all(w.finished for w in learners)
+        budget = self.config.budget.env_steps_per_learner
+        steps = self._learner_steps()
+        return len(steps) == self.config.population and min(steps.values()) >= budget
+
+    def _learner_steps(self) -> dict[int, int]:
+        return {s.learner: s.env_steps for s in self.statuses.snapshot().values()}
+
+    def _exploit_if_due(self) -> None:
+        statuses = {s.learner: s for s in self.statuses.snapshot().values()}
+        worst = self.schedule.due({i: s.env_steps for i, s in statuses.items()},
+                                  {i: s.fitness for i, s in statuses.items()})
+        if worst is None:
+            return
+        mode = "clustered" if self.config.exploitation.selection == "clustered" else "sample"
+        try:
+            batch = request(self.session, self.keys.archive_select, SelectRequest(mode=mode, k=1), EliteBatchReply,
+                            timeout=30.0)
+        except TransportError as exc:
+            log.warning("exploitation skipped: %s", exc)
+            return
+        if not batch.elites:
+            return
+        elite = batch.elites[0].info
+        publish(self.commands[worst], Command(action="exploit", elite_id=elite.id, reason="worst current fitness"))
+        self.event("exploit", "learner", worst, f"{elite.id} fitness {elite.fitness:.2f}")
+
+    def _record_stats(self) -> None:
+        try:
+            self.stats = request(self.session, self.keys.archive_stats, None, ArchiveStatsReply, timeout=2.0)
+        except TransportError:
+            return
+        steps = self._learner_steps()
+        phases = self.diversifier.snapshot()
+        row = {"elapsed_s": time.time() - self.started, "min_learner_steps": min(steps.values(), default=0),
+               "diversity_phases": max((p.phase + 1 for p in phases.values()), default=0),
+               **self.stats.model_dump()}
+        handle, writer = self._metrics
+        writer.writerow(["" if row[k] is None else row[k] for k in METRICS])
+        handle.flush()
+        if self._tb is not None:
+            for key in ("num_elites", "coverage", "qd_score", "max_fitness", "mean_fitness", "min_fitness"):
+                if row[key] is not None:
+                    self._tb.add_scalar(f"archive/{key}", row[key], int(row["elapsed_s"]))
+
+    # ------------------------------------------------------------------ views
+
+    def run_status(self) -> RunStatus:
+        statuses = {s.learner: s for s in self.statuses.snapshot().values()}
+        actors = []
+        for (role, index), worker in sorted(self.supervisor.workers.items()):
+            status = statuses.get(index) if role == "learner" else None
+            actors.append(ActorInfo(role=role, index=index, host=socket.gethostname(), pid=worker.pid,
+                                    alive=worker.running, env_steps=status.env_steps if status else 0,
+                                    fitness=status.fitness if status else None, restarts=worker.restarts))
+        local = {(a.role, a.index) for a in actors}
+        actors += [ActorInfo(role="learner", index=i, host="remote", env_steps=s.env_steps, fitness=s.fitness)
+                   for i, s in statuses.items() if ("learner", i) not in local]
+        return RunStatus(run_id=self.config.run_id, started_at=self.started, elapsed_s=time.time() - self.started,
+                         actors=actors)
+
+    def _table(self) -> Table:
+        table = Table(title=f"PDO run {self.config.run_id}: {self.config.method}, M = {self.config.population}, "
+                      f"{self.config.env.id}")
+        for column in ("actor", "env steps", "fitness", "restarts"):
+            table.add_column(column, justify="right")
+        budget = self.config.budget.env_steps_per_learner
+        for actor in self.run_status().actors:
+            steps = f"{actor.env_steps}/{budget}" if actor.role == "learner" else ""
+            fitness = "" if actor.fitness is None else f"{actor.fitness:.1f}"
+            table.add_row(f"{actor.role} {actor.index}", steps, fitness, str(actor.restarts))
+        if self.stats is not None:
+            phases = max((p.phase + 1 for p in self.diversifier.snapshot().values()), default=0)
+            best = "-" if self.stats.max_fitness is None else f"{self.stats.max_fitness:.1f}"
+            table.caption = (f"archive: {self.stats.num_elites} elites, coverage {self.stats.coverage:.2f}, "
+                             f"QD-score {self.stats.qd_score:.1f}, best {best}; diversity phases {phases}")
+        return table
+
+    # ------------------------------------------------------------------ the end
+
+    def _finish(self) -> dict:
+        publish(self.diversifier_command, Command(action="stop", reason="budget reached"))
+        for index in self.commands:
+            publish(self.commands[index], Command(action="stop", reason="run over"))
+        self.supervisor.stop("learner")
+        self.supervisor.stop("diversifier")
+        self._record_stats()
+        listing = None
+        with contextlib.suppress(TransportError):
+            listing = request_json(self.session, self.keys.archive_elites, timeout=10.0)
+        self.supervisor.stop("archive")
+        figures = [metric_curves(self.run_dir / "metrics.csv", self.run_dir / "metrics.png")]
+        if listing is not None:
+            heatmap = archive_heatmap(listing, self.run_dir / "archive.png")
+            figures += [heatmap] if heatmap else []
+        summary = {"stats": self.stats.model_dump() if self.stats else None, "figures": [str(f) for f in figures],
+                   "exploitations": len(self.schedule.history), "run_dir": str(self.run_dir)}
+        self._print_summary(summary)
+        return summary
+
+    def _print_summary(self, summary: dict) -> None:
+        table = Table(title=f"PDO run {self.config.run_id} finished in {time.time() - self.started:.0f} s")
+        table.add_column("metric")
+        table.add_column("value", justify="right")
+        stats = summary["stats"] or {}
+        for key in ("num_elites", "coverage", "qd_score", "max_fitness", "num_submissions", "num_inserted"):
+            value = stats.get(key)
+            table.add_row(key, "-" if value is None else f"{value:.3f}" if isinstance(value, float) else str(value))
+        table.add_row("exploitations", str(summary["exploitations"]))
+        table.add_row("run directory", summary["run_dir"])
+        for figure in summary["figures"]:
+            table.add_row("figure", figure)
+        self.console.print(table)
+
+    def close(self) -> None:
+        self.supervisor.stop_all()
+        self.statuses.close()
+        self.diversifier.close()
+        self.server.close()
+        for pub in [*self.commands.values(), self.diversifier_command]:
+            pub.undeclare()
+        for handle, _ in (self._metrics, self._events):
+            handle.close()
+        if self._tb is not None:
+            self._tb.close()
+        self.session.close()
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="pdo-coordinator", description=__doc__.splitlines()[0])
+    parser.add_argument("config", nargs="?", help="run config (default: the embedded Hopper-v5 PDO run)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
+    parser.add_argument("--run-dir", type=Path, help="default: logging.output_dir / run_id")
+    parser.add_argument("--no-local-learners", action="store_true", help="learners join with pdo-worker")
+    parser.add_argument("--max-restarts", type=int, default=3)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s coordinator %(levelname)s %(message)s")
+    if args.config:
+        config = load_config(args.config, args.set)
+    else:
+        from pdo.config_loader import apply_overrides
+
+        config = config_from_mapping(apply_overrides(default_config().model_dump(mode="json"), args.set),
+                                     source="embedded default")
+    run_dir = args.run_dir or Path(config.logging.output_dir) / config.run_id
+    stop = threading.Event()
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(signum, lambda *_: stop.set())
+    coordinator = Coordinator(config, run_dir, local_learners=not args.no_local_learners,
+                              max_restarts=args.max_restarts)
+    try:
+        coordinator.run(stop)
+    finally:
+        coordinator.close()
+
+
+if __name__ == "__main__":
+    main()

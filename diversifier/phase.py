@@ -1,0 +1,81 @@
+"""One auxiliary (diversity) phase of PDO, pure: agents and states in, diversified agents out.
+
+The paper: "elect the best M agents from the archive, improve their population diversity via
+determinants". Each agent sees the sampled states through its own observation statistics;
+a fresh Adam (``diversity.learning_rate``) runs ``diversity.epochs`` steps maximising
+``log det(beta K + (1 - beta) I)`` of the configured kernel, each step on a fresh draw of
+``states_per_batch`` states. Only the policy networks move; value nets, optimiser moments and
+normalisers of each agent are carried over unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from pdo.config import RunConfig
+from pdo.diversity import population_kernel, surrogate_logdet
+from pdo.learner.normalization import ObservationNormalizer
+from pdo.learner.ppo import build_policy
+from pdo.nets import population_outputs
+
+
+@dataclass
+class PhaseResult:
+    states: list[dict[str, np.ndarray]]  # the agents' full states with diversified policy weights
+    policies: list  # the diversified policy networks
+    normalizers: list[ObservationNormalizer]
+    logdets: list[float]  # before the first step, then after each step
+
+
+def _policy_from_state(config: RunConfig, state: dict[str, np.ndarray], obs_space, action_space):
+    policy = build_policy(config, obs_space, action_space, aux_value=config.learner.algo == "ppg")
+    weights = {k[len("policy."):]: torch.as_tensor(v) for k, v in state.items() if k.startswith("policy.")}
+    policy.load_state_dict(weights)
+    normalizer = ObservationNormalizer(obs_space.shape, config.learner.ppo.obs_clip, config.learner.ppo.normalize_obs)
+    normalizer.stats.load_state_dict({k: state[f"obs_norm.{k}"] for k in ("mean", "var", "count")})
+    return policy, normalizer
+
+
+def _kernel(config: RunConfig, outputs, discrete: bool) -> torch.Tensor:
+    if discrete:
+        return population_kernel("jsd", probs=outputs)
+    means, stds = outputs
+    return population_kernel("w2", means=means, stds=stds, include_std=config.diversity.include_std)
+
+
+def diversify(config: RunConfig, agents: list[dict[str, np.ndarray]], states: np.ndarray,
+              obs_space: gym.Space, action_space: gym.Space, rng: np.random.Generator) -> PhaseResult:
+    """``agents``: learner-state tensor dicts (M >= 2); ``states``: raw observations ``(N, obs_dim)``."""
+    if len(agents) < 2:
+        raise ValueError("a diversity phase needs at least two agents")
+    discrete = isinstance(action_space, gym.spaces.Discrete)
+    if discrete != (config.diversity.kernel == "jsd"):
+        kind = type(action_space).__name__
+        raise ValueError(f"kernel {config.diversity.kernel!r} does not fit a {kind} action space")
+    built = [_policy_from_state(config, agent, obs_space, action_space) for agent in agents]
+    policies, normalizers = [p for p, _ in built], [n for _, n in built]
+    parameters = [p for policy in policies for p in policy.parameters()]
+    optimizer = torch.optim.Adam(parameters, lr=config.diversity.learning_rate)
+    div = config.diversity
+    logdets = []
+    for step in range(div.epochs + 1):
+        batch = states[rng.choice(len(states), size=min(div.states_per_batch, len(states)), replace=False)]
+        obs = torch.as_tensor(np.stack([n(batch) for n in normalizers]))  # (M, S, obs_dim), each agent's own view
+        logdet = surrogate_logdet(_kernel(config, population_outputs(policies, obs), discrete), div.beta)
+        logdets.append(float(logdet.detach()))
+        if step == div.epochs:
+            break
+        optimizer.zero_grad(set_to_none=True)
+        (-logdet).backward()
+        optimizer.step()
+    new_states = []
+    for agent, policy in zip(agents, policies, strict=True):
+        updated = dict(agent)
+        for name, tensor in policy.state_dict().items():
+            updated[f"policy.{name}"] = tensor.detach().numpy().copy()
+        new_states.append(updated)
+    return PhaseResult(new_states, policies, normalizers, logdets)

@@ -1,0 +1,174 @@
+"""Reward-learner process: the paper's reward phase for learner ``i`` over Zenoh.
+
+Loop: train one policy iteration; publish a sample of its rollout states (for the
+diversifier) and its status; every ``eval_interval`` iterations evaluate and submit to the
+archive; obey the coordinator's commands (exploit from an elite, stop). Submissions wait in
+``pending/`` on disk until the archive acknowledges them, and a checkpoint follows every
+evaluation, so a killed learner restarts where it was and loses no evaluated agent.
+
+    python -m pdo.learner.worker --config RUN_DIR/config.yaml --index 0 [--connect tcp/HOST:7447]
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import socket
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import torch
+import zenoh
+
+from pdo import protocol
+from pdo.config import RunConfig
+from pdo.config_loader import load_config
+from pdo.files import atomic_write_bytes
+from pdo.keys import RunKeys
+from pdo.protocol import AgentSubmission, Command, EliteBatchReply, EliteInfo, LearnerStatus, StateSample, SubmitReply
+from pdo.transport import TransportError, open_client, publish, publisher, request
+
+from .factory import make_learner
+from .state import learner_state, load_checkpoint, load_learner_state, save_checkpoint
+
+log = logging.getLogger(__name__)
+
+
+class LearnerWorker:
+    def __init__(self, config: RunConfig, index: int, run_dir: Path, session: zenoh.Session) -> None:
+        self.config, self.index, self.session = config, index, session
+        self.keys = RunKeys(config.run_id)
+        self.dir = run_dir / "learners" / str(index)
+        (self.dir / "pending").mkdir(parents=True, exist_ok=True)
+        self.learner = make_learner(config, config.seed_for("learner", index))
+        self.fitness: float | None = None
+        self.restarted = (self.dir / "last.pdoc").exists()
+        if self.restarted:
+            load_learner_state(self.learner, load_checkpoint(self.dir / "last.pdoc"))
+            log.info("learner %d resumed at %d env steps", index, self.learner.env_steps)
+        self.status_out = publisher(session, self.keys.learner_status(index))
+        self.states_out = publisher(session, self.keys.learner_states(index))
+        self.commands = session.declare_subscriber(self.keys.learner_command(index), zenoh.handlers.FifoChannel(64))
+        self.rng = np.random.default_rng(config.seed_for("learner-states", index))
+
+    # ------------------------------------------------------------------ the paper's loop
+
+    def run(self, stop: threading.Event) -> None:
+        budget = self.config.budget.env_steps_per_learner
+        while self.learner.env_steps < budget and not stop.is_set():
+            if self._handle_commands():
+                break
+            rollout, _ = self.learner.train_iteration()
+            self._publish_states(rollout.raw_obs)
+            if self.learner.iteration % self.config.learner.eval_interval == 0:
+                self._evaluate_and_queue()
+            self._flush_pending()
+            self._publish_status()
+            with (self.dir / "progress.csv").open("a") as handle:  # training times, for overlap checks
+                handle.write(f"{time.time():.3f},{self.learner.env_steps}\n")
+        if self.learner.iteration % self.config.learner.eval_interval != 0:
+            self._evaluate_and_queue()
+        self._flush_pending(deadline=time.monotonic() + 30.0)
+        self._publish_status()
+
+    def _handle_commands(self) -> bool:
+        """Apply queued commands; True when told to stop."""
+        while (sample := self.commands.try_recv()) is not None:
+            try:
+                command = protocol.decode(sample.payload.to_bytes(), Command)
+            except protocol.ProtocolError as exc:
+                log.warning("learner %d ignored a bad command: %s", self.index, exc)
+                continue
+            if command.action == "stop":
+                return True
+            self._exploit(command.elite_id)
+        return False
+
+    def _exploit(self, elite_id: str) -> None:
+        """PBT exploitation: take an archive agent's weights, optimiser and normalisers."""
+        try:
+            reply = request(self.session, self.keys.archive_elite(elite_id), None, EliteBatchReply, timeout=30.0)
+            load_learner_state(self.learner, protocol.numpy_dict(reply.elites[0].state), exploit=True)
+            self.fitness = reply.elites[0].info.fitness
+            (self.dir / "exploits.log").open("a").write(f"{time.time():.3f} {self.learner.env_steps} {elite_id}\n")
+            log.info("learner %d exploited elite %s", self.index, elite_id)
+        except (TransportError, ValueError, IndexError) as exc:
+            log.warning("learner %d could not exploit %s: %s", self.index, elite_id, exc)
+
+    def _publish_states(self, raw_obs: np.ndarray) -> None:
+        flat = raw_obs.reshape(-1, raw_obs.shape[-1])
+        count = min(len(flat), self.config.diversity.states_per_batch)
+        chosen = flat[self.rng.choice(len(flat), size=count, replace=False)]
+        publish(self.states_out, StateSample(learner=self.index, env_steps=self.learner.env_steps,
+                                             obs=protocol.WireTensor.from_array(chosen.astype(np.float32))))
+
+    def _publish_status(self) -> None:
+        publish(self.status_out, LearnerStatus(learner=self.index, env_steps=self.learner.env_steps,
+                                               iteration=self.learner.iteration, fitness=self.fitness,
+                                               time=time.time()))
+
+    def _evaluate_and_queue(self) -> None:
+        evaluation = self.learner.evaluate()
+        self.fitness = evaluation.fitness
+        descriptor = None if evaluation.descriptor is None else [float(d) for d in evaluation.descriptor]
+        info = EliteInfo(id=f"l{self.index}-{uuid.uuid4().hex[:12]}", fitness=evaluation.fitness, descriptor=descriptor,
+                         origin="reward", learner=self.index, step=self.learner.env_steps, time=time.time())
+        state = learner_state(self.learner)
+        submission = AgentSubmission(request_id=info.id, info=info, state=protocol.tensor_dict(state),
+                                     state_version=self.learner.iteration)
+        atomic_write_bytes(self.dir / "pending" / f"{info.id}.msg", protocol.encode(submission))
+        save_checkpoint(state, self.dir / "last.pdoc")
+
+    def _flush_pending(self, deadline: float | None = None) -> None:
+        """Submit every unacknowledged agent; keep those the archive did not answer."""
+        while True:
+            for path in sorted((self.dir / "pending").glob("*.msg")):
+                try:
+                    submission = protocol.decode(path.read_bytes(), AgentSubmission)
+                    request(self.session, self.keys.archive_submit, submission, SubmitReply, timeout=10.0)
+                    path.unlink()
+                except TransportError as exc:
+                    log.warning("learner %d: submission %s not acknowledged yet (%s)", self.index, path.stem, exc)
+                    break
+            if deadline is None or not any((self.dir / "pending").glob("*.msg")) or time.monotonic() > deadline:
+                return
+            time.sleep(0.5)
+
+    def close(self) -> None:
+        self.learner.close()
+        self.commands.undeclare()
+        self.status_out.undeclare()
+        self.states_out.undeclare()
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="pdo.learner.worker", description=__doc__.splitlines()[0])
+    parser.add_argument("--config", required=True, type=Path, help="the run's resolved config.yaml")
+    parser.add_argument("--index", type=int, required=True)
+    parser.add_argument("--connect", action="append", help="router endpoint(s), e.g. tcp/127.0.0.1:7447")
+    parser.add_argument("--run-dir", type=Path, help="default: the config file's folder")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format=f"%(asctime)s learner {args.index} %(levelname)s %(message)s")
+    config = load_config(args.config)
+    torch.set_num_threads(config.learner.torch_threads)
+    stop = threading.Event()
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(signum, lambda *_: stop.set())
+    session = open_client(config.zenoh, args.connect)
+    token = session.liveliness().declare_token(RunKeys(config.run_id).alive("learner", args.index))
+    worker = LearnerWorker(config, args.index, args.run_dir or args.config.parent, session)
+    try:
+        worker.run(stop)
+    finally:
+        worker.close()
+        token.undeclare()
+        session.close()
+    log.info("learner %d done on %s", args.index, socket.gethostname())
+
+
+if __name__ == "__main__":
+    main()
