@@ -14,10 +14,11 @@ from pdo.plots import read_csv_columns
 
 
 def archive_heatmap(listing: dict, path: Path) -> Path | None:
-    """Fitness of each cell of a 2-D grid archive (empty cells blank); None for other archives."""
+    """Fitness of each cell of a 1-D or 2-D grid archive (empty cells blank); None for other archives."""
     dims = listing.get("dims")
-    if listing.get("kind") != "grid" or not dims or len(dims) != 2:
+    if listing.get("kind") != "grid" or not dims or len(dims) > 2:
         return None
+    dims = list(dims) if len(dims) == 2 else [1, dims[0]]
     grid = np.full(dims, np.nan)
     for elite in listing["elites"]:
         grid[np.unravel_index(elite["cell"], dims)] = elite["fitness"]

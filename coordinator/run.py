@@ -21,10 +21,12 @@ import threading
 import time
 from pathlib import Path
 
+import zenoh
 from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
+from pdo import protocol
 from pdo.config import RunConfig
 from pdo.config_loader import config_from_mapping, load_config, save_config
 from pdo.keys import RunKeys
@@ -34,6 +36,8 @@ from pdo.protocol import (
     Command,
     DiversifierStatus,
     EliteBatchReply,
+    JoinReply,
+    JoinRequest,
     LearnerStatus,
     RunStatus,
     SelectRequest,
@@ -63,6 +67,12 @@ class Coordinator:
         self.diversifier = Latest(self.session, self.keys.diversifier_status, DiversifierStatus)
         self.server = QueryServer(self.session)
         self.server.add(self.keys.coordinator_status, lambda payload, _: self.run_status(), json_replies=True)
+        self.server.add(self.keys.coordinator_join, lambda payload, _: self.join(protocol.decode(payload, JoinRequest)))
+        self.remote: dict[tuple[str, int], ActorInfo] = {}
+        self.alive: set[tuple[str, int]] = set()
+        self._liveliness = self.session.liveliness().declare_subscriber(self.keys.alive_all, self._on_alive,
+                                                                       history=True)
+        self.population = config.population
         self.commands = {i: publisher(self.session, self.keys.learner_command(i)) for i in range(config.population)}
         self.diversifier_command = publisher(self.session, self.keys.diversifier_command)
         self.supervisor = Supervisor(self.config_path, run_dir, config.zenoh.listen, max_restarts)
@@ -119,6 +129,43 @@ class Coordinator:
                 time.sleep(0.05)
         return self._finish()
 
+    def _on_alive(self, sample) -> None:
+        """Liveliness: a token appears when an actor starts and vanishes within moments of its death."""
+        try:
+            role, index = RunKeys.parse_alive(str(sample.key_expr))
+        except ValueError:
+            return
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.alive.add((role, index))
+        else:
+            self.alive.discard((role, index))
+
+    def join(self, request_: JoinRequest) -> JoinReply:
+        """A worker from another host asks for a role index and the run's config."""
+        if request_.role != "learner":
+            taken = (request_.role, 0) in self.alive
+            index = 0
+        else:
+            busy = self.alive | {key for key, w in self.supervisor.workers.items() if w.running}
+            free = [i for i in range(self.population) if ("learner", i) not in busy]
+            index = request_.requested_index if request_.requested_index is not None else (
+                free[0] if free else self.population)
+            taken = ("learner", index) in busy
+        if taken:
+            return JoinReply(accepted=False, reason=f"{request_.role} {index} is already running")
+        if request_.role == "learner" and index >= self.population:
+            self._grow(index + 1)
+        self.remote[(request_.role, index)] = ActorInfo(role=request_.role, index=index, host=request_.host,
+                                                        pid=request_.pid)
+        self.event("join", request_.role, index, f"{request_.host} pid {request_.pid}")
+        return JoinReply(accepted=True, index=index, config_yaml=self.config_path.read_text())
+
+    def _grow(self, population: int) -> None:
+        """A learner joined beyond M: the run grows (exploitation covers it from now on)."""
+        for index in range(self.population, population):
+            self.commands[index] = publisher(self.session, self.keys.learner_command(index))
+        self.population = self.schedule.population = population
+
     def _wait_for_archive(self, stop: threading.Event, timeout: float = 60.0) -> None:
         deadline = time.monotonic() + timeout
         while not stop.is_set():
@@ -132,12 +179,16 @@ class Coordinator:
                 time.sleep(0.2)
 
     def _learners_done(self) -> bool:
-        learners = [w for (role, _), w in self.supervisor.workers.items() if role == "learner"]
-        if self.local_learners:
-            return bool(learners) and all(w.finished for w in learners)
+        """Every learner index has finished: a local process that exited 0, or a status at budget."""
         budget = self.config.budget.env_steps_per_learner
         steps = self._learner_steps()
-        return len(steps) == self.config.population and min(steps.values()) >= budget
+        for index in range(self.population):
+            worker = self.supervisor.workers.get(("learner", index))
+            if worker is not None and worker.finished:
+                continue
+            if steps.get(index, 0) < budget:
+                return False
+        return True
 
     def _learner_steps(self) -> dict[int, int]:
         return {s.learner: s.env_steps for s in self.statuses.snapshot().values()}
@@ -190,8 +241,13 @@ class Coordinator:
                                     alive=worker.running, env_steps=status.env_steps if status else 0,
                                     fitness=status.fitness if status else None, restarts=worker.restarts))
         local = {(a.role, a.index) for a in actors}
-        actors += [ActorInfo(role="learner", index=i, host="remote", env_steps=s.env_steps, fitness=s.fitness)
-                   for i, s in statuses.items() if ("learner", i) not in local]
+        for key, info in sorted(self.remote.items()):
+            if key in local:
+                continue
+            status = statuses.get(key[1]) if key[0] == "learner" else None
+            actors.append(info.model_copy(update={
+                "alive": key in self.alive, "env_steps": status.env_steps if status else 0,
+                "fitness": status.fitness if status else None}))
         return RunStatus(run_id=self.config.run_id, started_at=self.started, elapsed_s=time.time() - self.started,
                          actors=actors)
 
@@ -252,6 +308,7 @@ class Coordinator:
         self.supervisor.stop_all()
         self.statuses.close()
         self.diversifier.close()
+        self._liveliness.undeclare()
         self.server.close()
         for pub in [*self.commands.values(), self.diversifier_command]:
             pub.undeclare()

@@ -29,7 +29,16 @@ from pdo.config import RunConfig
 from pdo.config_loader import load_config
 from pdo.files import atomic_write_bytes
 from pdo.keys import RunKeys
-from pdo.protocol import AgentSubmission, Command, EliteBatchReply, EliteInfo, LearnerStatus, StateSample, SubmitReply
+from pdo.protocol import (
+    AgentSubmission,
+    Command,
+    EliteBatchReply,
+    EliteInfo,
+    LearnerStatus,
+    SelectRequest,
+    StateSample,
+    SubmitReply,
+)
 from pdo.transport import TransportError, open_client, publish, publisher, request
 
 from .factory import make_learner
@@ -99,6 +108,17 @@ class LearnerWorker:
         except (TransportError, ValueError, IndexError) as exc:
             log.warning("learner %d could not exploit %s: %s", self.index, elite_id, exc)
 
+    def start_from_archive(self) -> None:
+        """A learner that joins late starts from a uniform archive sample (when there is one)."""
+        try:
+            batch = request(self.session, self.keys.archive_select, SelectRequest(mode="sample", k=1),
+                            EliteBatchReply, timeout=30.0)
+        except TransportError as exc:
+            log.warning("learner %d starts fresh: %s", self.index, exc)
+            return
+        if batch.elites:
+            self._exploit(batch.elites[0].info.id)
+
     def _publish_states(self, raw_obs: np.ndarray) -> None:
         flat = raw_obs.reshape(-1, raw_obs.shape[-1])
         count = min(len(flat), self.config.diversity.states_per_batch)
@@ -151,6 +171,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--index", type=int, required=True)
     parser.add_argument("--connect", action="append", help="router endpoint(s), e.g. tcp/127.0.0.1:7447")
     parser.add_argument("--run-dir", type=Path, help="default: the config file's folder")
+    parser.add_argument("--start-from-archive", action="store_true",
+                        help="a late joiner: start from a uniform archive sample when the archive has one")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s learner {args.index} %(levelname)s %(message)s")
     config = load_config(args.config)
@@ -161,6 +183,8 @@ def main(argv: list[str] | None = None) -> None:
     session = open_client(config.zenoh, args.connect)
     token = session.liveliness().declare_token(RunKeys(config.run_id).alive("learner", args.index))
     worker = LearnerWorker(config, args.index, args.run_dir or args.config.parent, session)
+    if args.start_from_archive and not worker.restarted:
+        worker.start_from_archive()
     try:
         worker.run(stop)
     finally:

@@ -8,16 +8,18 @@ size limit, finiteness) before a numpy array is built from them.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping
 from typing import Any
 
 import msgpack
 import numpy as np
 
-try:  # torch is a dependency, but keep the codec importable without it for light clients.
-    import torch
-except ImportError:  # pragma: no cover
-    torch = None
+
+def _torch():
+    """torch if the process already imported it: a torch tensor cannot exist otherwise, and light
+    clients (``pdo status``) start in a fraction of a second without it."""
+    return sys.modules.get("torch")
 
 #: dtypes that may cross a process boundary (little-endian numpy names).
 ALLOWED_DTYPES = ("float16", "float32", "float64", "int8", "int16", "int32", "int64", "uint8", "bool")
@@ -34,6 +36,7 @@ class CodecError(ValueError):
 
 def tensor_to_parts(value: Any) -> dict[str, Any]:
     """Encode a numpy array or torch tensor as ``{"dtype", "shape", "data"}`` (little-endian)."""
+    torch = _torch()
     if torch is not None and isinstance(value, torch.Tensor):
         value = value.detach().cpu().numpy()
     array = np.asarray(value)
@@ -87,6 +90,8 @@ def decode_tensor_dict(parts: Mapping[str, Any], **kwargs: Any) -> dict[str, np.
 
 def to_torch(tensors: Mapping[str, np.ndarray]) -> dict[str, Any]:
     """numpy tensor dict -> torch tensor dict (shares memory)."""
+    import torch
+
     return {k: torch.from_numpy(v) for k, v in tensors.items()}
 
 
@@ -94,6 +99,7 @@ def to_torch(tensors: Mapping[str, np.ndarray]) -> dict[str, Any]:
 
 
 def _is_tensor(value: Any) -> bool:
+    torch = _torch()
     return isinstance(value, np.ndarray) or (torch is not None and isinstance(value, torch.Tensor))
 
 

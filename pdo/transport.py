@@ -103,22 +103,22 @@ class QueryServer:
 
     def __init__(self, session: zenoh.Session) -> None:
         self._session = session
-        self._entries: list[tuple[object, Handler, bool]] = []
+        self._entries: list[tuple[object, str, Handler, bool]] = []
 
     def add(self, key: str, handler: Handler, json_replies: bool = False) -> None:
         queryable = self._session.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
-        self._entries.append((queryable, handler, json_replies))
+        self._entries.append((queryable, key, handler, json_replies))
 
     def poll(self) -> int:
         handled = 0
-        for queryable, handler, json_replies in self._entries:
+        for queryable, key, handler, json_replies in self._entries:
             while (query := queryable.try_recv()) is not None:
-                self._answer(query, handler, json_replies)
+                self._answer(query, key, handler, json_replies)
                 handled += 1
         return handled
 
     @staticmethod
-    def _answer(query: zenoh.Query, handler: Handler, json_replies: bool) -> None:
+    def _answer(query: zenoh.Query, key: str, handler: Handler, json_replies: bool) -> None:
         with query:
             payload = query.payload.to_bytes() if query.payload is not None else None
             try:
@@ -129,10 +129,11 @@ class QueryServer:
                 log.exception("handler for %s failed", query.key_expr)
                 reply = ErrorReply(error=f"internal error: {type(exc).__name__}: {exc}")
             data = protocol.to_json(reply).encode() if json_replies and reply.JSON else protocol.encode(reply)
-            query.reply(query.key_expr, data)
+            # a wildcard query (pdo/*/coordinator/status) is answered on the concrete key it matched
+            query.reply(query.key_expr if "*" in key else key, data)
 
     def close(self) -> None:
-        for queryable, _, _ in self._entries:
+        for queryable, *_ in self._entries:
             queryable.undeclare()
         self._entries.clear()
 

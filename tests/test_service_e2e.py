@@ -1,0 +1,140 @@
+"""The PDO service end to end: real processes, real Zenoh on 127.0.0.1, smoke-sized configs."""
+
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pdo.archive_service import load_archive
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
+pytestmark = pytest.mark.slow
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _coordinator(run_dir: Path, port: int, *overrides: str) -> subprocess.Popen:
+    command = [sys.executable, "-m", "pdo.coordinator.run", str(SMOKE), "--run-dir", str(run_dir),
+               f"--set=zenoh.listen=[tcp/127.0.0.1:{port}]", f"--set=run_id=e2e-{port}",
+               *[f"--set={o}" for o in overrides]]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=dict(os.environ, COLUMNS="200"))
+
+
+def _pdo(port: int, *args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "pdo.coordinator.cli", *args, "--connect", f"tcp/127.0.0.1:{port}"],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def _finish(process: subprocess.Popen, timeout: float = 240.0) -> str:
+    output, _ = process.communicate(timeout=timeout)
+    assert process.returncode == 0, output
+    return output
+
+
+def _rows(path: Path) -> list[dict]:
+    with open(path) as handle:
+        return list(csv.DictReader(handle))
+
+
+def _wait_json(port: int, *args: str, deadline_s: float = 60.0, check=lambda data: True) -> dict:
+    deadline = time.monotonic() + deadline_s
+    while time.monotonic() < deadline:
+        result = _pdo(port, *args)
+        if result.returncode == 0:
+            data = json.loads(result.stdout)
+            if check(data):
+                return data
+        time.sleep(0.5)
+    raise AssertionError(f"pdo {' '.join(args)} never answered as expected: {result.stdout} {result.stderr}")
+
+
+def test_pdo_run_fills_the_archive_from_both_phases_in_parallel(tmp_path):
+    port = _free_port()
+    run = tmp_path / "run"
+    output = _finish(_coordinator(run, port, "budget.env_steps_per_learner=3072"))
+    assert "finished" in output
+    archive = load_archive(run / "archive" / "archive.pdoa")
+    origins = {elite.origin for elite in archive}
+    assert origins == {"reward", "diversity"}, [(e.origin, e.fitness, e.cell) for e in archive]
+    # exploitation happened and a learner took an archive agent's state
+    events = _rows(run / "events.csv")
+    assert any(e["event"] == "exploit" for e in events)
+    assert any((run / "learners" / str(i) / "exploits.log").exists() for i in range(2))
+    # the auxiliary phase ran while the learners trained
+    phases = [(float(p["started_at"]), float(p["ended_at"])) for p in _rows(run / "diversifier" / "phases.csv")]
+    assert phases
+    for index in range(2):
+        times = [float(line.split(",")[0]) for line in (run / "learners" / str(index) / "progress.csv").read_text()
+                 .splitlines()]
+        assert any(start < times[-1] and end > times[0] for start, end in phases), (phases, times[0], times[-1])
+    assert (run / "metrics.png").exists() and (run / "archive.png").exists()
+
+
+def test_status_join_kill_and_restart_lose_nothing(tmp_path):
+    port = _free_port()
+    run = tmp_path / "run"
+    # a budget no learner reaches: the run ends on its wall-clock limit, the learners on a stop command
+    coordinator = _coordinator(run, port, "budget.env_steps_per_learner=10000000", "budget.wall_time_s=110",
+                               "exploitation.interval_steps=100000000", "learner.eval_interval=4")
+    try:
+        status = _wait_json(port, "status", "--json", check=lambda d: len(d["actors"]) >= 3)
+        assert {a["role"] for a in status["actors"]} >= {"archive", "learner"}
+        stats = _wait_json(port, "archive", "stats", check=lambda d: d["num_elites"] > 0)
+        assert {"num_elites", "coverage", "qd_score", "max_fitness"} <= set(stats)
+
+        # a worker started separately joins through the router and contributes
+        worker = subprocess.Popen(
+            [sys.executable, "-c", "from pdo.coordinator.cli import worker; worker()", "--connect",
+             f"tcp/127.0.0.1:{port}", "--role", "learner", "--run-dir", str(tmp_path / "remote")],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+        # SIGKILL a learner mid-run: the supervisor restarts it from its checkpoint
+        learner0 = next(a for a in status["actors"] if a["role"] == "learner" and a["index"] == 0)
+        _wait_json(port, "archive", "stats", check=lambda d: d["num_submissions"] >= 4)
+        os.kill(learner0["pid"], signal.SIGKILL)
+        _wait_json(port, "status", "--json", deadline_s=60, check=lambda d: any(
+            a["role"] == "learner" and a["index"] == 0 and a["restarts"] >= 1 and a["alive"] for a in d["actors"]))
+
+        # SIGKILL the archive: every acknowledged elite survives its restart
+        before = _wait_json(port, "archive", "elites")
+        archive_pid = next(a["pid"] for a in _wait_json(port, "status", "--json")["actors"] if a["role"] == "archive")
+        os.kill(archive_pid, signal.SIGKILL)
+        after = _wait_json(port, "archive", "elites", deadline_s=60,
+                           check=lambda d: len(d["elites"]) >= len(before["elites"]))
+        survivors = {e["id"] for e in after["elites"]}
+        lost = [e["id"] for e in before["elites"] if e["id"] not in survivors]
+        # an elite may only leave by being beaten (the grid keeps one per cell), never by the restart
+        beaten = {e["cell"] for e in before["elites"] if e["id"] in lost}
+        assert all(any(a["cell"] == cell for a in after["elites"]) for cell in beaten)
+
+        worker_output, _ = worker.communicate(timeout=240)
+        assert worker.returncode == 0, worker_output
+        assert "joined run" in worker_output
+        remote = next((tmp_path / "remote").glob("learners/*"))
+        assert (remote / "progress.csv").read_text().strip() and not list((remote / "pending").glob("*.msg"))
+        output = _finish(coordinator)
+    finally:
+        if coordinator.poll() is None:
+            coordinator.kill()
+    events = _rows(run / "events.csv")
+    assert any(e["event"] == "restart" and e["role"] == "learner" for e in events)
+    assert any(e["event"] == "restart" and e["role"] == "archive" for e in events)
+    assert any(e["event"] == "join" for e in events)
+    assert "finished" in output
+    final = load_archive(run / "archive" / "archive.pdoa")
+    assert {e.origin for e in final} >= {"reward"} and len(final) >= len(before["elites"])
+    for index in (0, 1):  # every local learner's evaluated agents were acknowledged
+        assert not list((run / "learners" / str(index) / "pending").glob("*.msg"))
