@@ -6,10 +6,12 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+SHELLS = {"service.py", "worker.py", "run.py", "cli.py", "supervisor.py", "train.py", "replay.py"}
 PURE_FILES = [
     *(ROOT / "pdo" / f for f in ("config.py", "config_loader.py", "diversity.py", "nets.py", "codec.py",
-                                  "protocol.py", "keys.py")),
-    *sorted((ROOT / "archive_service").glob("*.py")),
+                                  "protocol.py", "keys.py", "files.py", "plots.py")),
+    *(p for folder in ("archive_service", "learner", "diversifier", "coordinator", "envs", "envs/dogfight")
+      for p in sorted((ROOT / folder).glob("*.py")) if p.name not in SHELLS),
 ]
 TRANSPORT = {"zenoh", "subprocess", "multiprocessing", "signal", "socket", "threading"}
 
@@ -25,6 +27,7 @@ def _imports(path: Path) -> set[str]:
 
 
 def test_pure_modules_import_no_transport_or_processes():
+    assert len(PURE_FILES) > 30
     offenders = {p.name: _imports(p) & TRANSPORT for p in PURE_FILES if _imports(p) & TRANSPORT}
     assert offenders == {}
 
