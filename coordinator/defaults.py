@@ -6,7 +6,7 @@ from pdo.config import RunConfig
 
 
 def default_config() -> RunConfig:
-    """M = 2 PPO learners (4 envs each), a priority archive of 6, one diversifier, 40k steps each."""
+    """M = 2 PPO learners (4 envs each), a priority archive of 6, one diversifier, 80k steps each."""
     return RunConfig(
         run_id="pdo-default",
         method="pdo",
@@ -17,6 +17,6 @@ def default_config() -> RunConfig:
         archive={"kind": "priority", "capacity": 6},
         diversity={"epochs": 5, "include_std": False, "learning_rate": 1e-3},
         exploitation={"interval_steps": 12_000, "start_steps": 8_000},
-        budget={"env_steps_per_learner": 40_000},
+        budget={"env_steps_per_learner": 80_000},
         logging={"output_dir": "runs", "snapshot_interval_s": 10},
     )

@@ -216,8 +216,11 @@ class PPOLearner:
     # ------------------------------------------------------------------ evaluation
 
     def evaluate(self, episodes: int | None = None, seed: int | None = None) -> Evaluation:
-        """The paper's evaluation of this learner's current policy (see :func:`evaluate_policy`)."""
-        seed = self.seed + 10_000 if seed is None else seed
+        """The paper's evaluation of this learner's current policy (see :func:`evaluate_policy`).
+
+        The default seeds are the run's evaluation seeds, shared by every learner and the
+        diversifier, so that archive comparisons are between policies, not between luck."""
+        seed = self.config.seed_for("eval") if seed is None else seed
         return evaluate_policy(self.config, self.policy, self.obs_normalizer, episodes, seed)
 
     def close(self) -> None:
