@@ -83,27 +83,42 @@ class ArchiveBook:
     # ------------------------------------------------------------------ requests
 
     def submit(self, submission: AgentSubmission) -> SubmitReply:
-        info, key = submission.info, submission.request_id
-        if key in self.archive:
-            return SubmitReply(request_id=key, elite_id=key, inserted=True, cell=self.archive.get(key).cell)
-        if key in self._rejected:
-            return SubmitReply(request_id=key, elite_id=key, inserted=False)
-        record = {
-            "id": key, "state": protocol.numpy_dict(submission.state), "state_version": submission.state_version,
-            "fitness": info.fitness, "descriptor": info.descriptor, "origin": info.origin, "learner": info.learner,
-            "step": info.step, "time": info.time or time.time(),
-        }
-        self.num_submissions += 1
-        # insert in memory, journal (fsync), then acknowledge: a crash before the journal write
-        # leaves the submission unacknowledged, and the sender retries it after the restart
-        inserted = self._insert(record)
-        if inserted:
-            self.journal.append(record)
-            self.dirty = True
-        else:
-            self._rejected.add(key)
-        return SubmitReply(request_id=key, elite_id=key, inserted=inserted,
-                           cell=self.archive.get(key).cell if inserted else None)
+        return self.submit_many([submission])[0]
+
+    def submit_many(self, submissions: list[AgentSubmission]) -> list[SubmitReply]:
+        """Insert in memory, journal, one fsync for the whole batch (group commit), then the
+        replies: a crash before the fsync leaves the batch unacknowledged, and the senders retry
+        it after the restart."""
+        replies, journaled = [], False
+        for submission in submissions:
+            key = submission.request_id
+            if key in self.archive:
+                cell = self.archive.get(key).cell
+                replies.append(SubmitReply(request_id=key, elite_id=key, inserted=True, cell=cell))
+                continue
+            if key in self._rejected:
+                replies.append(SubmitReply(request_id=key, elite_id=key, inserted=False))
+                continue
+            info = submission.info
+            record = {
+                # read-only views of the message's bytes: the archive stores them, never writes them
+                "id": key, "state": protocol.numpy_dict(submission.state, copy=False),
+                "state_version": submission.state_version,
+                "fitness": info.fitness, "descriptor": info.descriptor, "origin": info.origin, "learner": info.learner,
+                "step": info.step, "time": info.time or time.time(),
+            }
+            self.num_submissions += 1
+            inserted = self._insert(record)
+            if inserted:
+                self.journal.write(record)
+                journaled = self.dirty = True
+            else:
+                self._rejected.add(key)
+            replies.append(SubmitReply(request_id=key, elite_id=key, inserted=inserted,
+                                       cell=self.archive.get(key).cell if inserted else None))
+        if journaled:
+            self.journal.sync()
+        return replies
 
     def stats(self) -> ArchiveStatsReply:
         s = self.archive.stats()

@@ -24,11 +24,18 @@ class Journal:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "ab")  # noqa: SIM115 (lives as long as the journal)
 
-    def append(self, record: dict[str, Any]) -> None:
+    def write(self, record: dict[str, Any]) -> None:
+        """Buffer one record; it is durable only after :meth:`sync`."""
         data = pack(encode_value(record))
         self._file.write(_HEADER.pack(len(data)) + data)
+
+    def sync(self) -> None:
         self._file.flush()
         os.fsync(self._file.fileno())
+
+    def append(self, record: dict[str, Any]) -> None:
+        self.write(record)
+        self.sync()
 
     def truncate(self) -> None:
         self._file.truncate(0)

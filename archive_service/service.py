@@ -26,7 +26,7 @@ def run_archive_service(config: RunConfig, run_dir: Path, connect: list[str] | N
     book = ArchiveBook(config.archive, run_dir / "archive", seed=config.seed_for("archive"))
     session = open_client(config.zenoh, connect)
     server = QueryServer(session)
-    server.add(keys.archive_submit, lambda payload, _: book.submit(protocol.decode(payload, AgentSubmission)))
+    server.add_batched(keys.archive_submit, lambda payload: protocol.decode(payload, AgentSubmission), book.submit_many)
     server.add(keys.archive_stats, lambda payload, _: book.stats(), json_replies=True)
     server.add(keys.archive_elites, lambda payload, _: book.listing(), json_replies=True)
     server.add(f"{keys.prefix}/archive/elite/*", lambda payload, key: book.elite(key.rsplit("/", 1)[1]))
@@ -37,7 +37,7 @@ def run_archive_service(config: RunConfig, run_dir: Path, connect: list[str] | N
     try:
         while not stop.is_set():
             if server.poll() == 0:
-                time.sleep(0.002)
+                time.sleep(0.0005)
             now = time.monotonic()
             if book.dirty and now - last_snapshot >= config.logging.snapshot_interval_s:
                 book.snapshot()

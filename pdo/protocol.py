@@ -56,7 +56,7 @@ class WireTensor(BaseModel):
             raise ValueError(str(exc)) from None
         return self
 
-    def _view(self) -> np.ndarray:
+    def _view(self, check_finite: bool = True) -> np.ndarray:
         if self.dtype not in codec.ALLOWED_DTYPES:
             raise codec.CodecError(f"dtype {self.dtype!r} is not allowed")
         if any(d < 0 for d in self.shape):
@@ -70,7 +70,7 @@ class WireTensor(BaseModel):
                 f"shape {self.shape} of {self.dtype} needs {expected} bytes, got {len(self.data)}"
             )
         view = np.frombuffer(self.data, dtype=np_dtype).reshape(self.shape)
-        if view.dtype.kind == "f" and not np.isfinite(view).all():
+        if check_finite and view.dtype.kind == "f" and not np.isfinite(view).all():
             raise codec.CodecError("tensor contains NaN or infinite values")
         return view
 
@@ -78,9 +78,11 @@ class WireTensor(BaseModel):
     def from_array(cls, value: Any) -> WireTensor:
         return cls(**codec.tensor_to_parts(value))
 
-    def to_numpy(self) -> np.ndarray:
-        """A writable native-endian copy."""
-        return self._view().astype(np.dtype(self.dtype), copy=True)
+    def to_numpy(self, copy: bool = True) -> np.ndarray:
+        """A native-endian array; ``copy=False`` gives a read-only view of the message's bytes
+        (no second copy of a large state the receiver only stores). Validated on construction."""
+        view = self._view(check_finite=False)
+        return view.astype(np.dtype(self.dtype), copy=True) if copy else view
 
 
 TensorDict = dict[str, WireTensor]
@@ -91,8 +93,8 @@ def tensor_dict(tensors: Mapping[str, Any]) -> TensorDict:
     return {str(k): WireTensor.from_array(v) for k, v in tensors.items()}
 
 
-def numpy_dict(tensors: Mapping[str, WireTensor]) -> dict[str, np.ndarray]:
-    return {k: v.to_numpy() for k, v in tensors.items()}
+def numpy_dict(tensors: Mapping[str, WireTensor], copy: bool = True) -> dict[str, np.ndarray]:
+    return {k: v.to_numpy(copy) for k, v in tensors.items()}
 
 
 def _check_tensor_dict(tensors: TensorDict, what: str) -> TensorDict:

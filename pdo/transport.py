@@ -104,10 +104,17 @@ class QueryServer:
     def __init__(self, session: zenoh.Session) -> None:
         self._session = session
         self._entries: list[tuple[object, str, Handler, bool]] = []
+        self._batched: list[tuple[object, Callable, Callable]] = []
 
     def add(self, key: str, handler: Handler, json_replies: bool = False) -> None:
         queryable = self._session.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
         self._entries.append((queryable, key, handler, json_replies))
+
+    def add_batched(self, key: str, decode: Callable[[bytes | None], Message],
+                    handle: Callable[[list[Message]], list[Message]]) -> None:
+        """A queryable whose queued queries are handled together (e.g. one fsync for all)."""
+        queryable = self._session.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
+        self._batched.append((queryable, decode, handle))
 
     def poll(self) -> int:
         handled = 0
@@ -115,7 +122,24 @@ class QueryServer:
             while (query := queryable.try_recv()) is not None:
                 self._answer(query, key, handler, json_replies)
                 handled += 1
+        for queryable, decode, handle in self._batched:
+            handled += self._answer_batch(queryable, decode, handle)
         return handled
+
+    @staticmethod
+    def _answer_batch(queryable, decode, handle) -> int:
+        queries, requests, errors = [], [], {}
+        while (query := queryable.try_recv()) is not None:
+            try:
+                requests.append(decode(query.payload.to_bytes() if query.payload is not None else None))
+                queries.append(query)
+            except (ValueError, ProtocolError) as exc:
+                errors[len(errors)] = (query, ErrorReply(error=str(exc) or type(exc).__name__))
+        replies = handle(requests) if requests else []
+        for query, reply in [*zip(queries, replies, strict=True), *errors.values()]:
+            with query:
+                query.reply(query.key_expr, protocol.encode(reply))
+        return len(queries) + len(errors)
 
     @staticmethod
     def _answer(query: zenoh.Query, key: str, handler: Handler, json_replies: bool) -> None:
@@ -133,9 +157,10 @@ class QueryServer:
             query.reply(query.key_expr if "*" in key else key, data)
 
     def close(self) -> None:
-        for queryable, *_ in self._entries:
+        for queryable, *_ in [*self._entries, *self._batched]:
             queryable.undeclare()
         self._entries.clear()
+        self._batched.clear()
 
 
 class Latest:
