@@ -36,8 +36,7 @@ def run_archive_service(config: RunConfig, run_dir: Path, connect: list[str] | N
     last_snapshot = last_stats = time.monotonic()
     try:
         while not stop.is_set():
-            if server.poll() == 0:
-                time.sleep(0.0005)
+            server.poll(timeout=0.05)
             now = time.monotonic()
             if book.dirty and now - last_snapshot >= config.logging.snapshot_interval_s:
                 book.snapshot()

@@ -3,8 +3,9 @@ payloads through bare Zenoh queries (a queryable that only answers) in the same 
 
     python bench/archive_throughput.py [--learners 16 --seconds 10 --megabytes 1]
 
-Both sides: a router session in this process, the receiver in a separate process, ``--learners``
-sender threads each with its own client session. The archive is a priority queue of 10 with
+Both sides: a router session in this process, the receiver in a separate process (the bare one
+takes delivery of each payload and answers "ok"), ``--learners`` sender threads each with its
+own client session. The archive is a priority queue of 10 with
 random fitnesses, so most submissions are rejected on merit and the accepted ones pay a journal
 fsync. Target: archive >= 0.5 x bare.
 """
@@ -41,6 +42,7 @@ q = s.declare_queryable("bench/bare", zenoh.handlers.FifoChannel(1024))
 while True:
     query = q.recv()
     with query:
+        query.payload.to_bytes()  # take delivery of the payload, as any receiver must
         query.reply(query.key_expr, b"ok")
 """
 

@@ -126,7 +126,7 @@ class Coordinator:
                         live.update(self._table())
                 if self.config.budget.wall_time_s and time.time() - self.started > self.config.budget.wall_time_s:
                     break
-                time.sleep(0.05)
+                self.server.poll(timeout=0.05)
         return self._finish()
 
     def _on_alive(self, sample) -> None:

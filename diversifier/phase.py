@@ -40,6 +40,29 @@ def _policy_from_state(config: RunConfig, state: dict[str, np.ndarray], obs_spac
     return policy, normalizer
 
 
+#: relative size of the perturbation that separates exact copies (see _break_ties)
+COPY_JITTER = 0.05
+
+
+def _break_ties(policies: list, rng: np.random.Generator) -> None:
+    """Perturb a policy whose weights exactly equal an earlier one's.
+
+    The surrogate determinant stays finite for copies (the paper's point), but its gradient is
+    exactly zero there: the RBF of a zero distance is flat. So a copy (PBT exploitation, or an
+    archive with fewer elites than M) gets Gaussian noise of ``COPY_JITTER`` times each tensor's
+    spread before the phase, and the determinant then pushes the two apart.
+    """
+    seen: list[list[torch.Tensor]] = []
+    for policy in policies:
+        params = list(policy.parameters())
+        if any(all(torch.equal(a, b) for a, b in zip(params, other, strict=True)) for other in seen):
+            with torch.no_grad():
+                for p in params:
+                    scale = COPY_JITTER * (float(p.std()) if p.numel() > 1 else 0.0) + 1e-3
+                    p.add_(torch.as_tensor(rng.normal(0.0, scale, size=tuple(p.shape)), dtype=p.dtype))
+        seen.append([p.detach().clone() for p in params])
+
+
 def _kernel(config: RunConfig, outputs, discrete: bool) -> torch.Tensor:
     if discrete:
         return population_kernel("jsd", probs=outputs)
@@ -58,6 +81,7 @@ def diversify(config: RunConfig, agents: list[dict[str, np.ndarray]], states: np
         raise ValueError(f"kernel {config.diversity.kernel!r} does not fit a {kind} action space")
     built = [_policy_from_state(config, agent, obs_space, action_space) for agent in agents]
     policies, normalizers = [p for p, _ in built], [n for _, n in built]
+    _break_ties(policies, rng)
     parameters = [p for policy in policies for p in policy.parameters()]
     optimizer = torch.optim.Adam(parameters, lr=config.diversity.learning_rate)
     div = config.diversity

@@ -83,7 +83,7 @@ class DiversifierWorker:
                 time.sleep(0.2)
 
     def run_phase(self) -> bool:
-        """One auxiliary phase; False when the archive cannot offer two agents yet."""
+        """One auxiliary phase; False while the archive is empty."""
         mode = "clustered" if self.config.diversity.selection == "clustered" else "top"
         try:
             batch = request(self.session, self.keys.archive_select,
@@ -91,13 +91,16 @@ class DiversifierWorker:
         except TransportError as exc:
             log.info("archive not answering yet: %s", exc)
             return False
-        if len(batch.elites) < 2:
+        if not batch.elites:
             return False
+        # fewer elites than M: the population is padded with copies, which the surrogate
+        # determinant (positive definite even for identical agents) pushes apart
+        elites = [batch.elites[i % len(batch.elites)] for i in range(max(2, self.config.population))]
         started = time.time()
-        agents = [protocol.numpy_dict(e.state) for e in batch.elites]
+        agents = [protocol.numpy_dict(e.state) for e in elites]
         result = diversify(self.config, agents, np.asarray(self.states), *self.spaces, self.rng)
         submitted = inserted = 0
-        for elite, state, policy, normalizer in zip(batch.elites, result.states, result.policies, result.normalizers,
+        for elite, state, policy, normalizer in zip(elites, result.states, result.policies, result.normalizers,
                                                      strict=True):
             evaluation = evaluate_policy(self.config, policy, normalizer, None, seed=self.config.seed_for("eval"))
             descriptor = None if evaluation.descriptor is None else [float(d) for d in evaluation.descriptor]
@@ -109,7 +112,7 @@ class DiversifierWorker:
             submitted += 1
         ended = time.time()
         status = DiversifierStatus(phase=self.phase, started_at=started, ended_at=ended,
-                                   agents=[e.info.id for e in batch.elites], logdet_before=result.logdets[0],
+                                   agents=[e.info.id for e in elites], logdet_before=result.logdets[0],
                                    logdet_after=result.logdets[-1], submitted=submitted, inserted=inserted)
         publish(self.status_out, status)
         with (self.dir / "phases.csv").open("a") as handle:

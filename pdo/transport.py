@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import queue
 import threading
 from collections.abc import Callable
 from typing import TypeVar
@@ -94,52 +95,69 @@ Handler = Callable[[bytes | None, str], Message]
 
 
 class QueryServer:
-    """Queryables answered from the owner's thread: ``poll()`` drains their channels.
+    """Queryables answered from the owner's thread: ``poll()`` waits for and answers queries.
 
-    Keeping every handler on one thread means the state behind them needs no lock, and Zenoh's
-    own threads never block on a handler (a slow fsync, say). A handler that raises ValueError
-    (bad input) answers with an ErrorReply and changes nothing.
+    Zenoh's callbacks only enqueue the query (they never block or call Zenoh); the owner's
+    thread answers everything, so the state behind the handlers needs no lock and a slow fsync
+    never stalls Zenoh. A handler that raises ValueError (bad input) answers with an
+    ErrorReply and changes nothing. Batched queryables hand all their queued queries to one
+    call (the archive commits a whole batch with one fsync).
     """
 
     def __init__(self, session: zenoh.Session) -> None:
         self._session = session
-        self._entries: list[tuple[object, str, Handler, bool]] = []
-        self._batched: list[tuple[object, Callable, Callable]] = []
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._queryables: list = []
+        self._entries: list[tuple[str, Handler, bool]] = []
+        self._batched: list[tuple[Callable, Callable]] = []
+
+    def _declare(self, key: str, tag: tuple[str, int]) -> None:
+        self._queryables.append(self._session.declare_queryable(key, lambda q: self._queue.put((tag, q))))
 
     def add(self, key: str, handler: Handler, json_replies: bool = False) -> None:
-        queryable = self._session.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
-        self._entries.append((queryable, key, handler, json_replies))
+        self._declare(key, ("single", len(self._entries)))
+        self._entries.append((key, handler, json_replies))
 
     def add_batched(self, key: str, decode: Callable[[bytes | None], Message],
                     handle: Callable[[list[Message]], list[Message]]) -> None:
-        """A queryable whose queued queries are handled together (e.g. one fsync for all)."""
-        queryable = self._session.declare_queryable(key, zenoh.handlers.FifoChannel(1024))
-        self._batched.append((queryable, decode, handle))
+        self._declare(key, ("batch", len(self._batched)))
+        self._batched.append((decode, handle))
 
-    def poll(self) -> int:
-        handled = 0
-        for queryable, key, handler, json_replies in self._entries:
-            while (query := queryable.try_recv()) is not None:
-                self._answer(query, key, handler, json_replies)
-                handled += 1
-        for queryable, decode, handle in self._batched:
-            handled += self._answer_batch(queryable, decode, handle)
-        return handled
+    def poll(self, timeout: float = 0.0) -> int:
+        """Answer every queued query, waiting up to ``timeout`` seconds for the first one."""
+        try:
+            first = self._queue.get(timeout=timeout) if timeout > 0 else self._queue.get_nowait()
+        except queue.Empty:
+            return 0
+        pending = [first]
+        while True:
+            try:
+                pending.append(self._queue.get_nowait())
+            except queue.Empty:
+                break
+        batches: dict[int, list] = {}
+        for (kind, index), query in pending:
+            if kind == "single":
+                self._answer(query, *self._entries[index])
+            else:
+                batches.setdefault(index, []).append(query)
+        for index, queries in batches.items():
+            self._answer_batch(queries, *self._batched[index])
+        return len(pending)
 
     @staticmethod
-    def _answer_batch(queryable, decode, handle) -> int:
-        queries, requests, errors = [], [], {}
-        while (query := queryable.try_recv()) is not None:
+    def _answer_batch(queries: list, decode: Callable, handle: Callable) -> None:
+        accepted, requests, refused = [], [], []
+        for query in queries:
             try:
                 requests.append(decode(query.payload.to_bytes() if query.payload is not None else None))
-                queries.append(query)
+                accepted.append(query)
             except (ValueError, ProtocolError) as exc:
-                errors[len(errors)] = (query, ErrorReply(error=str(exc) or type(exc).__name__))
+                refused.append((query, ErrorReply(error=str(exc) or type(exc).__name__)))
         replies = handle(requests) if requests else []
-        for query, reply in [*zip(queries, replies, strict=True), *errors.values()]:
+        for query, reply in [*zip(accepted, replies, strict=True), *refused]:
             with query:
                 query.reply(query.key_expr, protocol.encode(reply))
-        return len(queries) + len(errors)
 
     @staticmethod
     def _answer(query: zenoh.Query, key: str, handler: Handler, json_replies: bool) -> None:
@@ -157,10 +175,15 @@ class QueryServer:
             query.reply(query.key_expr if "*" in key else key, data)
 
     def close(self) -> None:
-        for queryable, *_ in [*self._entries, *self._batched]:
+        for queryable in self._queryables:
             queryable.undeclare()
-        self._entries.clear()
-        self._batched.clear()
+        self._queryables.clear()
+        while True:  # drop (and so answer "no reply" to) whatever is still queued
+            try:
+                _, query = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            query.drop()
 
 
 class Latest:

@@ -10,7 +10,7 @@ learner:
   eval_interval: 1
   ppo: {num_steps: 64, minibatch_size: 32, update_epochs: 2, hidden_sizes: [16, 16]}
 archive: {kind: grid, dims: [10], ranges: [[-1.0, 1.0]]}
-diversity: {epochs: 10, states_per_batch: 64, state_buffer_size: 512, learning_rate: 0.01, include_std: false}
+diversity: {epochs: 20, states_per_batch: 64, state_buffer_size: 512, learning_rate: 0.05, include_std: false}
 exploitation: {interval_steps: 512}
 budget: {env_steps_per_learner: 1024}
 logging: {output_dir: runs/smoke, tensorboard: false, progress: false, snapshot_interval_s: 2}
