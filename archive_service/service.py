@@ -7,15 +7,27 @@ import threading
 import time
 from pathlib import Path
 
+import zenoh
+
 from pdo import protocol
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
-from pdo.protocol import AgentSubmission, SelectRequest
+from pdo.protocol import AgentSubmission, Command, SelectRequest
 from pdo.transport import QueryServer, open_client, publish, publisher
 
 from .book import ArchiveBook
 
 log = logging.getLogger(__name__)
+
+
+def _stop_requested(commands) -> bool:
+    while (sample := commands.try_recv()) is not None:
+        try:
+            if protocol.decode(sample.payload.to_bytes(), Command).action == "stop":
+                return True
+        except protocol.ProtocolError:
+            continue
+    return False
 
 
 def run_archive_service(config: RunConfig, run_dir: Path, connect: list[str] | None = None,
@@ -33,10 +45,13 @@ def run_archive_service(config: RunConfig, run_dir: Path, connect: list[str] | N
     server.add(keys.archive_select, lambda payload, _: book.select(protocol.decode(payload, SelectRequest)))
     stats_out = publisher(session, keys.archive_stats)
     token = session.liveliness().declare_token(keys.alive("archive"))
+    commands = session.declare_subscriber(keys.archive_command, zenoh.handlers.FifoChannel(16))
     last_snapshot = last_stats = time.monotonic()
     try:
         while not stop.is_set():
             server.poll(timeout=0.05)
+            if _stop_requested(commands):
+                break
             now = time.monotonic()
             if book.dirty and now - last_snapshot >= config.logging.snapshot_interval_s:
                 book.snapshot()
@@ -48,6 +63,7 @@ def run_archive_service(config: RunConfig, run_dir: Path, connect: list[str] | N
     finally:
         book.close()
         token.undeclare()
+        commands.undeclare()
         server.close()
         stats_out.undeclare()
         session.close()

@@ -18,6 +18,7 @@ import socket
 import sys
 from pathlib import Path
 
+import yaml
 import zenoh
 
 from pdo import protocol
@@ -30,8 +31,8 @@ MODULES = {"learner": "pdo.learner.worker", "diversifier": "pdo.diversifier.work
            "archive": "pdo.archive_service.worker"}
 
 
-def _session(connect: list[str]) -> zenoh.Session:
-    return open_client(ZenohConfig(connect=connect), connect)
+def _session(connect: list[str], zenoh_config: Path | None = None) -> zenoh.Session:
+    return open_client(ZenohConfig(connect=connect, config_file=zenoh_config), connect)
 
 
 def discover_run(session: zenoh.Session, timeout: float = 5.0) -> str:
@@ -47,7 +48,7 @@ def _keys(session: zenoh.Session, run_id: str | None) -> RunKeys:
 
 
 def status(args: argparse.Namespace) -> int:
-    session = _session(args.connect)
+    session = _session(args.connect, args.zenoh_config)
     try:
         keys = _keys(session, args.run_id)
         data = request_json(session, keys.coordinator_status)
@@ -67,7 +68,7 @@ def status(args: argparse.Namespace) -> int:
 
 
 def archive(args: argparse.Namespace) -> int:
-    session = _session(args.connect)
+    session = _session(args.connect, args.zenoh_config)
     try:
         keys = _keys(session, args.run_id)
         if args.what in ("stats", "elites"):
@@ -95,8 +96,9 @@ def worker(argv: list[str] | None = None) -> None:
     parser.add_argument("--run-id")
     parser.add_argument("--index", type=int, help="ask for this learner index")
     parser.add_argument("--run-dir", type=Path, help="local folder for checkpoints (default runs/<run>-<host>)")
+    parser.add_argument("--zenoh-config", type=Path, help="this host's Zenoh JSON5 (TLS): deploy/zenoh/worker.json5")
     args = parser.parse_args(argv)
-    session = _session(args.connect)
+    session = _session(args.connect, args.zenoh_config)
     try:
         keys = _keys(session, args.run_id)
         join = JoinRequest(role=args.role, host=socket.gethostname(), pid=os.getpid(), requested_index=args.index)
@@ -107,7 +109,10 @@ def worker(argv: list[str] | None = None) -> None:
         raise SystemExit(f"the coordinator refused: {reply.reason}")
     run_dir = args.run_dir or Path("runs") / f"{keys.run_id}-{socket.gethostname()}-{args.role}-{reply.index}"
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.yaml").write_text(reply.config_yaml)
+    config = yaml.safe_load(reply.config_yaml)
+    # the router's own Zenoh file (its TLS keys) means nothing here: use this host's
+    config.setdefault("zenoh", {})["config_file"] = str(args.zenoh_config.resolve()) if args.zenoh_config else None
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
     command = [sys.executable, "-m", MODULES[args.role], "--config", str(run_dir / "config.yaml"),
                "--run-dir", str(run_dir)]
     if args.role == "learner":
@@ -129,6 +134,7 @@ def main(argv: list[str] | None = None) -> None:
         command.add_argument("--connect", action="append", required=True)
         command.add_argument("--run-id")
         command.add_argument("--json", action="store_true", help="status: print the raw JSON")
+        command.add_argument("--zenoh-config", type=Path, help="a Zenoh JSON5 file (TLS)")
     args = parser.parse_args(argv)
     try:
         code = status(args) if args.command == "status" else archive(args)

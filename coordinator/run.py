@@ -56,8 +56,9 @@ METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "max_fitness", "me
 
 class Coordinator:
     def __init__(self, config: RunConfig, run_dir: Path, local_learners: bool = True, max_restarts: int = 3,
-                 console: Console | None = None) -> None:
+                 console: Console | None = None, local_services: bool = True) -> None:
         self.config, self.run_dir, self.local_learners = config, run_dir, local_learners
+        self.local_services = local_services
         self.console = console or Console()
         self.keys = RunKeys(config.run_id)
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -70,11 +71,14 @@ class Coordinator:
         self.server.add(self.keys.coordinator_join, lambda payload, _: self.join(protocol.decode(payload, JoinRequest)))
         self.remote: dict[tuple[str, int], ActorInfo] = {}
         self.alive: set[tuple[str, int]] = set()
+        self._seen_alive: set[tuple[str, int]] = set()
+        self._joined_at: dict[tuple[str, int], float] = {}
         self._liveliness = self.session.liveliness().declare_subscriber(self.keys.alive_all, self._on_alive,
                                                                        history=True)
         self.population = config.population
         self.commands = {i: publisher(self.session, self.keys.learner_command(i)) for i in range(config.population)}
         self.diversifier_command = publisher(self.session, self.keys.diversifier_command)
+        self.archive_command = publisher(self.session, self.keys.archive_command)
         self.supervisor = Supervisor(self.config_path, run_dir, config.zenoh.listen, max_restarts)
         self.schedule = ExploitationSchedule(config.exploitation, config.population)
         self.started = time.time()
@@ -104,12 +108,13 @@ class Coordinator:
     # ------------------------------------------------------------------ the run
 
     def run(self, stop: threading.Event) -> dict:
-        self.supervisor.start("archive")
-        self._wait_for_archive(stop)
+        if self.local_services:
+            self.supervisor.start("archive")
+        self._wait_for_archive(stop, timeout=60.0 if self.local_services else 600.0)
         if self.local_learners:
             for index in range(self.config.population):
                 self.supervisor.start("learner", index)
-        if self.config.method == "pdo":
+        if self.config.method == "pdo" and self.local_services:
             self.supervisor.start("diversifier")
         last_stats = 0.0
         with Live(self._table(), console=self.console, refresh_per_second=2,
@@ -137,6 +142,7 @@ class Coordinator:
             return
         if sample.kind == zenoh.SampleKind.PUT:
             self.alive.add((role, index))
+            self._seen_alive.add((role, index))
         else:
             self.alive.discard((role, index))
 
@@ -146,7 +152,10 @@ class Coordinator:
             taken = (request_.role, 0) in self.alive
             index = 0
         else:
-            busy = self.alive | {key for key, w in self.supervisor.workers.items() if w.running}
+            # busy: alive, running here, or handed out moments ago to a worker still starting up
+            reserved = {key for key, when in self._joined_at.items()
+                        if key not in self._seen_alive and time.time() - when < 120.0}
+            busy = self.alive | reserved | {key for key, w in self.supervisor.workers.items() if w.running}
             free = [i for i in range(self.population) if ("learner", i) not in busy]
             index = request_.requested_index if request_.requested_index is not None else (
                 free[0] if free else self.population)
@@ -155,6 +164,8 @@ class Coordinator:
             return JoinReply(accepted=False, reason=f"{request_.role} {index} is already running")
         if request_.role == "learner" and index >= self.population:
             self._grow(index + 1)
+        self._joined_at[(request_.role, index)] = time.time()
+        self._seen_alive.discard((request_.role, index))
         self.remote[(request_.role, index)] = ActorInfo(role=request_.role, index=index, host=request_.host,
                                                         pid=request_.pid)
         self.event("join", request_.role, index, f"{request_.host} pid {request_.pid}")
@@ -169,6 +180,7 @@ class Coordinator:
     def _wait_for_archive(self, stop: threading.Event, timeout: float = 60.0) -> None:
         deadline = time.monotonic() + timeout
         while not stop.is_set():
+            self.server.poll()  # remote workers join meanwhile
             try:
                 self.stats = request(self.session, self.keys.archive_stats, None, ArchiveStatsReply, timeout=2.0)
                 return
@@ -280,6 +292,7 @@ class Coordinator:
         listing = None
         with contextlib.suppress(TransportError):
             listing = request_json(self.session, self.keys.archive_elites, timeout=10.0)
+        publish(self.archive_command, Command(action="stop", reason="run over"))  # a remote archive
         self.supervisor.stop("archive")
         figures = [metric_curves(self.run_dir / "metrics.csv", self.run_dir / "metrics.png")]
         if listing is not None:
@@ -310,7 +323,7 @@ class Coordinator:
         self.diversifier.close()
         self._liveliness.undeclare()
         self.server.close()
-        for pub in [*self.commands.values(), self.diversifier_command]:
+        for pub in [*self.commands.values(), self.diversifier_command, self.archive_command]:
             pub.undeclare()
         for handle, _ in (self._metrics, self._events):
             handle.close()
@@ -325,6 +338,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
     parser.add_argument("--run-dir", type=Path, help="default: logging.output_dir / run_id")
     parser.add_argument("--no-local-learners", action="store_true", help="learners join with pdo-worker")
+    parser.add_argument("--no-local-workers", action="store_true",
+                        help="every role (archive, learners, diversifier) joins with pdo-worker from other hosts")
     parser.add_argument("--max-restarts", type=int, default=3)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s coordinator %(levelname)s %(message)s")
@@ -339,8 +354,8 @@ def main(argv: list[str] | None = None) -> None:
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())
-    coordinator = Coordinator(config, run_dir, local_learners=not args.no_local_learners,
-                              max_restarts=args.max_restarts)
+    coordinator = Coordinator(config, run_dir, local_learners=not (args.no_local_learners or args.no_local_workers),
+                              max_restarts=args.max_restarts, local_services=not args.no_local_workers)
     try:
         coordinator.run(stop)
     finally:

@@ -179,6 +179,9 @@ class ZenohConfig(StrictModel):
     connect: list[str] = Field(default_factory=list, description="Router endpoints a worker connects to.")
     multicast_scouting: bool = Field(False, description="Zenoh multicast scouting (off: explicit endpoints).")
     lease_ms: int = Field(2500, ge=100, description="Transport lease: how fast a hung peer is noticed.")
+    config_file: Path | None = Field(
+        None, description="A Zenoh JSON5 config (e.g. deploy/zenoh/*.json5 for TLS); the fields above override it."
+    )
 
     @field_validator("listen", "connect")
     @classmethod

@@ -58,6 +58,11 @@ class RunKeys:
         """Query: SelectRequest (sample / top / clustered) -> EliteBatchReply."""
         return f"{self.prefix}/archive/select"
 
+    @property
+    def archive_command(self) -> str:
+        """Pub (coordinator -> archive): Command stop (snapshot and exit), for a remote archive."""
+        return f"{self.prefix}/archive/command"
+
     # --- learners
     def learner(self, index: int) -> str:
         return f"{self.prefix}/learner/{_chunk(index, 'learner index')}"

@@ -32,7 +32,7 @@ class TransportError(RuntimeError):
 
 def session_config(mode: str, zconfig: ZenohConfig, listen: list[str] | None = None,
                    connect: list[str] | None = None) -> zenoh.Config:
-    config = zenoh.Config()
+    config = zenoh.Config.from_file(str(zconfig.config_file)) if zconfig.config_file else zenoh.Config()
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("scouting/multicast/enabled", json.dumps(zconfig.multicast_scouting))
     config.insert_json5("transport/link/tx/lease", json.dumps(zconfig.lease_ms))
