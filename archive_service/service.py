@@ -13,7 +13,7 @@ from pdo import protocol
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
 from pdo.protocol import AgentSubmission, Command, SelectRequest
-from pdo.transport import QueryServer, open_client, publish, publisher
+from pdo.transport import QueryServer, publish, publisher
 
 from .book import ArchiveBook
 
@@ -30,13 +30,10 @@ def _stop_requested(commands) -> bool:
     return False
 
 
-def run_archive_service(config: RunConfig, run_dir: Path, connect: list[str] | None = None,
-                        stop: threading.Event | None = None) -> None:
-    """Serve until ``stop`` is set (SIGTERM/SIGINT in the worker entry point); snapshot on the way out."""
-    stop = stop or threading.Event()
+def serve_archive(config: RunConfig, run_dir: Path, session: zenoh.Session, stop: threading.Event) -> None:
+    """Serve until ``stop`` is set (SIGTERM/SIGINT) or the coordinator says stop; snapshot on the way out."""
     keys = RunKeys(config.run_id)
     book = ArchiveBook(config.archive, run_dir / "archive", seed=config.seed_for("archive"))
-    session = open_client(config.zenoh, connect)
     server = QueryServer(session)
     server.add_batched(keys.archive_submit, lambda payload: protocol.decode(payload, AgentSubmission), book.submit_many)
     server.add(keys.archive_stats, lambda payload, _: book.stats(), json_replies=True)
@@ -44,7 +41,6 @@ def run_archive_service(config: RunConfig, run_dir: Path, connect: list[str] | N
     server.add(f"{keys.prefix}/archive/elite/*", lambda payload, key: book.elite(key.rsplit("/", 1)[1]))
     server.add(keys.archive_select, lambda payload, _: book.select(protocol.decode(payload, SelectRequest)))
     stats_out = publisher(session, keys.archive_stats)
-    token = session.liveliness().declare_token(keys.alive("archive"))
     commands = session.declare_subscriber(keys.archive_command, zenoh.handlers.FifoChannel(16))
     last_snapshot = last_stats = time.monotonic()
     try:
@@ -62,9 +58,7 @@ def run_archive_service(config: RunConfig, run_dir: Path, connect: list[str] | N
         server.poll()  # answer what is already queued before shutting down
     finally:
         book.close()
-        token.undeclare()
         commands.undeclare()
         server.close()
         stats_out.undeclare()
-        session.close()
         log.info("archive service stopped; snapshot in %s", run_dir / "archive")

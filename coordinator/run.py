@@ -288,6 +288,7 @@ class Coordinator:
             publish(self.commands[index], Command(action="stop", reason="run over"))
         self.supervisor.stop("learner")
         self.supervisor.stop("diversifier")
+        self._wait_for_remote_workers(timeout=60.0)  # their last submissions still need the archive
         self._record_stats()
         listing = None
         with contextlib.suppress(TransportError):
@@ -302,6 +303,15 @@ class Coordinator:
                    "exploitations": len(self.schedule.history), "run_dir": str(self.run_dir)}
         self._print_summary(summary)
         return summary
+
+    def _wait_for_remote_workers(self, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            remote = [key for key in self.alive if key[0] != "archive" and not (
+                key in self.supervisor.workers and not self.supervisor.workers[key].running)]
+            if not remote:
+                return
+            self.server.poll(timeout=0.2)
 
     def _print_summary(self, summary: dict) -> None:
         table = Table(title=f"PDO run {self.config.run_id} finished in {time.time() - self.started:.0f} s")

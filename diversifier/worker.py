@@ -10,10 +10,8 @@ origin ``diversity``; the archive admits it only on merit. Phase start and end t
 
 from __future__ import annotations
 
-import argparse
 import collections
 import logging
-import signal
 import threading
 import time
 import uuid
@@ -21,18 +19,17 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import torch
 import zenoh
 
 import pdo.envs  # noqa: F401  (registers the dogfight)
 from pdo import protocol
 from pdo.config import RunConfig
-from pdo.config_loader import load_config
 from pdo.keys import RunKeys
 from pdo.learner.evaluation import evaluate_policy
+from pdo.process import run_worker, worker_arguments
 from pdo.protocol import AgentSubmission, DiversifierStatus, EliteBatchReply, EliteInfo, SelectRequest, StateSample
 from pdo.protocol import SubmitReply as Reply
-from pdo.transport import TransportError, open_client, publish, publisher, request
+from pdo.transport import TransportError, publish, publisher, request
 
 from .phase import diversify
 
@@ -138,26 +135,16 @@ class DiversifierWorker:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="pdo.diversifier.worker", description=__doc__.splitlines()[0])
-    parser.add_argument("--config", required=True, type=Path)
-    parser.add_argument("--connect", action="append")
-    parser.add_argument("--run-dir", type=Path)
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s diversifier %(levelname)s %(message)s")
-    config = load_config(args.config)
-    torch.set_num_threads(config.learner.torch_threads)
-    stop = threading.Event()
-    for signum in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(signum, lambda *_: stop.set())
-    session = open_client(config.zenoh, args.connect)
-    token = session.liveliness().declare_token(RunKeys(config.run_id).alive("diversifier"))
-    worker = DiversifierWorker(config, args.run_dir or args.config.parent, session)
-    try:
-        worker.run(stop)
-    finally:
-        worker.close()
-        token.undeclare()
-        session.close()
+    args = worker_arguments("pdo.diversifier.worker", __doc__.splitlines()[0]).parse_args(argv)
+
+    def body(config: RunConfig, run_dir: Path, session: zenoh.Session, stop: threading.Event) -> None:
+        worker = DiversifierWorker(config, run_dir, session)
+        try:
+            worker.run(stop)
+        finally:
+            worker.close()
+
+    run_worker(args, "diversifier", 0, body)
 
 
 if __name__ == "__main__":

@@ -11,9 +11,7 @@ evaluation, so a killed learner restarts where it was and loses no evaluated age
 
 from __future__ import annotations
 
-import argparse
 import logging
-import signal
 import socket
 import threading
 import time
@@ -21,14 +19,13 @@ import uuid
 from pathlib import Path
 
 import numpy as np
-import torch
 import zenoh
 
 from pdo import protocol
 from pdo.config import RunConfig
-from pdo.config_loader import load_config
 from pdo.files import atomic_write_bytes
 from pdo.keys import RunKeys
+from pdo.process import run_worker, worker_arguments
 from pdo.protocol import (
     AgentSubmission,
     Command,
@@ -39,7 +36,7 @@ from pdo.protocol import (
     StateSample,
     SubmitReply,
 )
-from pdo.transport import TransportError, open_client, publish, publisher, request
+from pdo.transport import TransportError, publish, publisher, request
 
 from .factory import make_learner
 from .state import learner_state, load_checkpoint, load_learner_state, save_checkpoint
@@ -166,32 +163,23 @@ class LearnerWorker:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="pdo.learner.worker", description=__doc__.splitlines()[0])
-    parser.add_argument("--config", required=True, type=Path, help="the run's resolved config.yaml")
+    parser = worker_arguments("pdo.learner.worker", __doc__.splitlines()[0])
     parser.add_argument("--index", type=int, required=True)
-    parser.add_argument("--connect", action="append", help="router endpoint(s), e.g. tcp/127.0.0.1:7447")
-    parser.add_argument("--run-dir", type=Path, help="default: the config file's folder")
     parser.add_argument("--start-from-archive", action="store_true",
                         help="a late joiner: start from a uniform archive sample when the archive has one")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format=f"%(asctime)s learner {args.index} %(levelname)s %(message)s")
-    config = load_config(args.config)
-    torch.set_num_threads(config.learner.torch_threads)
-    stop = threading.Event()
-    for signum in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(signum, lambda *_: stop.set())
-    session = open_client(config.zenoh, args.connect)
-    token = session.liveliness().declare_token(RunKeys(config.run_id).alive("learner", args.index))
-    worker = LearnerWorker(config, args.index, args.run_dir or args.config.parent, session)
-    if args.start_from_archive and not worker.restarted:
-        worker.start_from_archive()
-    try:
-        worker.run(stop)
-    finally:
-        worker.close()
-        token.undeclare()
-        session.close()
-    log.info("learner %d done on %s", args.index, socket.gethostname())
+
+    def body(config: RunConfig, run_dir: Path, session: zenoh.Session, stop: threading.Event) -> None:
+        worker = LearnerWorker(config, args.index, run_dir, session)
+        if args.start_from_archive and not worker.restarted:
+            worker.start_from_archive()
+        try:
+            worker.run(stop)
+        finally:
+            worker.close()
+        log.info("learner %d done on %s", args.index, socket.gethostname())
+
+    run_worker(args, "learner", args.index, body)
 
 
 if __name__ == "__main__":

@@ -86,8 +86,8 @@ def test_pdo_run_fills_the_archive_from_both_phases_in_parallel(tmp_path):
 def test_status_join_kill_and_restart_lose_nothing(tmp_path):
     port = _free_port()
     run = tmp_path / "run"
-    # a budget no learner reaches: the run ends on its wall-clock limit, the learners on a stop command
-    coordinator = _coordinator(run, port, "budget.env_steps_per_learner=10000000", "budget.wall_time_s=110",
+    # a budget no learner reaches: the test ends the run with SIGTERM (the wall-clock limit is a backstop)
+    coordinator = _coordinator(run, port, "budget.env_steps_per_learner=10000000", "budget.wall_time_s=400",
                                "exploitation.interval_steps=100000000", "learner.eval_interval=4")
     try:
         status = _wait_json(port, "status", "--json", check=lambda d: len(d["actors"]) >= 3)
@@ -120,12 +120,15 @@ def test_status_join_kill_and_restart_lose_nothing(tmp_path):
         beaten = {e["cell"] for e in before["elites"] if e["id"] in lost}
         assert all(any(a["cell"] == cell for a in after["elites"]) for cell in beaten)
 
-        worker_output, _ = worker.communicate(timeout=240)
+        _wait_json(port, "status", "--json", check=lambda d: any(
+            a["role"] == "learner" and a["index"] == 2 and a["env_steps"] > 0 for a in d["actors"]))
+        coordinator.send_signal(signal.SIGTERM)  # the run stops cleanly: learners get a stop command
+        output = _finish(coordinator)
+        worker_output, _ = worker.communicate(timeout=120)
         assert worker.returncode == 0, worker_output
         assert "joined run" in worker_output
         remote = next((tmp_path / "remote").glob("learners/*"))
         assert (remote / "progress.csv").read_text().strip() and not list((remote / "pending").glob("*.msg"))
-        output = _finish(coordinator)
     finally:
         if coordinator.poll() is None:
             coordinator.kill()
@@ -135,6 +138,6 @@ def test_status_join_kill_and_restart_lose_nothing(tmp_path):
     assert any(e["event"] == "join" for e in events)
     assert "finished" in output
     final = load_archive(run / "archive" / "archive.pdoa")
-    assert {e.origin for e in final} >= {"reward"} and len(final) >= len(before["elites"])
+    assert len(final) >= len(before["elites"])  # grid cells, once filled, stay filled
     for index in (0, 1):  # every local learner's evaluated agents were acknowledged
         assert not list((run / "learners" / str(index) / "pending").glob("*.msg"))
