@@ -27,7 +27,7 @@ from rich.live import Live
 from rich.table import Table
 
 from pdo import protocol
-from pdo.config import RunConfig
+from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.config_loader import config_from_mapping, load_config, save_config
 from pdo.keys import RunKeys
 from pdo.protocol import (
@@ -360,6 +360,9 @@ def main(argv: list[str] | None = None) -> None:
 
         config = config_from_mapping(apply_overrides(default_config().model_dump(mode="json"), args.set),
                                      source="embedded default")
+    if config.method in BANDIT_METHODS:
+        raise SystemExit(f"method {config.method} cannot run yet: its bandit-weighted DvD objective is not built "
+                         "(the config validates); runnable methods: ppo, ppg (pdo-train), pbt, pdo")
     run_dir = args.run_dir or Path(config.logging.output_dir) / config.run_id
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
