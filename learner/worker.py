@@ -100,7 +100,8 @@ class LearnerWorker:
             reply = request(self.session, self.keys.archive_elite(elite_id), None, EliteBatchReply, timeout=30.0)
             load_learner_state(self.learner, protocol.numpy_dict(reply.elites[0].state), exploit=True)
             self.fitness = reply.elites[0].info.fitness
-            (self.dir / "exploits.log").open("a").write(f"{time.time():.3f} {self.learner.env_steps} {elite_id}\n")
+            with (self.dir / "exploits.log").open("a") as handle:
+                handle.write(f"{time.time():.3f} {self.learner.env_steps} {elite_id}\n")
             log.info("learner %d exploited elite %s", self.index, elite_id)
         except (TransportError, ValueError, IndexError) as exc:
             log.warning("learner %d could not exploit %s: %s", self.index, elite_id, exc)
