@@ -135,7 +135,9 @@ class Coordinator:
         return self._finish()
 
     def _on_alive(self, sample) -> None:
-        """Liveliness: a token appears when an actor starts and vanishes within moments of its death."""
+        """Liveliness: a token appears when an actor starts and vanishes within moments of its death.
+
+        Runs on a Zenoh thread; the main thread only reads ``self.alive`` through copies."""
         try:
             role, index = RunKeys.parse_alive(str(sample.key_expr))
         except ValueError:
@@ -307,7 +309,7 @@ class Coordinator:
     def _wait_for_remote_workers(self, timeout: float) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            remote = [key for key in self.alive if key[0] != "archive" and not (
+            remote = [key for key in set(self.alive) if key[0] != "archive" and not (
                 key in self.supervisor.workers and not self.supervisor.workers[key].running)]
             if not remote:
                 return
