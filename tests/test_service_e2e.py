@@ -44,6 +44,17 @@ def _finish(process: subprocess.Popen, timeout: float = 240.0) -> str:
     return output
 
 
+def _stop_everything(coordinator: subprocess.Popen, run: Path) -> None:
+    """After a failure: stop the coordinator cleanly, then any worker of this run still alive."""
+    if coordinator.poll() is None:
+        coordinator.send_signal(signal.SIGTERM)
+        try:
+            coordinator.wait(60)
+        except subprocess.TimeoutExpired:
+            coordinator.kill()
+    subprocess.run(["pkill", "-9", "-f", str(run.parent)], capture_output=True)  # the remote worker too
+
+
 def _rows(path: Path) -> list[dict]:
     with open(path) as handle:
         return list(csv.DictReader(handle))
@@ -64,7 +75,11 @@ def _wait_json(port: int, *args: str, deadline_s: float = 60.0, check=lambda dat
 def test_pdo_run_fills_the_archive_from_both_phases_in_parallel(tmp_path):
     port = _free_port()
     run = tmp_path / "run"
-    output = _finish(_coordinator(run, port, "budget.env_steps_per_learner=3072"))
+    coordinator = _coordinator(run, port, "budget.env_steps_per_learner=3072")
+    try:
+        output = _finish(coordinator)
+    finally:
+        _stop_everything(coordinator, run)
     assert "finished" in output
     archive = load_archive(run / "archive" / "archive.pdoa")
     origins = {elite.origin for elite in archive}
@@ -130,8 +145,7 @@ def test_status_join_kill_and_restart_lose_nothing(tmp_path):
         remote = next((tmp_path / "remote").glob("learners/*"))
         assert (remote / "progress.csv").read_text().strip() and not list((remote / "pending").glob("*.msg"))
     finally:
-        if coordinator.poll() is None:
-            coordinator.kill()
+        _stop_everything(coordinator, run)
     events = _rows(run / "events.csv")
     assert any(e["event"] == "restart" and e["role"] == "learner" for e in events)
     assert any(e["event"] == "restart" and e["role"] == "archive" for e in events)
