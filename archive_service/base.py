@@ -77,7 +77,7 @@ class Archive(ABC):
     ) -> bool:
         """Offer one agent to the archive; returns True when it was inserted.
 
-        The insertion rule is the subclass's (see its ``add`` notes). ``agent`` is stored as
+        The insertion rule is the subclass's (see its class docstring). ``agent`` is stored as
         given. ``descriptor`` is a 1-D sequence of ``D`` finite numbers (shape ``(D,)``).
         ``elite_id`` defaults to a fresh uuid4 hex and must not already be in the archive;
         ``time`` defaults to ``time.time()``.

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from .base import Archive
-from .elite import Elite, Origin
+from .elite import Elite
 from .validation import check_descriptor, check_ranges
 
 #: Added to the scaled coordinate before flooring, exactly as pyribs' GridArchive does
@@ -28,6 +28,10 @@ class GridArchive(Archive, kind="grid"):
     Dimension ``i`` is cut into ``dims[i]`` equal bins over ``[low, high]``. A descriptor outside
     the ranges is clipped into the edge cells, and a value exactly at ``high`` belongs to the
     last cell. Cells are numbered row-major (C order, as ``np.ravel_multi_index``).
+
+    Insertion rule of :meth:`add` (``descriptor`` of shape ``(len(dims),)`` is required): the
+    agent enters when its cell is empty, or replaces the cell's elite when its fitness is
+    STRICTLY greater; on a tie the incumbent stays (as in pyribs).
     """
 
     def __init__(
@@ -39,35 +43,6 @@ class GridArchive(Archive, kind="grid"):
         self._low = np.array([r[0] for r in self._ranges], dtype=np.float64)
         self._high = np.array([r[1] for r in self._ranges], dtype=np.float64)
         self._cells: dict[int, str] = {}  # flat cell index -> id of the elite in it
-
-    def add(
-        self,
-        agent: Any,
-        fitness: float,
-        descriptor: Any = None,
-        *,
-        elite_id: str | None = None,
-        origin: Origin = "reward",
-        learner: int | None = None,
-        step: int = 0,
-        time: float | None = None,
-    ) -> bool:
-        """Offer one agent; ``descriptor`` (shape ``(len(dims),)``) is required.
-
-        The agent enters when its cell is empty, or replaces the cell's elite when its fitness
-        is STRICTLY greater; on a tie the incumbent stays (as in pyribs). Returns True when
-        inserted. See :meth:`Archive.add` for the other arguments and the errors.
-        """
-        return super().add(
-            agent,
-            fitness,
-            descriptor,
-            elite_id=elite_id,
-            origin=origin,
-            learner=learner,
-            step=step,
-            time=time,
-        )
 
     # ------------------------------------------------------------------ geometry
 

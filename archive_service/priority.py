@@ -6,7 +6,7 @@ import heapq
 from typing import Any
 
 from .base import Archive
-from .elite import Elite, Origin
+from .elite import Elite
 from .validation import check_int
 
 
@@ -19,6 +19,10 @@ class PriorityArchive(Archive, kind="priority"):
         descriptor_dim: required descriptor length, or None to let the first ``add`` that
             carries a descriptor fix it. Descriptors are optional metadata here; once the
             length is fixed it stays fixed (``clear()`` keeps it; files record it).
+
+    Insertion rule of :meth:`add`: below capacity every agent enters. A full queue rejects an
+    agent whose fitness is ``<=`` its current worst; otherwise the worst is evicted, and among
+    several elites of equal worst fitness the oldest inserted goes first.
     """
 
     def __init__(self, capacity: int, qd_offset: float = 0.0, *, descriptor_dim: int | None = None) -> None:
@@ -29,36 +33,6 @@ class PriorityArchive(Archive, kind="priority"):
         )
         # Root = the next to go: lowest fitness, and among equal fitness the oldest insertion.
         self._heap: list[tuple[float, int, str]] = []
-
-    def add(
-        self,
-        agent: Any,
-        fitness: float,
-        descriptor: Any = None,
-        *,
-        elite_id: str | None = None,
-        origin: Origin = "reward",
-        learner: int | None = None,
-        step: int = 0,
-        time: float | None = None,
-    ) -> bool:
-        """Offer one agent; ``descriptor`` is optional metadata of a fixed length.
-
-        Below capacity every agent enters. A full queue rejects an agent whose fitness is
-        ``<=`` its current worst; otherwise the worst is evicted, and among several elites of
-        equal worst fitness the oldest inserted goes first. Returns True when inserted. See
-        :meth:`Archive.add` for the other arguments and the errors.
-        """
-        return super().add(
-            agent,
-            fitness,
-            descriptor,
-            elite_id=elite_id,
-            origin=origin,
-            learner=learner,
-            step=step,
-            time=time,
-        )
 
     @property
     def capacity(self) -> int:
