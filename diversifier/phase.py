@@ -31,7 +31,7 @@ class PhaseResult:
     logdets: list[float]  # before the first step, then after each step
 
 
-def _policy_from_state(config: RunConfig, state: dict[str, np.ndarray], obs_space, action_space):
+def policy_from_state(config: RunConfig, state: dict[str, np.ndarray], obs_space, action_space):
     policy = build_policy(config, obs_space, action_space, aux_value=config.learner.algo == "ppg")
     weights = {k[len("policy."):]: torch.as_tensor(v) for k, v in state.items() if k.startswith("policy.")}
     policy.load_state_dict(weights)
@@ -79,7 +79,7 @@ def diversify(config: RunConfig, agents: list[dict[str, np.ndarray]], states: np
     if discrete != (config.diversity.kernel == "jsd"):
         kind = type(action_space).__name__
         raise ValueError(f"kernel {config.diversity.kernel!r} does not fit a {kind} action space")
-    built = [_policy_from_state(config, agent, obs_space, action_space) for agent in agents]
+    built = [policy_from_state(config, agent, obs_space, action_space) for agent in agents]
     policies, normalizers = [p for p, _ in built], [n for _, n in built]
     _break_ties(policies, rng)
     parameters = [p for policy in policies for p in policy.parameters()]

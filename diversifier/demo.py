@@ -1,0 +1,134 @@
+"""``pdo-demo``: one auxiliary (diversity) phase of PDO on a real task, in one process.
+
+M fresh policies are evaluated into a full fitness priority archive; the diversity phase
+(:func:`pdo.diversifier.phase.diversify`, exactly what the diversifier worker runs) maximises
+log det(beta K + (1 - beta) I) on states visited with random actions; the diversified agents
+are evaluated the same way and enter the archive on merit only. The service (learners,
+diversifier, archive over Zenoh) is ``pdo-coordinator``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+import torch
+from rich.console import Console
+from rich.table import Table
+
+from pdo.archive_service import PriorityArchive
+from pdo.config import RunConfig
+from pdo.config_loader import apply_overrides, config_from_mapping, load_config
+from pdo.diversity import surrogate_logdet_bound
+from pdo.learner.evaluation import evaluate_policy
+from pdo.learner.normalization import ObservationNormalizer
+from pdo.learner.ppo import build_policy
+
+from .phase import diversify, policy_from_state
+
+
+def collect_states(env: gym.Env, count: int, seed: int) -> np.ndarray:
+    """``count`` raw observations visited with uniformly random actions."""
+    env.action_space.seed(seed)
+    obs, _ = env.reset(seed=seed)
+    states = []
+    while len(states) < count:
+        states.append(np.asarray(obs, dtype=np.float32).ravel())
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            obs, _ = env.reset()
+    return np.stack(states)
+
+
+def fresh_agent(config: RunConfig, env: gym.Env, states: np.ndarray) -> dict[str, np.ndarray]:
+    """A learner-state dict (policy weights and observation statistics) for an untrained agent."""
+    policy = build_policy(config, env.observation_space, env.action_space, aux_value=config.learner.algo == "ppg")
+    normalizer = ObservationNormalizer(env.observation_space.shape, config.learner.ppo.obs_clip)
+    normalizer.stats.update(states)
+    agent = {f"policy.{k}": v.detach().numpy().copy() for k, v in policy.state_dict().items()}
+    agent |= {f"obs_norm.{k}": np.asarray(v) for k, v in normalizer.stats.state_dict().items()}
+    return agent
+
+
+def _archive_table(archive: PriorityArchive, title: str) -> Table:
+    table = Table(title=title)
+    for column in ("elite", "fitness", "origin"):
+        table.add_column(column)
+    for elite in archive.top(len(archive)):
+        table.add_row(elite.id, f"{elite.fitness:.1f}", elite.origin)
+    stats = archive.stats()
+    table.caption = f"{stats.num_elites} elites, QD-score {stats.qd_score:.1f}, max fitness {stats.max_fitness:.1f}"
+    return table
+
+
+def run_demo(config: RunConfig, console: Console) -> dict[str, float]:
+    torch.manual_seed(config.seed)
+    env = gym.make(config.env.id, **config.env.kwargs)
+    states = collect_states(env, 4 * config.diversity.states_per_batch, config.seed)
+    m, seed = config.population, config.seed_for("eval")
+    agents = [fresh_agent(config, env, states) for _ in range(m)]
+
+    archive = PriorityArchive(capacity=m)  # full: a diversified agent must beat the worst to enter
+    for i, agent in enumerate(agents):
+        policy, normalizer = policy_from_state(config, agent, env.observation_space, env.action_space)
+        fitness = evaluate_policy(config, policy, normalizer, None, seed).fitness
+        archive.add(agent, fitness, elite_id=f"reward-{i}", origin="reward", learner=i)
+    console.print(_archive_table(archive, f"Archive after evaluating {m} fresh agents on {config.env.id}"))
+
+    started = time.perf_counter()
+    rng = np.random.default_rng(config.seed)
+    result = diversify(config, agents, states, env.observation_space, env.action_space, rng)
+    table = Table(title=f"Diversity phase: log det(beta K + (1-beta) I), beta={config.diversity.beta}")
+    for column in ("step", "log det"):
+        table.add_column(column, justify="right")
+    every = max(1, config.diversity.epochs // 10)
+    for step, logdet in enumerate(result.logdets):
+        if step % every == 0 or step == len(result.logdets) - 1:
+            table.add_row(str(step), f"{logdet:.4f}")
+    bound = surrogate_logdet_bound(m, config.diversity.beta)
+    table.caption = f"lemma's lower bound {bound:.4f}; {time.perf_counter() - started:.2f} s"
+    console.print(table)
+
+    inserted = 0
+    for i, (agent, policy, normalizer) in enumerate(zip(result.states, result.policies, result.normalizers,
+                                                        strict=True)):
+        fitness = evaluate_policy(config, policy, normalizer, None, seed).fitness
+        inserted += archive.add(agent, fitness, elite_id=f"diverse-{i}", origin="diversity")
+    console.print(_archive_table(archive, f"Archive after the diversity phase ({inserted} of {m} entered on merit)"))
+    env.close()
+    return {"logdet_start": result.logdets[0], "logdet_end": result.logdets[-1], "inserted": float(inserted)}
+
+
+def demo_config(population: int, env_id: str, steps: int) -> RunConfig:
+    """The embedded default: a Hopper-v5 population of 5 with the paper's diversity settings."""
+    return RunConfig(
+        run_id="demo",
+        population=population,
+        env={"id": env_id, "num_envs": 1, "eval_episodes": 2},
+        diversity={"learning_rate": 1e-3, "include_std": True, "epochs": steps},
+    )
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="pdo-demo", description=__doc__.splitlines()[0])
+    parser.add_argument("--config", help="a run config file (default: the embedded Hopper-v5 demo)")
+    parser.add_argument("--env", default="Hopper-v5", help="Gymnasium id for the embedded default")
+    parser.add_argument("--population", type=int, default=5, help="M for the embedded default")
+    parser.add_argument("--steps", type=int, default=200, help="diversity gradient steps (embedded default)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    if args.config:
+        config = load_config(args.config, args.set)
+    else:
+        base = demo_config(args.population, args.env, args.steps).model_dump(mode="json")
+        config = config_from_mapping(apply_overrides(base, args.set), source="embedded default")
+    result = run_demo(config, Console())
+    if result["logdet_end"] <= result["logdet_start"]:
+        raise SystemExit("the diversity phase did not increase the determinant")
+
+
+if __name__ == "__main__":
+    main()
