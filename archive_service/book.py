@@ -24,6 +24,7 @@ from pdo.protocol import (
     EliteInfo,
     EliteListing,
     EliteState,
+    ErrorReply,
     SelectRequest,
     SubmitReply,
 )
@@ -82,10 +83,10 @@ class ArchiveBook:
 
     # ------------------------------------------------------------------ requests
 
-    def submit(self, submission: AgentSubmission) -> SubmitReply:
+    def submit(self, submission: AgentSubmission) -> SubmitReply | ErrorReply:
         return self.submit_many([submission])[0]
 
-    def submit_many(self, submissions: list[AgentSubmission]) -> list[SubmitReply]:
+    def submit_many(self, submissions: list[AgentSubmission]) -> list[SubmitReply | ErrorReply]:
         """Insert in memory, journal, one fsync for the whole batch (group commit), then the
         replies: a crash before the fsync leaves the batch unacknowledged, and the senders retry
         it after the restart."""
@@ -101,15 +102,21 @@ class ArchiveBook:
                 continue
             info = submission.info
             record = {
-                # read-only views of the message's bytes: the archive stores them, never writes them
-                "id": key, "state": protocol.numpy_dict(submission.state, copy=False),
-                "state_version": submission.state_version,
+                "id": key, "state": {}, "state_version": submission.state_version,
                 "fitness": info.fitness, "descriptor": info.descriptor, "origin": info.origin, "learner": info.learner,
                 "step": info.step, "time": info.time or time.time(),
             }
+            try:
+                inserted = self._insert(record)
+            except ValueError as exc:  # this one is refused (the archive is unchanged); the batch goes on
+                replies.append(ErrorReply(error=f"submission {key}: {exc}"))
+                continue
             self.num_submissions += 1
-            inserted = self._insert(record)
             if inserted:
+                # the state is attached once admitted: most submissions to a full archive are not,
+                # and need no arrays. Read-only views of the message's bytes, never written.
+                record["state"] = protocol.numpy_dict(submission.state, copy=False)
+                self.archive.get(key).agent["state"] = record["state"]
                 self.journal.write(record)
                 journaled = self.dirty = True
             else:

@@ -1,18 +1,29 @@
-"""Archive submissions per second for 1 MB policies from many simulated learners, against the same
-payloads through bare Zenoh queries (a queryable that only answers) in the same run.
+"""Archive submissions per second for 1 MB learner states from many simulated learners, against the
+same payloads through bare Zenoh queries (a queryable that only takes delivery and answers) in the same run.
 
-    python bench/archive_throughput.py [--learners 16 --seconds 10 --megabytes 1]
+    python bench/archive_throughput.py [--learners 16 --seconds 6 --rounds 3 --megabytes 1 --tensors 28]
 
-Both sides: a router session in this process, the receiver in a separate process (the bare one
-takes delivery of each payload and answers "ok"), ``--learners`` sender threads each with its
-own client session. The archive is a priority queue of 10 with
-random fitnesses, so most submissions are rejected on merit and the accepted ones pay a journal
-fsync. Target: archive >= 0.5 x bare.
+Both sides are built alike, so the ratio is the archive's own cost: a router session in this
+process, the receiver in a separate process, ``--learners`` sender threads each with its own
+client session, and every request a distinct encoded ``AgentSubmission`` (new id, random
+fitness). The senders encode one submission up front and splice a fresh id and fitness into
+its bytes per request (one copy; checked byte-identical to ``protocol.encode``), so both sides'
+senders cost the same and little: a learner encodes its own state in its own process, not on the
+receiver's cores. The bare receiver copies the payload out of Zenoh and answers a fixed
+``SubmitReply``; the archive decodes, validates (dtype, shape, byte count, finiteness), inserts,
+journals (fsync) and answers. The archive is a priority queue of 10 with random fitnesses, so
+most submissions are rejected on merit, as in a long run. The sides alternate for ``--rounds``
+rounds (order flipped every round, so drift on a shared machine cancels); the median is reported.
+A third side shows what senders that encode every submission in full (``protocol.encode``, as a
+learner does) get from the archive on this shared 2-core machine. Target: archive >= 0.5 x bare.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -32,19 +43,63 @@ from pdo.keys import RunKeys
 from pdo.protocol import AgentSubmission, ArchiveStatsReply, EliteInfo, SubmitReply
 from pdo.transport import TransportError, open_client, open_router, request
 
+BARE_KEY = "bench/bare"
 BARE_SERVER = """
-import sys, time, zenoh, json
+import sys, zenoh, json
+from pdo import protocol
+from pdo.protocol import SubmitReply
+reply = protocol.encode(SubmitReply(request_id="bare", elite_id="bare", inserted=False))
 c = zenoh.Config()
 c.insert_json5("mode", '"client"'); c.insert_json5("scouting/multicast/enabled", "false")
 c.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
 s = zenoh.open(c)
-q = s.declare_queryable("bench/bare", zenoh.handlers.FifoChannel(1024))
+q = s.declare_queryable(sys.argv[2], zenoh.handlers.FifoChannel(1024))
 while True:
     query = q.recv()
     with query:
         query.payload.to_bytes()  # take delivery of the payload, as any receiver must
-        query.reply(query.key_expr, b"ok")
+        query.reply(query.key_expr, reply)
 """
+
+
+class SplicedSubmissions:
+    """Distinct encoded submissions at the cost of one copy each: a template's bytes with a new id
+    (twice: request id and elite id) and fitness written over placeholders at known offsets."""
+
+    ID = "feedfacecafebeef" * 2
+    FITNESS = 0.123456789012345
+
+    def __init__(self, state: protocol.TensorDict, rng: np.random.Generator) -> None:
+        self.rng = rng
+        info = EliteInfo(id=self.ID, fitness=self.FITNESS, learner=0)
+        self.template = protocol.encode(AgentSubmission(request_id=self.ID, info=info, state=state))
+        ids = [i for i in range(len(self.template)) if self.template.startswith(self.ID.encode(), i)]
+        fitness = self.template.find(b"\xcb" + struct.pack(">d", self.FITNESS))
+        if len(ids) != 2 or fitness < 0 or self.template.count(self.ID.encode()) != 2:
+            raise RuntimeError("the placeholders are not where the encoding should put them")
+        self.cuts = sorted([(i, i + len(self.ID), "id") for i in ids] + [(fitness + 1, fitness + 9, "fitness")])
+
+    def next(self) -> tuple[bytes, str, float]:
+        new_id, fitness = uuid.uuid4().hex, float(self.rng.normal())
+        view, pieces, at = memoryview(self.template), [], 0
+        for begin, end, what in self.cuts:
+            pieces += (view[at:begin], new_id.encode() if what == "id" else struct.pack(">d", fitness))
+            at = end
+        pieces.append(view[at:])
+        return b"".join(pieces), new_id, fitness
+
+
+def _send(session, key: str, payload: bytes) -> SubmitReply:
+    for reply in session.get(key, payload=payload, timeout=30.0):
+        if reply.ok is not None:
+            return protocol.decode(reply.ok.payload.to_bytes(), SubmitReply)
+    raise TransportError(f"{key}: no reply")
+
+
+def _cpu_seconds(pid: int) -> float:
+    """user + system CPU of a process so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _senders(config: RunConfig, count: int, seconds: float, send) -> float:
@@ -54,8 +109,8 @@ def _senders(config: RunConfig, count: int, seconds: float, send) -> float:
 
     def loop(i: int) -> None:
         while time.monotonic() < deadline:
-            if send(sessions[i], i):
-                done[i] += 1
+            send(sessions[i], i)
+            done[i] += 1
 
     threads = [threading.Thread(target=loop, args=(i,)) for i in range(count)]
     start = time.monotonic()
@@ -72,55 +127,94 @@ def _senders(config: RunConfig, count: int, seconds: float, send) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--learners", type=int, default=16)
-    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--seconds", type=float, default=6.0, help="per side and round")
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--megabytes", type=float, default=1.0)
+    parser.add_argument("--tensors", type=int, default=28,
+                        help="tensors the state is split into (a PPO learner's state has 25-28)")
     parser.add_argument("--port", type=int, default=17999)
     args = parser.parse_args()
     config = RunConfig(run_id="bench-archive", archive={"kind": "priority", "capacity": 10},
                        zenoh={"listen": [f"tcp/127.0.0.1:{args.port}"]}, logging={"snapshot_interval_s": 5})
     keys = RunKeys(config.run_id)
     weights = np.random.default_rng(0).standard_normal(int(args.megabytes * 2**20 / 4)).astype(np.float32)
-    state = protocol.tensor_dict({"policy.weights": weights})
-    payload = bytes(int(args.megabytes * 2**20))
+    state = protocol.tensor_dict({f"state.{i}": part for i, part in enumerate(np.array_split(weights, args.tensors))})
+    rng = np.random.default_rng(1)
+    spliced = SplicedSubmissions(state, rng)
+    payload, new_id, fitness = spliced.next()
+    check = protocol.decode(payload, AgentSubmission)
+    assert check.request_id == check.info.id == new_id and check.info.fitness == fitness
+    assert protocol.encode(check) == payload  # a spliced payload is exactly what a learner would send
+
+    def to_archive(session, i: int) -> None:
+        _send(session, keys.archive_submit, spliced.next()[0])
+
+    def to_bare(session, i: int) -> None:
+        _send(session, BARE_KEY, spliced.next()[0])
+
+    def encoding_to_archive(session, i: int) -> None:
+        info = EliteInfo(id=uuid.uuid4().hex, fitness=float(rng.normal()), learner=i)
+        request(session, keys.archive_submit, AgentSubmission(request_id=info.id, info=info, state=state),
+                SubmitReply, timeout=30.0)
+
     router = open_router(config.zenoh)
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
         config_path = save_config(config, Path(tmp) / "config.yaml")
         archive = subprocess.Popen([sys.executable, "-m", "pdo.archive_service.worker", "--config", str(config_path)],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        bare = subprocess.Popen([sys.executable, "-c", BARE_SERVER, config.zenoh.listen[0]])
+        bare = subprocess.Popen([sys.executable, "-c", BARE_SERVER, config.zenoh.listen[0], BARE_KEY])
         try:
             probe = open_client(config.zenoh)
-            for _ in range(100):
-                try:
-                    request(probe, keys.archive_stats, None, ArchiveStatsReply, timeout=1.0)
-                    break
-                except TransportError:
-                    time.sleep(0.2)
+            for key, reply_type, message in ((keys.archive_stats, ArchiveStatsReply, None),
+                                             (BARE_KEY, SubmitReply, check)):
+                for _ in range(100):
+                    try:
+                        request(probe, key, message, reply_type, timeout=1.0)
+                        break
+                    except TransportError:
+                        time.sleep(0.2)
             probe.close()
-            rng = np.random.default_rng(1)
-
-            def submit(session, i: int) -> bool:
-                info = EliteInfo(id=uuid.uuid4().hex, fitness=float(rng.normal()), learner=i)
-                message = AgentSubmission(request_id=info.id, info=info, state=state)
-                return request(session, keys.archive_submit, message, SubmitReply, timeout=30.0) is not None
-
-            def bare_get(session, i: int) -> bool:
-                return any(r.ok is not None for r in session.get("bench/bare", payload=payload, timeout=30.0))
-
-            archive_rate = _senders(config, args.learners, args.seconds, submit)
-            bare_rate = _senders(config, args.learners, args.seconds, bare_get)
+            sides = {"archive": (to_archive, archive.pid), "bare": (to_bare, bare.pid),
+                     "encoding": (encoding_to_archive, archive.pid)}
+            for round_index in range(args.rounds):
+                order = ("archive", "bare", "encoding")
+                order = order if round_index % 2 == 0 else order[::-1]
+                row = {}
+                for side in order:
+                    send, pid = sides[side]
+                    cpu_before = (_cpu_seconds(os.getpid()), _cpu_seconds(pid))
+                    rate = _senders(config, args.learners, args.seconds, send)
+                    messages = rate * args.seconds
+                    row[side] = (rate, *((_cpu_seconds(p) - c) / messages * 1e3
+                                         for p, c in zip((os.getpid(), pid), cpu_before, strict=True)))
+                rows.append(row)
         finally:
             archive.terminate()
             bare.kill()
             archive.wait()
             router.close()
-    table = Table(title=f"{args.learners} senders, {args.megabytes:g} MB payloads, {args.seconds:g} s each")
-    for column in ("measure", "per second", "MB/s", "ratio", "target"):
+    table = Table(title=f"{args.learners} senders, {args.megabytes:g} MB submissions of {args.tensors} tensors, "
+                        f"{args.seconds:g} s per side "
+                        "and round; CPU per message: senders + router process, receiver process")
+    columns = ("round", "bare/s (baseline)", "archive/s", "ratio", "target", "CPU ms bare", "CPU ms archive",
+               "archive/s, senders encode")
+    for column in columns:
         table.add_column(column, justify="right")
-    table.add_row("bare Zenoh query, 1 MB payload (baseline)", f"{bare_rate:.1f}", f"{bare_rate * args.megabytes:.0f}",
-                  "1.00", "")
-    table.add_row("archive submissions (decode, validate, insert, journal, reply)", f"{archive_rate:.1f}",
-                  f"{archive_rate * args.megabytes:.0f}", f"{archive_rate / bare_rate:.2f}", ">= 0.5")
+    ratios = []
+    for index, row in enumerate(rows):
+        (bare_rate, *bare_cpu), (archive_rate, *archive_cpu) = row["bare"], row["archive"]
+        ratios.append(archive_rate / bare_rate)
+        table.add_row(str(index + 1), f"{bare_rate:.0f}", f"{archive_rate:.0f}", f"{ratios[-1]:.2f}", ">= 0.5",
+                      "{:.2f} + {:.2f}".format(*bare_cpu), "{:.2f} + {:.2f}".format(*archive_cpu),
+                      f"{row['encoding'][0]:.0f}")
+    def median(side: str, column: int) -> float:
+        return statistics.median(row[side][column] for row in rows)
+
+    table.add_row("median", f"{median('bare', 0):.0f}", f"{median('archive', 0):.0f}",
+                  f"{statistics.median(ratios):.2f}", ">= 0.5",
+                  f"{median('bare', 1):.2f} + {median('bare', 2):.2f}",
+                  f"{median('archive', 1):.2f} + {median('archive', 2):.2f}", f"{median('encoding', 0):.0f}")
     Console(width=140).print(table)
 
 

@@ -29,7 +29,7 @@ from pdo.learner.evaluation import evaluate_policy
 from pdo.process import run_worker, worker_arguments
 from pdo.protocol import AgentSubmission, DiversifierStatus, EliteBatchReply, EliteInfo, SelectRequest, StateSample
 from pdo.protocol import SubmitReply as Reply
-from pdo.transport import TransportError, publish, publisher, request
+from pdo.transport import RefusedError, TransportError, publish, publisher, request
 
 from .phase import diversify
 
@@ -123,6 +123,9 @@ class DiversifierWorker:
         for _ in range(attempts):
             try:
                 return request(self.session, self.keys.archive_submit, submission, Reply, timeout=10.0).inserted
+            except RefusedError as exc:
+                log.error("the archive refused diversified agent %s: %s", submission.request_id, exc)
+                return False
             except TransportError as exc:
                 log.warning("submission %s not acknowledged yet: %s", submission.request_id, exc)
                 time.sleep(0.5)

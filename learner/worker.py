@@ -36,7 +36,7 @@ from pdo.protocol import (
     StateSample,
     SubmitReply,
 )
-from pdo.transport import TransportError, publish, publisher, request
+from pdo.transport import RefusedError, TransportError, publish, publisher, request
 
 from .factory import make_learner
 from .state import learner_state, load_checkpoint, load_learner_state, save_checkpoint
@@ -147,14 +147,30 @@ class LearnerWorker:
             for path in sorted((self.dir / "pending").glob("*.msg")):
                 try:
                     submission = protocol.decode(path.read_bytes(), AgentSubmission)
-                    request(self.session, self.keys.archive_submit, submission, SubmitReply, timeout=10.0)
+                    reply = request(self.session, self.keys.archive_submit, submission, SubmitReply, timeout=10.0)
                     path.unlink()
+                    self._record_outcome(submission, reply)
+                except RefusedError as exc:  # kept on disk for a look, out of the retry queue
+                    log.error("learner %d: the archive refused submission %s: %s", self.index, path.stem, exc)
+                    (self.dir / "refused").mkdir(exist_ok=True)
+                    path.replace(self.dir / "refused" / path.name)
                 except TransportError as exc:
                     log.warning("learner %d: submission %s not acknowledged yet (%s)", self.index, path.stem, exc)
                     break
             if deadline is None or not any((self.dir / "pending").glob("*.msg")) or time.monotonic() > deadline:
                 return
             time.sleep(0.5)
+
+    def _record_outcome(self, submission: AgentSubmission, reply: SubmitReply) -> None:
+        """submissions.csv: what became of each evaluated agent (inserted on merit, or not)."""
+        path = self.dir / "submissions.csv"
+        new_file = not path.exists()
+        with path.open("a") as handle:
+            if new_file:
+                handle.write("id,env_steps,fitness,inserted,cell\n")
+            info = submission.info
+            cell = "" if reply.cell is None else reply.cell
+            handle.write(f"{info.id},{info.step},{info.fitness:.6f},{int(reply.inserted)},{cell}\n")
 
     def close(self) -> None:
         self.learner.close()

@@ -146,9 +146,73 @@ def _refuse_ext(code: int, data: bytes) -> Any:
     raise CodecError(f"msgpack extension type {code} is not part of the PDO encoding")
 
 
+#: byte strings from this size on are spliced into the output instead of copied into msgpack's
+#: growing buffer (which reallocates and copies a 1 MB tensor two or three times).
+_SPLICE_BYTES = 32 * 1024
+#: containers deeper than this are handed to msgpack whole (messages are 4 levels deep).
+_SPLICE_DEPTH = 8
+
+
+def _bin_header(size: int) -> bytes:
+    if size < 2**8:
+        return b"\xc4" + size.to_bytes(1, "big")
+    if size < 2**16:
+        return b"\xc5" + size.to_bytes(2, "big")
+    return b"\xc6" + size.to_bytes(4, "big")
+
+
+_BYTES = (bytes, bytearray)
+_CONTAINERS = (dict, list, tuple)
+
+
+def _spliced(obj: Any, packer: msgpack.Packer, depth: int) -> list | None:
+    """The encoding of ``obj`` as pieces, its large byte strings pieces of their own; None when it
+    holds none (msgpack then packs it whole, at C speed). Exact type checks keep the walk cheap:
+    a subclass is packed whole, which is slower but gives the same bytes."""
+    kind = type(obj)
+    if kind in _BYTES:
+        return [_bin_header(len(obj)), obj] if len(obj) >= _SPLICE_BYTES else None
+    if kind not in _CONTAINERS or depth >= _SPLICE_DEPTH:
+        return None
+    if kind is dict and len(obj) == 3 and type(obj.get("data")) in _BYTES and "shape" in obj and "dtype" in obj:
+        # tensor parts, the common case, without walking into the shape list
+        if len(obj["data"]) < _SPLICE_BYTES:
+            return None
+        parts = [packer.pack_map_header(3)]
+        for key, value in obj.items():
+            parts += (packer.pack(key), _bin_header(len(value)), value) if key == "data" else (
+                packer.pack(key), packer.pack(value))
+        return parts
+    items = list(obj.items()) if kind is dict else list(enumerate(obj))
+    parts = None
+    for index, (key, value) in enumerate(items):
+        child = None
+        value_kind = type(value)
+        if value_kind in _CONTAINERS or (value_kind in _BYTES and len(value) >= _SPLICE_BYTES):
+            child = _spliced(value, packer, depth + 1)
+        if child is not None and parts is None:  # the first large piece: pack what came before it
+            header = packer.pack_map_header(len(obj)) if kind is dict else packer.pack_array_header(len(obj))
+            parts = [header]
+            for earlier_key, earlier in items[:index]:
+                if kind is dict:
+                    parts.append(packer.pack(earlier_key))
+                parts.append(packer.pack(earlier))
+        if parts is not None:
+            if kind is dict:
+                parts.append(packer.pack(key))
+            parts += child if child is not None else (packer.pack(value),)
+    return parts
+
+
 def pack(obj: Any) -> bytes:
-    """msgpack-encode plain types (use :func:`encode_value` first for tensors)."""
-    return msgpack.packb(obj, use_bin_type=True)
+    """msgpack-encode plain types (use :func:`encode_value` first for tensors).
+
+    The output is byte-identical to ``msgpack.packb(obj, use_bin_type=True)``; large byte strings
+    are copied once, by the final join.
+    """
+    packer = msgpack.Packer(use_bin_type=True)
+    parts = _spliced(obj, packer, 0)
+    return packer.pack(obj) if parts is None else b"".join(parts)
 
 
 def unpack(data: bytes, *, max_bytes: int = MAX_MESSAGE_BYTES) -> Any:

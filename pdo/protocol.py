@@ -39,6 +39,10 @@ def _finite(value: float | None, what: str) -> float | None:
     return value
 
 
+#: the allowed dtypes as little-endian numpy dtypes (built once: decoding checks every tensor).
+_LITTLE_ENDIAN = {name: np.dtype(name).newbyteorder("<") for name in codec.ALLOWED_DTYPES}
+
+
 class WireTensor(BaseModel):
     """One tensor: dtype name, shape and raw little-endian bytes, checked on construction."""
 
@@ -48,29 +52,34 @@ class WireTensor(BaseModel):
     shape: list[int]
     data: bytes = Field(strict=True)
 
-    @model_validator(mode="after")
-    def _validate(self) -> WireTensor:
+    @model_validator(mode="wrap")
+    @classmethod
+    def _validate(cls, value: Any, handler: Any) -> WireTensor:
+        if isinstance(value, cls):
+            # already checked when it was built, and frozen since: embedding a tensor in a message
+            # must not pay for a second finiteness pass over megabytes of weights
+            return value
+        tensor = handler(value)
         try:
-            self._view()
+            tensor._view()
         except codec.CodecError as exc:
             raise ValueError(str(exc)) from None
-        return self
+        return tensor
 
     def _view(self, check_finite: bool = True) -> np.ndarray:
-        if self.dtype not in codec.ALLOWED_DTYPES:
+        np_dtype = _LITTLE_ENDIAN.get(self.dtype)
+        if np_dtype is None:
             raise codec.CodecError(f"dtype {self.dtype!r} is not allowed")
-        if any(d < 0 for d in self.shape):
-            raise codec.CodecError(f"shape {self.shape} has a negative dimension")
-        np_dtype = np.dtype(self.dtype).newbyteorder("<")
-        expected = math.prod(self.shape) * np_dtype.itemsize
+        shape = self.shape
+        if shape and min(shape) < 0:
+            raise codec.CodecError(f"shape {shape} has a negative dimension")
+        expected = math.prod(shape) * np_dtype.itemsize
         if expected > codec.MAX_TENSOR_BYTES:
             raise codec.CodecError(f"{expected} bytes exceeds the tensor limit of {codec.MAX_TENSOR_BYTES}")
         if len(self.data) != expected:
-            raise codec.CodecError(
-                f"shape {self.shape} of {self.dtype} needs {expected} bytes, got {len(self.data)}"
-            )
-        view = np.frombuffer(self.data, dtype=np_dtype).reshape(self.shape)
-        if check_finite and view.dtype.kind == "f" and not np.isfinite(view).all():
+            raise codec.CodecError(f"shape {shape} of {self.dtype} needs {expected} bytes, got {len(self.data)}")
+        view = np.frombuffer(self.data, dtype=np_dtype).reshape(shape)
+        if check_finite and np_dtype.kind == "f" and not np.isfinite(view).all():
             raise codec.CodecError("tensor contains NaN or infinite values")
         return view
 

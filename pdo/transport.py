@@ -30,6 +30,10 @@ class TransportError(RuntimeError):
     """A query that got no valid reply (timeout, no queryable, or an error reply)."""
 
 
+class RefusedError(TransportError):
+    """The receiver answered with an ErrorReply: the request itself is bad, retrying cannot help."""
+
+
 def session_config(mode: str, zconfig: ZenohConfig, listen: list[str] | None = None,
                    connect: list[str] | None = None) -> zenoh.Config:
     config = zenoh.Config.from_file(str(zconfig.config_file)) if zconfig.config_file else zenoh.Config()
@@ -77,7 +81,7 @@ def request(session: zenoh.Session, key: str, message: Message | None, expected:
         if isinstance(decoded, expected):
             return decoded
         if isinstance(decoded, ErrorReply):
-            raise TransportError(f"{key}: {decoded.error}")
+            raise RefusedError(f"{key}: {decoded.error}")
         problems.append(f"unexpected {decoded.TYPE} reply")
     detail = f" ({'; '.join(problems)})" if problems else ""
     raise TransportError(f"{key}: no valid reply within {timeout} s{detail}")

@@ -227,6 +227,63 @@ def test_generic_values_round_trip_and_refuse_unknown_types():
         codec.encode_value({1, 2})
 
 
+_plain = st.recursive(
+    st.none() | st.booleans() | st.integers(-(2**63), 2**64 - 1) | _finite | st.text(max_size=8)
+    | st.binary(max_size=8) | st.sampled_from([b"\x01" * 70_000, b"\x02" * 2**17]),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=4), inner, max_size=4),
+    max_leaves=30,
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(value=_plain)
+def test_pack_is_byte_identical_to_msgpack(value):
+    # the spliced encoder is an optimisation only: any msgpack reader sees the same bytes
+    assert codec.pack(value) == msgpack.packb(value, use_bin_type=True)
+
+
+def test_pack_matches_msgpack_for_deep_values_and_bin_size_classes():
+    deep = b"\x03" * 70_000
+    for _ in range(12):
+        deep = {"x": [deep, 1]}
+    assert codec.pack(deep) == msgpack.packb(deep, use_bin_type=True)
+    for size in (0, 255, 256, 32 * 1024 - 1, 32 * 1024, 65_535, 65_536, 2**20 + 3):
+        value = {"data": bytes(size), "tuple": (1, bytearray(size))}
+        assert codec.pack(value) == msgpack.packb(value, use_bin_type=True)
+        tensors = [{"shape": [size], "data": b"\x07" * size, "dtype": "uint8"},  # tensor parts, any key order
+                   {"dtype": "uint8", "shape": [size], "data": "not bytes"}, {"dtype": 1, "shape": 2, "data": 3}]
+        assert codec.pack(tensors) == msgpack.packb(tensors, use_bin_type=True)
+    with pytest.raises(TypeError):
+        codec.pack({"x": object()})
+
+
+def test_large_states_round_trip_through_the_spliced_encoder():
+    rng = np.random.default_rng(3)
+    arrays = {"big": rng.standard_normal(2**18).astype(np.float32), "mid": rng.standard_normal((128, 72)),
+              "small": np.arange(5, dtype=np.int64), "empty": np.zeros((0, 3), np.float32)}
+    message = AgentSubmission(request_id="r", info=EliteInfo(id="r", fitness=1.0), state=protocol.tensor_dict(arrays))
+    data = encode(message)
+    assert data == msgpack.packb({"type": message.TYPE, **message.model_dump(mode="python")}, use_bin_type=True)
+    back = decode(data, AgentSubmission)
+    for name, array in arrays.items():
+        np.testing.assert_array_equal(back.state[name].to_numpy(), array)
+
+
+def test_tensors_are_checked_once_and_bad_data_still_refused(monkeypatch):
+    state = protocol.tensor_dict({"w": np.ones(3, np.float32)})
+    checks = []
+    original = WireTensor._view
+    monkeypatch.setattr(WireTensor, "_view", lambda self, *a, **k: checks.append(1) or original(self, *a, **k))
+    info = EliteInfo(id="a", fitness=1.0)
+    AgentSubmission(request_id="a", info=info, state=state)
+    assert checks == []  # embedding a built tensor does not re-scan its bytes
+    decode(encode(AgentSubmission(request_id="a", info=info, state=state)))
+    assert checks == [1]  # a received one is checked
+    nan = np.array([1.0, np.nan], np.float32).tobytes()
+    with pytest.raises(ValueError, match="NaN"):
+        AgentSubmission(request_id="a", info=info, state={"w": {"dtype": "float32", "shape": [2], "data": nan}})
+
+
 def test_key_space():
     keys = RunKeys("exp-1")
     assert keys.archive_submit == "pdo/exp-1/archive/submit"

@@ -82,8 +82,15 @@ def test_pdo_run_fills_the_archive_from_both_phases_in_parallel(tmp_path):
         _stop_everything(coordinator, run)
     assert "finished" in output
     archive = load_archive(run / "archive" / "archive.pdoa")
-    origins = {elite.origin for elite in archive}
-    assert origins == {"reward", "diversity"}, [(e.origin, e.fitness, e.cell) for e in archive]
+    assert len(archive) > 0
+    # both phases put agents into the archive on merit; later agents may displace either kind, so
+    # the final grid cannot show it, the learners' acknowledged outcomes and the phases' log do
+    submitted = [row for i in range(2) for row in _rows(run / "learners" / str(i) / "submissions.csv")]
+    assert submitted and any(row["inserted"] == "1" for row in submitted)
+    assert {row["id"] for row in submitted if row["inserted"] == "1"} >= {e.id for e in archive if e.origin == "reward"}
+    phases = _rows(run / "diversifier" / "phases.csv")
+    assert sum(int(p["inserted"]) for p in phases) > 0
+    assert {e.origin for e in archive} <= {"reward", "diversity"}
     # exploitation happened and a learner took an archive agent's state
     events = _rows(run / "events.csv")
     assert any(e["event"] == "exploit" for e in events)

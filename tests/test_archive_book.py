@@ -1,0 +1,93 @@
+"""The archive service's logic without transport: replies, stored states, idempotency, replay."""
+
+import numpy as np
+import pytest
+
+from pdo import protocol
+from pdo.archive_service.book import ArchiveBook
+from pdo.config import GridArchiveConfig, PriorityArchiveConfig
+from pdo.protocol import AgentSubmission, EliteInfo, ErrorReply, SelectRequest
+
+
+def _submission(name: str, fitness: float, descriptor=None, seed: int = 0) -> tuple[AgentSubmission, dict]:
+    rng = np.random.default_rng(seed)
+    arrays = {"policy.w": rng.standard_normal((4, 3)).astype(np.float32), "steps": np.array(seed, np.int64)}
+    info = EliteInfo(id=name, fitness=fitness, descriptor=descriptor, origin="reward", learner=0, step=seed)
+    return AgentSubmission(request_id=name, info=info, state=protocol.tensor_dict(arrays), state_version=seed), arrays
+
+
+def _assert_state(book: ArchiveBook, name: str, arrays: dict) -> None:
+    stored = book.archive.get(name).agent["state"]
+    assert set(stored) == set(arrays)
+    for key, array in arrays.items():
+        np.testing.assert_array_equal(stored[key], array)
+
+
+def test_batch_replies_store_admitted_states_only(tmp_path):
+    book = ArchiveBook(PriorityArchiveConfig(capacity=2), tmp_path)
+    batch = [_submission(f"a{i}", fitness, seed=i) for i, fitness in enumerate([1.0, 3.0, 0.5, 2.0])]
+    replies = book.submit_many([s for s, _ in batch])
+    assert [r.inserted for r in replies] == [True, True, False, True]
+    assert [r.request_id for r in replies] == ["a0", "a1", "a2", "a3"]
+    assert sorted(e.id for e in book.archive) == ["a1", "a3"]  # a0 was evicted by a3
+    for name, arrays in (("a1", batch[1][1]), ("a3", batch[3][1])):
+        _assert_state(book, name, arrays)
+    assert book.stats().num_submissions == 4
+    book.close()
+
+
+def test_retried_submissions_get_the_same_answer_and_count_once(tmp_path):
+    book = ArchiveBook(PriorityArchiveConfig(capacity=1), tmp_path)
+    best, _ = _submission("best", 5.0)
+    worse, _ = _submission("worse", 1.0)
+    first = book.submit_many([best, worse])
+    again = book.submit_many([best, worse])
+    assert [r.inserted for r in first] == [r.inserted for r in again] == [True, False]
+    assert len(book.archive) == 1 and book.stats().num_submissions == 2
+    book.close()
+
+
+def test_acknowledged_elites_survive_a_crash_through_the_journal(tmp_path):
+    config = GridArchiveConfig(dims=[4], ranges=[(0.0, 1.0)])
+    book = ArchiveBook(config, tmp_path)
+    submissions = [_submission(f"g{i}", float(i), descriptor=[i / 4 + 0.1], seed=i) for i in range(3)]
+    assert all(r.inserted for r in book.submit_many([s for s, _ in submissions]))
+    book.journal.close()  # a crash: no snapshot, only what was fsynced before the replies
+    restored = ArchiveBook(config, tmp_path)
+    assert sorted(e.id for e in restored.archive) == ["g0", "g1", "g2"]
+    for (submission, arrays) in submissions:
+        _assert_state(restored, submission.request_id, arrays)
+        assert restored.archive.get(submission.request_id).descriptor == pytest.approx(submission.info.descriptor)
+    restored.close()  # a clean stop snapshots and empties the journal
+    assert (tmp_path / "archive.journal").stat().st_size == 0
+    reopened = ArchiveBook(config, tmp_path)
+    assert sorted(e.id for e in reopened.archive) == ["g0", "g1", "g2"]
+    _assert_state(reopened, "g2", submissions[2][1])
+    reopened.close()
+
+
+def test_selected_elites_carry_the_submitted_state(tmp_path):
+    book = ArchiveBook(PriorityArchiveConfig(capacity=3), tmp_path)
+    submissions = [_submission(f"s{i}", float(i), seed=i) for i in range(3)]
+    book.submit_many([s for s, _ in submissions])
+    top = book.select(SelectRequest(mode="top", k=2))
+    assert [e.info.id for e in top.elites] == ["s2", "s1"]
+    np.testing.assert_array_equal(top.elites[0].state["policy.w"].to_numpy(), submissions[2][1]["policy.w"])
+    wire = protocol.decode(protocol.encode(top))  # what the diversifier receives
+    np.testing.assert_array_equal(wire.elites[1].state["steps"].to_numpy(), submissions[1][1]["steps"])
+    book.close()
+
+
+def test_a_bad_submission_is_refused_alone_and_changes_nothing(tmp_path):
+    book = ArchiveBook(GridArchiveConfig(dims=[4], ranges=[(0.0, 1.0)]), tmp_path)
+    no_descriptor, _ = _submission("bad", 1.0)  # a grid needs a descriptor
+    wrong_length, _ = _submission("bad2", 1.0, descriptor=[0.1, 0.2])
+    good, arrays = _submission("good", 2.0, descriptor=[0.3])
+    replies = book.submit_many([no_descriptor, good, wrong_length])
+    assert isinstance(replies[0], ErrorReply) and "bad" in replies[0].error and "descriptor" in replies[0].error
+    assert isinstance(replies[2], ErrorReply)
+    assert replies[1].inserted
+    assert [e.id for e in book.archive] == ["good"] and book.stats().num_submissions == 1
+    _assert_state(book, "good", arrays)
+    book.journal.close()
+    assert [e.id for e in ArchiveBook(book.config, tmp_path).archive] == ["good"]  # only it was journaled

@@ -1,0 +1,68 @@
+"""The archive service's Zenoh shell in this process: real sessions on 127.0.0.1, the real loop."""
+
+import socket
+import threading
+
+import numpy as np
+import pytest
+
+from pdo import protocol
+from pdo.archive_service.service import serve_archive
+from pdo.config import RunConfig
+from pdo.keys import RunKeys
+from pdo.protocol import AgentSubmission, EliteInfo, SubmitReply
+from pdo.transport import RefusedError, TransportError, open_client, open_router, request, request_json
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _submission(name: str, fitness: float, descriptor=None) -> AgentSubmission:
+    info = EliteInfo(id=name, fitness=fitness, descriptor=descriptor)
+    return AgentSubmission(request_id=name, info=info, state=protocol.tensor_dict({"w": np.ones(3, np.float32)}))
+
+
+@pytest.fixture
+def service(tmp_path):
+    port = _free_port()
+    config = RunConfig(run_id="svc", archive={"kind": "grid", "dims": [4], "ranges": [[0.0, 1.0]]},
+                       zenoh={"listen": [f"tcp/127.0.0.1:{port}"]})
+    router = open_router(config.zenoh)
+    archive_session, client = open_client(config.zenoh), open_client(config.zenoh)
+    stop = threading.Event()
+    thread = threading.Thread(target=serve_archive, args=(config, tmp_path, archive_session, stop))
+    thread.start()
+    try:
+        yield config, client
+    finally:
+        stop.set()
+        thread.join(timeout=10)
+        for session in (client, archive_session, router):
+            session.close()
+    assert not thread.is_alive()
+
+
+def test_refused_submissions_are_told_why_and_the_rest_are_served(service):
+    config, client = service
+    keys = RunKeys(config.run_id)
+    for _ in range(50):  # the service declares its queryables once its thread runs
+        try:
+            request_json(client, keys.archive_stats, timeout=0.5)
+            break
+        except TransportError:
+            pass
+    reply = request(client, keys.archive_submit, _submission("good", 1.0, [0.5]), SubmitReply)
+    assert reply.inserted and reply.cell == 2
+    with pytest.raises(RefusedError, match="descriptor"):
+        request(client, keys.archive_submit, _submission("no-descriptor", 2.0), SubmitReply)
+    with pytest.raises(RefusedError, match="expected a agent_submission"):
+        request(client, keys.archive_submit, SubmitReply(request_id="x", elite_id="x", inserted=True), SubmitReply)
+    stats = request_json(client, keys.archive_stats)
+    assert stats["num_elites"] == 1 and stats["num_submissions"] == 1 and stats["coverage"] == 0.25
+    # a key nobody serves is a transport failure, not a refusal: the sender keeps and retries
+    with pytest.raises(TransportError) as missing:
+        request(client, "pdo/svc/nobody", None, SubmitReply, timeout=0.5)
+    assert not isinstance(missing.value, RefusedError)
