@@ -73,9 +73,10 @@ class SplicedSubmissions:
         self.rng = rng
         info = EliteInfo(id=self.ID, fitness=self.FITNESS, learner=0)
         self.template = protocol.encode(AgentSubmission(request_id=self.ID, info=info, state=state))
-        ids = [i for i in range(len(self.template)) if self.template.startswith(self.ID.encode(), i)]
+        first = self.template.find(self.ID.encode())
+        ids = [first, self.template.find(self.ID.encode(), first + 1)]
         fitness = self.template.find(b"\xcb" + struct.pack(">d", self.FITNESS))
-        if len(ids) != 2 or fitness < 0 or self.template.count(self.ID.encode()) != 2:
+        if min(*ids, fitness) < 0 or self.template.count(self.ID.encode()) != 2:
             raise RuntimeError("the placeholders are not where the encoding should put them")
         self.cuts = sorted([(i, i + len(self.ID), "id") for i in ids] + [(fitness + 1, fitness + 9, "fitness")])
 

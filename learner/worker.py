@@ -50,6 +50,8 @@ class LearnerWorker:
         self.keys = RunKeys(config.run_id)
         self.dir = run_dir / "learners" / str(index)
         (self.dir / "pending").mkdir(parents=True, exist_ok=True)
+        if not (self.dir / "submissions.csv").exists():  # what became of each evaluated agent
+            (self.dir / "submissions.csv").write_text("id,env_steps,fitness,inserted,cell\n")
         self.learner = make_learner(config, config.seed_for("learner", index))
         self.fitness: float | None = None
         self.restarted = (self.dir / "last.pdoc").exists()
@@ -162,14 +164,8 @@ class LearnerWorker:
             time.sleep(0.5)
 
     def _record_outcome(self, submission: AgentSubmission, reply: SubmitReply) -> None:
-        """submissions.csv: what became of each evaluated agent (inserted on merit, or not)."""
-        path = self.dir / "submissions.csv"
-        new_file = not path.exists()
-        with path.open("a") as handle:
-            if new_file:
-                handle.write("id,env_steps,fitness,inserted,cell\n")
-            info = submission.info
-            cell = "" if reply.cell is None else reply.cell
+        info, cell = submission.info, "" if reply.cell is None else reply.cell
+        with (self.dir / "submissions.csv").open("a") as handle:
             handle.write(f"{info.id},{info.step},{info.fitness:.6f},{int(reply.inserted)},{cell}\n")
 
     def close(self) -> None:

@@ -174,33 +174,24 @@ def _spliced(obj: Any, packer: msgpack.Packer, depth: int) -> list | None:
         return [_bin_header(len(obj)), obj] if len(obj) >= _SPLICE_BYTES else None
     if kind not in _CONTAINERS or depth >= _SPLICE_DEPTH:
         return None
-    if kind is dict and len(obj) == 3 and type(obj.get("data")) in _BYTES and "shape" in obj and "dtype" in obj:
-        # tensor parts, the common case, without walking into the shape list
+    if kind is dict and len(obj) == 3 and type(obj.get("data")) in _BYTES and "shape" in obj:
+        # tensor parts, the common case: only "data" may need splicing, so no walk into the shape
         if len(obj["data"]) < _SPLICE_BYTES:
             return None
         parts = [packer.pack_map_header(3)]
         for key, value in obj.items():
-            parts += (packer.pack(key), _bin_header(len(value)), value) if key == "data" else (
-                packer.pack(key), packer.pack(value))
+            parts += [packer.pack(key), *([_bin_header(len(value)), value] if key == "data" else [packer.pack(value)])]
         return parts
-    items = list(obj.items()) if kind is dict else list(enumerate(obj))
-    parts = None
-    for index, (key, value) in enumerate(items):
-        child = None
-        value_kind = type(value)
-        if value_kind in _CONTAINERS or (value_kind in _BYTES and len(value) >= _SPLICE_BYTES):
-            child = _spliced(value, packer, depth + 1)
-        if child is not None and parts is None:  # the first large piece: pack what came before it
-            header = packer.pack_map_header(len(obj)) if kind is dict else packer.pack_array_header(len(obj))
-            parts = [header]
-            for earlier_key, earlier in items[:index]:
-                if kind is dict:
-                    parts.append(packer.pack(earlier_key))
-                parts.append(packer.pack(earlier))
-        if parts is not None:
-            if kind is dict:
-                parts.append(packer.pack(key))
-            parts += child if child is not None else (packer.pack(value),)
+    items = list(obj.items()) if kind is dict else [(None, value) for value in obj]
+    children = [_spliced(value, packer, depth + 1) if type(value) in _CONTAINERS or type(value) in _BYTES else None
+                for _, value in items]
+    if not any(children):
+        return None
+    parts = [packer.pack_map_header(len(obj)) if kind is dict else packer.pack_array_header(len(obj))]
+    for (key, value), child in zip(items, children, strict=True):
+        if kind is dict:
+            parts.append(packer.pack(key))
+        parts += child if child is not None else [packer.pack(value)]
     return parts
 
 

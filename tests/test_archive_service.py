@@ -1,6 +1,5 @@
 """The archive service's Zenoh shell in this process: real sessions on 127.0.0.1, the real loop."""
 
-import socket
 import threading
 
 import numpy as np
@@ -14,20 +13,14 @@ from pdo.protocol import AgentSubmission, EliteInfo, SubmitReply
 from pdo.transport import RefusedError, TransportError, open_client, open_router, request, request_json
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _submission(name: str, fitness: float, descriptor=None) -> AgentSubmission:
     info = EliteInfo(id=name, fitness=fitness, descriptor=descriptor)
     return AgentSubmission(request_id=name, info=info, state=protocol.tensor_dict({"w": np.ones(3, np.float32)}))
 
 
 @pytest.fixture
-def service(tmp_path):
-    port = _free_port()
+def service(tmp_path, free_port):
+    port = free_port
     config = RunConfig(run_id="svc", archive={"kind": "grid", "dims": [4], "ranges": [[0.0, 1.0]]},
                        zenoh={"listen": [f"tcp/127.0.0.1:{port}"]})
     router = open_router(config.zenoh)

@@ -4,7 +4,6 @@ import csv
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -17,12 +16,6 @@ from pdo.archive_service import load_archive
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
 pytestmark = pytest.mark.slow
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _coordinator(run_dir: Path, port: int, *overrides: str) -> subprocess.Popen:
@@ -72,8 +65,8 @@ def _wait_json(port: int, *args: str, deadline_s: float = 60.0, check=lambda dat
     raise AssertionError(f"pdo {' '.join(args)} never answered as expected: {result.stdout} {result.stderr}")
 
 
-def test_pdo_run_fills_the_archive_from_both_phases_in_parallel(tmp_path):
-    port = _free_port()
+def test_pdo_run_fills_the_archive_from_both_phases_in_parallel(tmp_path, free_port):
+    port = free_port
     run = tmp_path / "run"
     coordinator = _coordinator(run, port, "budget.env_steps_per_learner=3072")
     try:
@@ -105,8 +98,8 @@ def test_pdo_run_fills_the_archive_from_both_phases_in_parallel(tmp_path):
     assert (run / "metrics.png").exists() and (run / "archive.png").exists()
 
 
-def test_status_join_kill_and_restart_lose_nothing(tmp_path):
-    port = _free_port()
+def test_status_join_kill_and_restart_lose_nothing(tmp_path, free_port):
+    port = free_port
     run = tmp_path / "run"
     # a budget no learner reaches: the test ends the run with SIGTERM (the wall-clock limit is a backstop)
     coordinator = _coordinator(run, port, "budget.env_steps_per_learner=10000000", "budget.wall_time_s=400",
