@@ -136,7 +136,8 @@ def main() -> None:
     parser.add_argument("--port", type=int, default=17999)
     args = parser.parse_args()
     config = RunConfig(run_id="bench-archive", archive={"kind": "priority", "capacity": 10},
-                       zenoh={"listen": [f"tcp/127.0.0.1:{args.port}"]}, logging={"snapshot_interval_s": 5})
+                       zenoh={"listen": [f"tcp/127.0.0.1:{args.port}"], "coordinator_timeout_s": None},
+                       logging={"snapshot_interval_s": 5})  # no coordinator here: the archive must not time out
     keys = RunKeys(config.run_id)
     weights = np.random.default_rng(0).standard_normal(int(args.megabytes * 2**20 / 4)).astype(np.float32)
     state = protocol.tensor_dict({f"state.{i}": part for i, part in enumerate(np.array_split(weights, args.tensors))})

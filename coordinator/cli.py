@@ -16,6 +16,7 @@ import json
 import os
 import socket
 import sys
+import time
 from pathlib import Path
 
 import yaml
@@ -25,8 +26,9 @@ from pdo import protocol
 from pdo.config import ZenohConfig
 from pdo.keys import RunKeys
 from pdo.protocol import EliteBatchReply, JoinReply, JoinRequest
-from pdo.transport import TransportError, open_client, request, request_json
+from pdo.transport import RefusedError, TransportError, open_client, request, request_json
 
+JOIN_REFUSED = 3  # exit status of a worker the coordinator turned away
 MODULES = {"learner": "pdo.learner.worker", "diversifier": "pdo.diversifier.worker",
            "archive": "pdo.archive_service.worker"}
 
@@ -88,6 +90,26 @@ def archive(args: argparse.Namespace) -> int:
         session.close()
 
 
+def _join(args: argparse.Namespace) -> tuple[RunKeys, JoinReply]:
+    """Ask the coordinator to join, retrying until ``--wait`` runs out (a worker may start first)."""
+    join = JoinRequest(role=args.role, host=socket.gethostname(), pid=os.getpid(), requested_index=args.index)
+    deadline = time.monotonic() + args.wait
+    while True:
+        try:
+            session = _session(args.connect, args.zenoh_config)
+            try:
+                keys = _keys(session, args.run_id)
+                return keys, request(session, keys.coordinator_join, join, JoinReply, timeout=10.0)
+            finally:
+                session.close()
+        except RefusedError as exc:
+            raise SystemExit(f"pdo-worker: the coordinator refused the request: {exc}") from None
+        except (TransportError, zenoh.ZError) as exc:
+            if time.monotonic() > deadline:
+                raise SystemExit(f"pdo-worker: no coordinator to join at {', '.join(args.connect)}: {exc}") from None
+            time.sleep(1.0)
+
+
 def worker(argv: list[str] | None = None) -> None:
     """``pdo-worker``: ask the coordinator for a role index and the run's config, then become that worker."""
     parser = argparse.ArgumentParser(prog="pdo-worker", description="join a running PDO run")
@@ -97,16 +119,13 @@ def worker(argv: list[str] | None = None) -> None:
     parser.add_argument("--index", type=int, help="ask for this learner index")
     parser.add_argument("--run-dir", type=Path, help="local folder for checkpoints (default runs/<run>-<host>)")
     parser.add_argument("--zenoh-config", type=Path, help="this host's Zenoh JSON5 (TLS): deploy/zenoh/worker.json5")
+    parser.add_argument("--wait", type=float, default=60.0, metavar="SECONDS",
+                        help="how long to wait for the router and the coordinator to come up")
     args = parser.parse_args(argv)
-    session = _session(args.connect, args.zenoh_config)
-    try:
-        keys = _keys(session, args.run_id)
-        join = JoinRequest(role=args.role, host=socket.gethostname(), pid=os.getpid(), requested_index=args.index)
-        reply = request(session, keys.coordinator_join, join, JoinReply, timeout=10.0)
-    finally:
-        session.close()
-    if not reply.accepted:
-        raise SystemExit(f"the coordinator refused: {reply.reason}")
+    keys, reply = _join(args)
+    if not reply.accepted:  # its own exit status, so systemd does not retry (RestartPreventExitStatus)
+        print(f"pdo-worker: the coordinator refused: {reply.reason}", file=sys.stderr)
+        raise SystemExit(JOIN_REFUSED)
     run_dir = args.run_dir or Path("runs") / f"{keys.run_id}-{socket.gethostname()}-{args.role}-{reply.index}"
     run_dir.mkdir(parents=True, exist_ok=True)
     config = yaml.safe_load(reply.config_yaml)

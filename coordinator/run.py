@@ -75,6 +75,9 @@ class Coordinator:
         self._joined_at: dict[tuple[str, int], float] = {}
         self._liveliness = self.session.liveliness().declare_subscriber(self.keys.alive_all, self._on_alive,
                                                                        history=True)
+        # workers stop on their own when this token has been gone a while (a crashed coordinator)
+        self._token = self.session.liveliness().declare_token(self.keys.alive("coordinator"))
+        self.stopping = False  # the run is over: joins are refused
         self.population = config.population
         self.commands = {i: publisher(self.session, self.keys.learner_command(i)) for i in range(config.population)}
         self.diversifier_command = publisher(self.session, self.keys.diversifier_command)
@@ -150,6 +153,8 @@ class Coordinator:
 
     def join(self, request_: JoinRequest) -> JoinReply:
         """A worker from another host asks for a role index and the run's config."""
+        if self.stopping:
+            return JoinReply(accepted=False, reason="the run is over")
         if request_.role != "learner":
             taken = (request_.role, 0) in self.alive
             index = 0
@@ -285,17 +290,16 @@ class Coordinator:
     # ------------------------------------------------------------------ the end
 
     def _finish(self) -> dict:
-        publish(self.diversifier_command, Command(action="stop", reason="budget reached"))
-        for index in self.commands:
-            publish(self.commands[index], Command(action="stop", reason="run over"))
+        self.stopping = True
+        self._send_stop([("learner", i) for i in self.commands] + [("diversifier", 0)])
         self.supervisor.stop("learner")
         self.supervisor.stop("diversifier")
-        self._wait_for_remote_workers(timeout=60.0)  # their last submissions still need the archive
+        self._stop_remote(("learner", "diversifier"), timeout=60.0)  # their last submissions still need the archive
         self._record_stats()
         listing = None
         with contextlib.suppress(TransportError):
             listing = request_json(self.session, self.keys.archive_elites, timeout=10.0)
-        publish(self.archive_command, Command(action="stop", reason="run over"))  # a remote archive
+        self._stop_remote(("archive",), timeout=30.0)
         self.supervisor.stop("archive")
         figures = [metric_curves(self.run_dir / "metrics.csv", self.run_dir / "metrics.png")]
         if listing is not None:
@@ -306,14 +310,30 @@ class Coordinator:
         self._print_summary(summary)
         return summary
 
-    def _wait_for_remote_workers(self, timeout: float) -> None:
+    def _send_stop(self, actors) -> None:
+        for role, index in sorted(actors):
+            channel = {"diversifier": self.diversifier_command, "archive": self.archive_command}.get(
+                role, self.commands.get(index))
+            if channel is not None:
+                publish(channel, Command(action="stop", reason="run over"))
+
+    def _stop_remote(self, roles: tuple[str, ...], timeout: float) -> None:
+        """Repeat the stop command to every remote actor of ``roles`` until its token is gone.
+
+        A command is pub/sub: one sent before a worker's subscriber exists (a worker still
+        starting up) is lost, so it is sent again every second until the worker has left."""
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            remote = [key for key in set(self.alive) if key[0] != "archive" and not (
-                key in self.supervisor.workers and not self.supervisor.workers[key].running)]
+        while True:
+            remote = {key for key in set(self.alive) if key[0] in roles and not (
+                key in self.supervisor.workers and not self.supervisor.workers[key].running)}
             if not remote:
                 return
-            self.server.poll(timeout=0.2)
+            if time.monotonic() > deadline:
+                log.warning("still running after the stop command: %s", sorted(remote))
+                return
+            self._send_stop(remote)
+            for _ in range(5):
+                self.server.poll(timeout=0.2)
 
     def _print_summary(self, summary: dict) -> None:
         table = Table(title=f"PDO run {self.config.run_id} finished in {time.time() - self.started:.0f} s")
@@ -334,6 +354,7 @@ class Coordinator:
         self.statuses.close()
         self.diversifier.close()
         self._liveliness.undeclare()
+        self._token.undeclare()
         self.server.close()
         for pub in [*self.commands.values(), self.diversifier_command, self.archive_command]:
             pub.undeclare()

@@ -51,6 +51,7 @@ class DiversifierWorker:
         self.spaces = (probe.observation_space, probe.action_space)
         probe.close()
         self.phase = 0
+        self.stop = threading.Event()
         if not (self.dir / "phases.csv").exists():
             header = "phase,started_at,ended_at,agents,logdet_before,logdet_after,inserted\n"
             (self.dir / "phases.csv").write_text(header)
@@ -74,6 +75,7 @@ class DiversifierWorker:
         return stop
 
     def run(self, stop: threading.Event) -> None:
+        self.stop = stop
         while not stop.is_set() and not self._stop_requested():
             self._drain_states()
             if len(self.states) < self.config.diversity.states_per_batch or not self.run_phase():
@@ -119,8 +121,10 @@ class DiversifierWorker:
         return True
 
     def _submit(self, submission: AgentSubmission, attempts: int = 20) -> bool:
-        """Submit until acknowledged (the archive may be restarting)."""
-        for _ in range(attempts):
+        """Submit until acknowledged (the archive may be restarting); a stop ends the retries."""
+        for attempt in range(attempts):
+            if attempt and self.stop.is_set():
+                break
             try:
                 return request(self.session, self.keys.archive_submit, submission, Reply, timeout=10.0).inserted
             except RefusedError as exc:

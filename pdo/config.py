@@ -179,6 +179,10 @@ class ZenohConfig(StrictModel):
     connect: list[str] = Field(default_factory=list, description="Router endpoints a worker connects to.")
     multicast_scouting: bool = Field(False, description="Zenoh multicast scouting (off: explicit endpoints).")
     lease_ms: int = Field(2500, ge=100, description="Transport lease: how fast a hung peer is noticed.")
+    coordinator_timeout_s: float | None = Field(
+        60.0, gt=0, description="A worker whose run has had no live coordinator this long stops (saving its "
+        "state), so no worker outlives a crashed coordinator; null: never."
+    )
     config_file: Path | None = Field(
         None, description="A Zenoh JSON5 config (e.g. deploy/zenoh/*.json5 for TLS); the fields above override it."
     )

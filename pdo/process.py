@@ -6,6 +6,7 @@ import argparse
 import logging
 import signal
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -16,6 +17,8 @@ from .config_loader import load_config
 from .keys import RunKeys
 from .transport import open_client
 
+log = logging.getLogger(__name__)
+
 
 def worker_arguments(prog: str, description: str) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=prog, description=description)
@@ -23,6 +26,41 @@ def worker_arguments(prog: str, description: str) -> argparse.ArgumentParser:
     parser.add_argument("--connect", action="append", help="router endpoint(s), e.g. tcp/127.0.0.1:7447")
     parser.add_argument("--run-dir", type=Path, help="default: the config file's folder")
     return parser
+
+
+class CoordinatorWatch:
+    """Sets ``stop`` once the run has had no live coordinator for ``timeout`` seconds.
+
+    Workers run in sessions of their own, so a coordinator that crashed (or a worker that
+    started after the run ended, or missed its stop command) would otherwise leave them
+    running forever. The clock starts at construction: a worker waits that long for a
+    coordinator that is not up yet."""
+
+    def __init__(self, session: zenoh.Session, keys: RunKeys, stop: threading.Event, timeout: float) -> None:
+        self.stop, self.timeout = stop, timeout
+        self.present = False
+        self._changed = time.monotonic()
+        self._closed = threading.Event()
+        self._tokens = session.liveliness().declare_subscriber(keys.alive("coordinator"), self._on_change,
+                                                               history=True)
+        self._thread = threading.Thread(target=self._watch, name="coordinator-watch", daemon=True)
+        self._thread.start()
+
+    def _on_change(self, sample: zenoh.Sample) -> None:  # a Zenoh thread: record only
+        self.present = sample.kind == zenoh.SampleKind.PUT
+        self._changed = time.monotonic()
+
+    def _watch(self) -> None:
+        while not self._closed.wait(min(1.0, self.timeout / 4)):
+            if not self.present and time.monotonic() - self._changed > self.timeout:
+                log.warning("no coordinator for %.0f s: stopping", self.timeout)
+                self.stop.set()
+                return
+
+    def close(self) -> None:
+        self._closed.set()
+        self._thread.join()
+        self._tokens.undeclare()
 
 
 def run_worker(args: argparse.Namespace, role: str, index: int,
@@ -38,9 +76,14 @@ def run_worker(args: argparse.Namespace, role: str, index: int,
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())
     session = open_client(config.zenoh, args.connect)
-    token = session.liveliness().declare_token(RunKeys(config.run_id).alive(role, index))
+    keys = RunKeys(config.run_id)
+    token = session.liveliness().declare_token(keys.alive(role, index))
+    timeout = config.zenoh.coordinator_timeout_s
+    watch = CoordinatorWatch(session, keys, stop, timeout) if timeout else None
     try:
         body(config, args.run_dir or args.config.parent, session, stop)
     finally:
+        if watch is not None:
+            watch.close()
         token.undeclare()
         session.close()

@@ -77,13 +77,11 @@ def test_workers_on_another_host_reach_each_other_only_through_the_router(tmp_pa
         coordinator = in_ns(router_ns, sys.executable, "-m", "pdo.coordinator.run", str(SMOKE), "--no-local-workers",
                             "--run-dir", str(run), f"--set=zenoh.listen=[{endpoint}]", "--set=run_id=netns",
                             "--set=budget.env_steps_per_learner=1024")
-        time.sleep(3)
-        workers = []
-        for role in ("archive", "learner", "learner", "diversifier"):
-            workers.append(in_ns(host_ns, sys.executable, "-c", "from pdo.coordinator.cli import worker; worker()",
-                                 "--connect", endpoint, "--role", role, "--run-dir",
-                                 str(tmp_path / f"worker-host-{role}-{len(workers)}")))
-            time.sleep(1.5)  # learners ask one after the other for the next free index
+        # no waiting: workers retry until the router and coordinator are up, and two learners
+        # asking at once get different indices
+        workers = [in_ns(host_ns, sys.executable, "-c", "from pdo.coordinator.cli import worker; worker()",
+                         "--connect", endpoint, "--role", role, "--run-dir", str(tmp_path / f"worker-host-{role}-{i}"))
+                   for i, role in enumerate(("archive", "learner", "learner", "diversifier"))]
         output, _ = coordinator.communicate(timeout=240)
         assert coordinator.returncode == 0, output
         for worker in workers:

@@ -1,0 +1,205 @@
+"""How a run ends: a stop reaches workers that subscribed late, joins are refused once the run
+is over, and no worker outlives its coordinator. Real Zenoh sessions on 127.0.0.1."""
+
+import io
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+from rich.console import Console
+
+from pdo import protocol
+from pdo.config import ZenohConfig
+from pdo.config_loader import load_config
+from pdo.coordinator.run import Coordinator
+from pdo.keys import RunKeys
+from pdo.process import CoordinatorWatch
+from pdo.protocol import Command, JoinRequest
+from pdo.transport import open_client, open_router
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
+
+
+def _wait(predicate, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return predicate()
+
+
+@pytest.fixture
+def coordinator(tmp_path, free_port):
+    config = load_config(SMOKE, [f"zenoh.listen=[tcp/127.0.0.1:{free_port}]", "run_id=stoptest"])
+    coordinator = Coordinator(config, tmp_path, local_learners=False, local_services=False,
+                              console=Console(file=io.StringIO()))
+    yield coordinator
+    coordinator.close()
+
+
+def test_a_stop_reaches_a_worker_whose_subscriber_comes_late(coordinator):
+    keys = RunKeys(coordinator.config.run_id)
+    worker = open_client(coordinator.config.zenoh)
+    token = worker.liveliness().declare_token(keys.alive("diversifier"))
+    received = []
+
+    def starting_up_slowly():
+        time.sleep(2.0)  # still importing torch when the run ends: the first stop is lost
+        commands = worker.declare_subscriber(keys.diversifier_command, zenoh.handlers.FifoChannel(16))
+        received.append(protocol.decode(commands.recv().payload.to_bytes(), Command))
+        commands.undeclare()
+        token.undeclare()
+
+    thread = threading.Thread(target=starting_up_slowly)
+    try:
+        assert _wait(lambda: ("diversifier", 0) in coordinator.alive, 5.0)
+        thread.start()
+        coordinator._send_stop([("diversifier", 0)])
+        started = time.monotonic()
+        coordinator._stop_remote(("diversifier",), timeout=20.0)
+        elapsed = time.monotonic() - started
+        thread.join(5.0)
+    finally:
+        worker.close()
+    assert [c.action for c in received] == ["stop"]
+    assert 1.5 < elapsed < 6.0  # it waited for the worker, and the worker left soon after subscribing
+    assert ("diversifier", 0) not in coordinator.alive
+
+
+def test_joins_are_refused_once_the_run_is_over(coordinator):
+    ask = JoinRequest(role="learner", host="elsewhere", pid=1)
+    assert coordinator.join(ask).accepted
+    coordinator.stopping = True
+    reply = coordinator.join(ask.model_copy(update={"requested_index": 5}))
+    assert not reply.accepted and "over" in reply.reason
+    assert coordinator.population == 2  # a refused join does not grow the run
+
+
+def _pdo_worker(endpoint: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", "from pdo.coordinator.cli import worker; worker()", "--connect",
+                           endpoint, "--role", "learner", *args], capture_output=True, text=True, timeout=60)
+
+
+def test_pdo_worker_is_turned_away_from_a_finished_run_with_status_3(coordinator, tmp_path):
+    coordinator.stopping = True
+    done = threading.Event()
+
+    def serve():
+        while not done.is_set():
+            coordinator.server.poll(timeout=0.05)
+
+    thread = threading.Thread(target=serve)
+    thread.start()
+    try:
+        result = _pdo_worker(coordinator.config.zenoh.listen[0], "--run-dir", str(tmp_path / "late"))
+    finally:
+        done.set()
+        thread.join()
+    assert result.returncode == 3, result.stderr
+    assert "the run is over" in result.stderr
+    assert not (tmp_path / "late").exists()
+
+
+def test_pdo_worker_gives_up_clearly_when_no_coordinator_comes(free_port):
+    started = time.monotonic()
+    result = _pdo_worker(f"tcp/127.0.0.1:{free_port}", "--wait", "2")
+    assert result.returncode not in (0, 3)
+    assert "no coordinator to join" in result.stderr
+    assert 2.0 < time.monotonic() - started < 20.0
+
+
+def test_the_watch_stops_a_worker_only_after_its_coordinator_has_been_gone_long_enough(free_port):
+    zconfig = ZenohConfig(listen=[f"tcp/127.0.0.1:{free_port}"])
+    keys = RunKeys("watch")
+    router = open_router(zconfig)
+    token = router.liveliness().declare_token(keys.alive("coordinator"))
+    worker = open_client(zconfig)
+    stop = threading.Event()
+    watch = CoordinatorWatch(worker, keys, stop, timeout=1.0)
+    try:
+        assert _wait(lambda: watch.present, 3.0)
+        assert not stop.wait(2.5)  # a live coordinator: never
+        token.undeclare()
+        gone = time.monotonic()
+        assert stop.wait(4.0)
+        assert 0.9 < time.monotonic() - gone < 3.0
+    finally:
+        watch.close()
+        worker.close()
+        router.close()
+
+
+def test_a_coordinator_that_comes_back_in_time_keeps_its_workers(free_port):
+    zconfig = ZenohConfig(listen=[f"tcp/127.0.0.1:{free_port}"])
+    keys = RunKeys("watch")
+    router = open_router(zconfig)
+    worker = open_client(zconfig)
+    stop = threading.Event()
+    watch = CoordinatorWatch(worker, keys, stop, timeout=2.0)
+    try:
+        time.sleep(1.0)  # no coordinator yet: the worker waits for one
+        token = router.liveliness().declare_token(keys.alive("coordinator"))
+        assert not stop.wait(3.0)
+        token.undeclare()
+        time.sleep(1.0)
+        token = router.liveliness().declare_token(keys.alive("coordinator"))  # a token lives while referenced
+        assert not stop.wait(3.0)
+    finally:
+        watch.close()
+        worker.close()
+        router.close()
+
+
+def _children(pid: int) -> list[int]:
+    found = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
+    return [int(p) for p in found]
+
+
+def _running(pid: int) -> bool:
+    """Alive and not a zombie (orphans are reparented to a reaper that may be slow)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, IndexError):
+        return False
+
+
+@pytest.mark.slow
+def test_no_worker_outlives_a_killed_coordinator(tmp_path, free_port):
+    """SIGKILL the coordinator (the router too): its workers, in sessions of their own, stop by
+    themselves after ``zenoh.coordinator_timeout_s`` and save their state on the way out."""
+    run = tmp_path / "run"
+    coordinator = subprocess.Popen(
+        [sys.executable, "-m", "pdo.coordinator.run", str(SMOKE), "--run-dir", str(run),
+         f"--set=zenoh.listen=[tcp/127.0.0.1:{free_port}]", "--set=run_id=orphans",
+         "--set=zenoh.coordinator_timeout_s=3", "--set=budget.env_steps_per_learner=10000000"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    workers: list[int] = []
+    try:
+        assert _wait(lambda: len(_children(coordinator.pid)) == 4, 90.0)  # archive, 2 learners, diversifier
+        workers = _children(coordinator.pid)
+        assert _wait(lambda: len(list(run.glob("learners/*/progress.csv"))) == 2, 60.0)
+        os.kill(coordinator.pid, signal.SIGKILL)
+        coordinator.wait()
+        killed = time.monotonic()
+        assert _wait(lambda: not any(_running(p) for p in workers), 60.0)
+        print(f"workers gone {time.monotonic() - killed:.1f} s after the coordinator")
+    finally:
+        for pid in workers:
+            if _running(pid):
+                os.kill(pid, signal.SIGKILL)
+        if coordinator.poll() is None:
+            coordinator.kill()
+    for log in sorted((run / "logs").glob("*.log")):
+        text = log.read_text()
+        assert "no coordinator for 3 s: stopping" in text and "Traceback" not in text, (log.name, text[-2000:])
+    assert (run / "archive" / "archive.pdoa").exists()  # the archive snapshotted on its way out
+    for index in (0, 1):
+        assert (run / "learners" / str(index) / "last.pdoc").exists()
