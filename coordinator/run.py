@@ -135,6 +135,8 @@ class Coordinator:
                 if self.config.budget.wall_time_s and time.time() - self.started > self.config.budget.wall_time_s:
                     break
                 self.server.poll(timeout=0.05)
+            if self.config.logging.progress:
+                live.update(self._table())  # the last frame shows where the learners ended
         return self._finish()
 
     def _on_alive(self, sample) -> None:
