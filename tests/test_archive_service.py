@@ -1,6 +1,7 @@
 """The archive service's Zenoh shell in this process: real sessions on 127.0.0.1, the real loop."""
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -41,12 +42,16 @@ def service(tmp_path, free_port):
 def test_refused_submissions_are_told_why_and_the_rest_are_served(service):
     config, client = service
     keys = RunKeys(config.run_id)
-    for _ in range(50):  # the service declares its queryables once its thread runs
+    # the service declares its queryables once its thread runs; a query nobody serves yet fails
+    # at once, so wait by the clock (a loaded machine may take seconds), not by attempts
+    deadline = time.monotonic() + 30.0
+    while True:
         try:
             request_json(client, keys.archive_stats, timeout=0.5)
             break
         except TransportError:
-            pass
+            assert time.monotonic() < deadline, "the archive service never answered"
+            time.sleep(0.1)
     reply = request(client, keys.archive_submit, _submission("good", 1.0, [0.5]), SubmitReply)
     assert reply.inserted and reply.cell == 2
     with pytest.raises(RefusedError, match="descriptor"):

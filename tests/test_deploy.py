@@ -29,8 +29,11 @@ def test_mutual_tls_with_the_shipped_configs(tmp_path, monkeypatch):
     client = open_client(ZenohConfig(connect=["tls/127.0.0.1:17662"], config_file=files / "worker.json5"))
     queryable = server.declare_queryable("pdo/tls/echo", lambda q: q.reply(q.key_expr, b"ok"))
     try:
-        time.sleep(0.5)
-        assert [r.ok.payload.to_bytes() for r in client.get("pdo/tls/echo", timeout=5) if r.ok] == [b"ok"]
+        deadline = time.monotonic() + 20.0  # until the queryable's declaration has reached the client
+        while not (answers := [r.ok.payload.to_bytes() for r in client.get("pdo/tls/echo", timeout=5) if r.ok]):
+            assert time.monotonic() < deadline, "no answer over TLS"
+            time.sleep(0.1)
+        assert answers == [b"ok"]
         with pytest.raises(Exception, match="connect"):  # no client certificate: refused
             open_client(ZenohConfig(connect=["tls/127.0.0.1:17662"]))
     finally:

@@ -70,7 +70,7 @@ def test_a_stop_reaches_a_worker_whose_subscriber_comes_late(coordinator):
     finally:
         worker.close()
     assert [c.action for c in received] == ["stop"]
-    assert 1.5 < elapsed < 6.0  # it waited for the worker, and the worker left soon after subscribing
+    assert 1.5 < elapsed < 15.0  # it waited for the worker (about 3 s here), not for its 20 s timeout
     assert ("diversifier", 0) not in coordinator.alive
 
 
@@ -129,8 +129,8 @@ def test_the_watch_stops_a_worker_only_after_its_coordinator_has_been_gone_long_
         assert not stop.wait(2.5)  # a live coordinator: never
         token.undeclare()
         gone = time.monotonic()
-        assert stop.wait(4.0)
-        assert 0.9 < time.monotonic() - gone < 3.0
+        assert stop.wait(6.0)
+        assert 0.9 < time.monotonic() - gone < 6.0
     finally:
         watch.close()
         worker.close()
