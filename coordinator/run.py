@@ -19,6 +19,7 @@ import signal
 import socket
 import threading
 import time
+from collections.abc import Iterable
 from pathlib import Path
 
 import zenoh
@@ -312,7 +313,7 @@ class Coordinator:
         self._print_summary(summary)
         return summary
 
-    def _send_stop(self, actors) -> None:
+    def _send_stop(self, actors: Iterable[tuple[str, int]]) -> None:
         for role, index in sorted(actors):
             channel = {"diversifier": self.diversifier_command, "archive": self.archive_command}.get(
                 role, self.commands.get(index))

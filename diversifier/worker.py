@@ -37,8 +37,8 @@ log = logging.getLogger(__name__)
 
 
 class DiversifierWorker:
-    def __init__(self, config: RunConfig, run_dir: Path, session: zenoh.Session) -> None:
-        self.config, self.session = config, session
+    def __init__(self, config: RunConfig, run_dir: Path, session: zenoh.Session, stop: threading.Event) -> None:
+        self.config, self.session, self.stop = config, session, stop
         self.keys = RunKeys(config.run_id)
         self.dir = run_dir / "diversifier"
         self.dir.mkdir(parents=True, exist_ok=True)
@@ -51,7 +51,6 @@ class DiversifierWorker:
         self.spaces = (probe.observation_space, probe.action_space)
         probe.close()
         self.phase = 0
-        self.stop = threading.Event()
         if not (self.dir / "phases.csv").exists():
             header = "phase,started_at,ended_at,agents,logdet_before,logdet_after,inserted\n"
             (self.dir / "phases.csv").write_text(header)
@@ -74,9 +73,8 @@ class DiversifierWorker:
                 continue
         return stop
 
-    def run(self, stop: threading.Event) -> None:
-        self.stop = stop
-        while not stop.is_set() and not self._stop_requested():
+    def run(self) -> None:
+        while not self.stop.is_set() and not self._stop_requested():
             self._drain_states()
             if len(self.states) < self.config.diversity.states_per_batch or not self.run_phase():
                 time.sleep(0.2)
@@ -145,9 +143,9 @@ def main(argv: list[str] | None = None) -> None:
     args = worker_arguments("pdo.diversifier.worker", __doc__.splitlines()[0]).parse_args(argv)
 
     def body(config: RunConfig, run_dir: Path, session: zenoh.Session, stop: threading.Event) -> None:
-        worker = DiversifierWorker(config, run_dir, session)
+        worker = DiversifierWorker(config, run_dir, session, stop)
         try:
-            worker.run(stop)
+            worker.run()
         finally:
             worker.close()
 
