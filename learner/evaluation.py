@@ -4,7 +4,8 @@ observation statistics frozen. Used by the learners and by the diversifier."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import Counter
+from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
@@ -22,6 +23,11 @@ class Evaluation:
     descriptor: np.ndarray | None
     returns: list[float]
     lengths: list[int]
+    endings: list[str] = field(default_factory=list)  # info["termination"] per episode, where the env says
+
+    def ending_counts(self) -> dict[str, int]:
+        """How many episodes ended each way (e.g. ``{"time_limit": 3, "red_out_of_bounds": 7}``)."""
+        return dict(Counter(self.endings))
 
 
 def env_action(action: torch.Tensor, space: gym.Space) -> np.ndarray:
@@ -54,4 +60,5 @@ def evaluate_policy(config: RunConfig, policy, obs_normalizer: ObservationNormal
         describe = get_descriptor(config.env.descriptor)
         descriptor = np.mean([describe(r) for r in records], axis=0)
     returns = [r.total_return for r in records]
-    return Evaluation(float(np.mean(returns)), descriptor, returns, [r.length for r in records])
+    endings = [str(r.final_info["termination"]) for r in records if "termination" in r.final_info]
+    return Evaluation(float(np.mean(returns)), descriptor, returns, [r.length for r in records], endings)

@@ -30,7 +30,7 @@ from .factory import make_learner
 from .ppo import PPOLearner
 from .state import learner_state, load_checkpoint, load_learner_state, save_checkpoint
 
-CSV_FIELDS = ("env_steps", "iteration", "wall_time", "eval_return", "eval_return_std", "descriptor")
+CSV_FIELDS = ("env_steps", "iteration", "wall_time", "eval_return", "eval_return_std", "descriptor", "endings")
 WALL_TIME_KEY = "train.wall_time"
 
 
@@ -40,8 +40,10 @@ class TrainLogger:
     def __init__(self, run_dir: Path, config: RunConfig) -> None:
         self.csv_path = run_dir / "metrics.csv"
         fresh = not self.csv_path.exists()
+        # a resumed run keeps the columns its file was started with
+        fields = CSV_FIELDS if fresh else next(csv.reader(open(self.csv_path, newline="")), CSV_FIELDS)
         self._csv = open(self.csv_path, "a", newline="")  # noqa: SIM115 (closed in close())
-        self._writer = csv.DictWriter(self._csv, fieldnames=CSV_FIELDS)
+        self._writer = csv.DictWriter(self._csv, fieldnames=fields, extrasaction="ignore")
         if fresh:
             self._writer.writeheader()
         self._tb = None
@@ -119,6 +121,7 @@ def _record(learner: PPOLearner, evaluation, logger: TrainLogger, checkpoints: P
         "env_steps": learner.env_steps, "iteration": learner.iteration, "wall_time": f"{wall:.2f}",
         "eval_return": f"{evaluation.fitness:.4f}", "eval_return_std": f"{np.std(evaluation.returns):.4f}",
         "descriptor": descriptor,
+        "endings": " ".join(f"{cause}:{count}" for cause, count in sorted(evaluation.ending_counts().items())),
     })
     logger.scalars({"learner/eval_return": evaluation.fitness}, learner.env_steps)
     state = learner_state(learner) | {WALL_TIME_KEY: np.array(wall)}
