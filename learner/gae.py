@@ -1,9 +1,10 @@
 """Generalised advantage estimation (Schulman et al. 2016), pure torch.
 
 Time-major tensors of shape ``(T, N)``: ``rewards[t]`` follows the action at ``t``;
-``dones[t]`` is 1 when the episode *ended* at step ``t`` by termination (truncations are
-handled by the rollout, which adds ``gamma * V(final obs)`` to the last reward, so that
-time-limit endings are bootstrapped rather than treated as terminal).
+``dones[t]`` is 1 when the episode *ended* at step ``t``, by termination *or* truncation, so
+the lambda-trace never crosses an episode boundary. A truncation is bootstrapped exactly once,
+by the rollout, which adds ``gamma * V(final obs)`` to the last reward of a time-limit ending
+(``values[t + 1]`` there belongs to the next episode's first observation and must not count).
 """
 
 from __future__ import annotations

@@ -121,7 +121,8 @@ class PPOLearner:
             logp_buf.append(logprob)
             val_buf.append(value)
             rew_buf.append(scaled)
-            done_buf.append(torch.as_tensor(terminated, dtype=torch.float32))
+            # the trace stops at every ending; truncations got their one bootstrap above
+            done_buf.append(torch.as_tensor(ended, dtype=torch.float32))
             self._raw_obs = next_raw
         self.env_steps += steps * n
         next_value = self.value(torch.as_tensor(self.obs_normalizer(self._raw_obs)))

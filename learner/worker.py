@@ -58,6 +58,8 @@ class LearnerWorker:
         if self.restarted:
             load_learner_state(self.learner, load_checkpoint(self.dir / "last.pdoc"))
             log.info("learner %d resumed at %d env steps", index, self.learner.env_steps)
+        # a checkpoint is written at each evaluation, so a resumed learner has submitted its weights
+        self._evaluated_at = self.learner.iteration
         self.status_out = publisher(session, self.keys.learner_status(index))
         self.states_out = publisher(session, self.keys.learner_states(index))
         self.commands = session.declare_subscriber(self.keys.learner_command(index), zenoh.handlers.FifoChannel(64))
@@ -78,7 +80,7 @@ class LearnerWorker:
             self._publish_status()
             with (self.dir / "progress.csv").open("a") as handle:  # training times, for overlap checks
                 handle.write(f"{time.time():.3f},{self.learner.env_steps}\n")
-        if self.learner.iteration % self.config.learner.eval_interval != 0:
+        if self.learner.iteration != self._evaluated_at:  # trained since its last submission
             self._evaluate_and_queue()
         self._flush_pending(deadline=time.monotonic() + 30.0)
         self._publish_status()
@@ -132,6 +134,7 @@ class LearnerWorker:
                                                time=time.time()))
 
     def _evaluate_and_queue(self) -> None:
+        self._evaluated_at = self.learner.iteration
         evaluation = self.learner.evaluate()
         self.fitness = evaluation.fitness
         descriptor = None if evaluation.descriptor is None else [float(d) for d in evaluation.descriptor]

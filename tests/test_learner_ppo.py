@@ -1,5 +1,6 @@
 """The PPO learner learns: a short seeded CartPole run must clearly beat the untrained policy."""
 
+import gymnasium as gym
 import numpy as np
 import torch
 
@@ -39,3 +40,51 @@ def test_rollout_shapes_and_bootstrapped_truncation():
     assert rollout.raw_obs.shape == (16, 4, 4) and learner.env_steps == 64
     assert torch.isfinite(rollout.advantages).all() and torch.isfinite(rollout.returns).all()
     learner.close()
+
+
+class _ConstantRewardEnv(gym.Env):
+    """Reward 1 at every step, never terminates; a TimeLimit truncates it."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.np_random.uniform(-1, 1, 2).astype(np.float32), {}
+
+    def step(self, action):
+        return self.np_random.uniform(-1, 1, 2).astype(np.float32), 1.0, False, False, {}
+
+
+gym.register("pdo-test/ConstantReward-v0", entry_point=_ConstantRewardEnv, max_episode_steps=3)
+
+
+def test_truncations_are_bootstrapped_exactly_once_and_the_trace_stops_there():
+    """Constant reward r = 1, V fixed to c, lambda = 1, episodes truncated every 3 steps.
+
+    Worked by hand: with n the steps left in the episode within the rollout (t included), the
+    return at t is r (1 - g^n) / (1 - g) + g^n c in every case: after a truncation the one
+    bootstrap is g * V(final obs) = g c; at the rollout's end it is V(next obs) = c. Counting
+    V(reset obs) of the next episode as well (the old bug) adds g^n c once more before each
+    boundary and lets the trace run on into the next episode."""
+    gamma, c, steps = 0.9, 2.0, 8
+    config = RunConfig(
+        method="ppo", population=1, env={"id": "pdo-test/ConstantReward-v0", "num_envs": 2},
+        learner={"algo": "ppo", "ppo": {"num_steps": steps, "minibatch_size": 16, "gamma": gamma,
+                                        "gae_lambda": 1.0, "normalize_reward": False}},
+    )
+    learner = PPOLearner(config, seed=0)
+    with torch.no_grad():  # V(s) = c for every s
+        for layer in learner.value.net:
+            if isinstance(layer, torch.nn.Linear):
+                layer.weight.zero_()
+                layer.bias.zero_()
+        learner.value.net[-1].bias.fill_(c)
+    rollout = learner.collect_rollout()
+    learner.close()
+    # episodes of 3 steps from t = 0: steps 0-2, 3-5, 6-7 (cut by the rollout's end)
+    left = [3, 2, 1, 3, 2, 1, 2, 1]
+    expected = [(1 - gamma**n) / (1 - gamma) + gamma**n * c for n in left]
+    for env in range(2):
+        np.testing.assert_allclose(rollout.returns[:, env].numpy(), expected, rtol=1e-6)
+    np.testing.assert_allclose(rollout.advantages.numpy(), rollout.returns.numpy() - c, rtol=1e-6)
