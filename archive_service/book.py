@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import logging
 import time
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
 
 from pdo import protocol
 from pdo.config import ArchiveConfig, GridArchiveConfig
+from pdo.protocol import POLICY_PARTS as _POLICY_PARTS
 from pdo.protocol import (
     AgentSubmission,
     ArchiveStatsReply,
@@ -39,6 +41,13 @@ from .priority import PriorityArchive
 log = logging.getLogger(__name__)
 SNAPSHOT_NAME = "archive.pdoa"
 JOURNAL_NAME = "archive.journal"
+#: full states of elites lately handed out in part (to the diversifier), kept so that a diversified
+#: agent can be completed from its parent even when the parent was evicted during the phase
+HANDED_OUT_STATES = 64
+
+
+def is_policy_part(name: str) -> bool:
+    return name.startswith(_POLICY_PARTS)
 
 
 def make_archive(config: ArchiveConfig) -> Archive:
@@ -62,6 +71,7 @@ class ArchiveBook:
         self.rng = np.random.default_rng(seed)
         self.num_submissions = 0
         self._rejected: set[str] = set()  # request ids answered "not inserted" (idempotent replies)
+        self._handed_out: OrderedDict[str, dict[str, np.ndarray]] = OrderedDict()
         snapshot = self.directory / SNAPSHOT_NAME
         self.archive = load_archive(snapshot) if snapshot.exists() else make_archive(config)
         replayed = 0
@@ -107,6 +117,7 @@ class ArchiveBook:
                 "step": info.step, "time": info.time or time.time(),
             }
             try:
+                parent = None if submission.parent is None else self._parent_state(submission)
                 inserted = self._insert(record)
             except ValueError as exc:  # this one is refused (the archive is unchanged); the batch goes on
                 replies.append(ErrorReply(error=f"submission {key}: {exc}"))
@@ -114,8 +125,10 @@ class ArchiveBook:
             self.num_submissions += 1
             if inserted:
                 # the state is attached once admitted: most submissions to a full archive are not,
-                # and need no arrays. Read-only views of the message's bytes, never written.
-                record["state"] = protocol.numpy_dict(submission.state, copy=False)
+                # and need no arrays. Read-only views of the message's bytes, never written; a
+                # diversified agent takes the rest of its state (value net, optimisers, reward
+                # statistics, counters) from its parent, so the archive always holds whole agents.
+                record["state"] = (parent or {}) | protocol.numpy_dict(submission.state, copy=False)
                 self.archive.get(key).agent["state"] = record["state"]
                 self.journal.write(record)
                 journaled = self.dirty = True
@@ -127,11 +140,33 @@ class ArchiveBook:
             self.journal.sync()
         return replies
 
+    def _parent_state(self, submission: AgentSubmission) -> dict[str, np.ndarray]:
+        """The parent's full state, checked against the partial state that replaces its policy part."""
+        parent_id = submission.parent
+        if parent_id in self.archive:
+            parent = self.archive.get(parent_id).agent["state"]
+        elif parent_id in self._handed_out:
+            parent = self._handed_out[parent_id]
+        else:
+            raise ValueError(f"its parent elite {parent_id!r} is neither in the archive nor lately handed out")
+        expected = {name for name in parent if is_policy_part(name)}
+        given = set(submission.state)
+        if given != expected:
+            raise ValueError(f"a diversified state must hold exactly the parent's policy part ({len(expected)} "
+                             f"tensors); missing {sorted(expected - given)[:3]}, extra {sorted(given - expected)[:3]}")
+        for name in expected:
+            tensor, own = submission.state[name], parent[name]
+            if tuple(tensor.shape) != own.shape or np.dtype(tensor.dtype) != own.dtype:
+                raise ValueError(f"{name}: {tensor.dtype}{tuple(tensor.shape)} does not match the parent's "
+                                 f"{own.dtype}{own.shape}")
+        return {name: array for name, array in parent.items() if name not in expected}
+
     def stats(self) -> ArchiveStatsReply:
         s = self.archive.stats()
         return ArchiveStatsReply(
             kind=self.archive.kind, num_elites=s.num_elites, num_cells=s.num_cells_or_capacity, coverage=s.coverage,
-            qd_score=s.qd_score, max_fitness=s.max_fitness, min_fitness=s.min_fitness, mean_fitness=s.mean_fitness,
+            qd_score=s.qd_score, qd_score_raw=s.qd_score_raw, qd_offset=s.qd_offset,
+            max_fitness=s.max_fitness, min_fitness=s.min_fitness, mean_fitness=s.mean_fitness,
             num_submissions=self.num_submissions, num_inserted=s.num_inserted, time=time.time(),
         )
 
@@ -139,8 +174,17 @@ class ArchiveBook:
         dims = list(self.config.dims) if isinstance(self.config, GridArchiveConfig) else None
         return EliteListing(kind=self.archive.kind, dims=dims, elites=[elite_info(e) for e in self.archive])
 
-    def _state(self, elite: Elite) -> EliteState:
-        return EliteState(info=elite_info(elite), state=protocol.tensor_dict(elite.agent["state"]))
+    def _state(self, elite: Elite, parts: str = "full") -> EliteState:
+        state = elite.agent["state"]
+        if parts == "policy":
+            self._handed_out[elite.id] = state
+            self._handed_out.move_to_end(elite.id)
+            while len(self._handed_out) > HANDED_OUT_STATES:
+                self._handed_out.popitem(last=False)
+            state = {name: array for name, array in state.items() if is_policy_part(name)}
+        elif parts == "info":
+            state = {}
+        return EliteState(info=elite_info(elite), state=protocol.tensor_dict(state))
 
     def elite(self, elite_id: str) -> EliteBatchReply:
         return EliteBatchReply(elites=[self._state(self.archive.get(elite_id))])
@@ -153,9 +197,11 @@ class ArchiveBook:
             chosen = self.archive.top(request.k)
         elif request.mode == "sample":
             chosen = self.archive.sample(request.k, rng)
-        else:
-            chosen = self.archive.select_clustered(request.k, rng)
-        return EliteBatchReply(elites=[self._state(e) for e in chosen])
+        else:  # the fittest of each of `clusters` k-means clusters; k of them, drawn uniformly
+            chosen = self.archive.select_clustered(request.clusters or request.k, rng)
+            if len(chosen) > request.k:
+                chosen = [chosen[i] for i in sorted(rng.choice(len(chosen), size=request.k, replace=False))]
+        return EliteBatchReply(elites=[self._state(e, request.parts) for e in chosen])
 
     # ------------------------------------------------------------------ persistence
 

@@ -16,7 +16,10 @@ class ArchiveStats:
     Attributes:
         num_elites: number of elites held.
         coverage: ``num_elites / num_cells_or_capacity``, in [0, 1].
-        qd_score: sum over elites of ``fitness - qd_offset`` (0.0 when empty).
+        qd_score: sum over elites of ``fitness - qd_offset`` (0.0 when empty); the paper's
+            QD-score when ``qd_offset`` is the lowest possible fitness (every elite counts positively).
+        qd_score_raw: sum over elites of ``fitness`` (0.0 when empty).
+        qd_offset: the offset subtracted per elite in ``qd_score``.
         max_fitness, min_fitness, mean_fitness: over the elites held; None when empty.
         num_cells_or_capacity: grid cell count, or priority queue capacity.
         num_adds: valid ``add`` calls since construction or ``clear()`` (rejected inputs that
@@ -27,6 +30,8 @@ class ArchiveStats:
     num_elites: int
     coverage: float
     qd_score: float
+    qd_score_raw: float
+    qd_offset: float
     max_fitness: float | None
     min_fitness: float | None
     mean_fitness: float | None
@@ -48,14 +53,16 @@ def compute_stats(
     on the order elites are stored in and does not drift over a long run (it is recomputed,
     not maintained incrementally).
     """
-    n = len(fitnesses)
+    n, raw = len(fitnesses), math.fsum(fitnesses)
     return ArchiveStats(
         num_elites=n,
         coverage=n / slots,
         qd_score=math.fsum(f - qd_offset for f in fitnesses),
+        qd_score_raw=raw,
+        qd_offset=qd_offset,
         max_fitness=max(fitnesses) if n else None,
         min_fitness=min(fitnesses) if n else None,
-        mean_fitness=math.fsum(fitnesses) / n if n else None,
+        mean_fitness=raw / n if n else None,
         num_cells_or_capacity=slots,
         num_adds=num_adds,
         num_inserted=num_inserted,

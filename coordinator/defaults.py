@@ -16,7 +16,7 @@ def default_config() -> RunConfig:
                  "ppo": {"num_steps": 256, "minibatch_size": 64, "update_epochs": 5}},
         archive={"kind": "priority", "capacity": 6},
         diversity={"epochs": 5, "include_std": False, "learning_rate": 1e-3},
-        exploitation={"interval_steps": 12_000, "start_steps": 8_000},
+        exploitation={"start_steps": 8_000},  # then every round, as the public code
         budget={"env_steps_per_learner": 80_000},
         logging={"output_dir": "runs", "snapshot_interval_s": 10},
     )

@@ -37,7 +37,7 @@ def archive_heatmap(listing: dict, path: Path) -> Path | None:
 def metric_curves(csv_path: Path, path: Path) -> Path:
     """Best/mean/min archive fitness, coverage and QD-score against wall time."""
     data = read_csv_columns(csv_path, ["elapsed_s", "max_fitness", "mean_fitness", "min_fitness", "coverage",
-                                       "qd_score"])
+                                       "qd_score", "qd_score_raw"])
     figure, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     for key in ("max_fitness", "mean_fitness", "min_fitness"):
         if data[key]:
@@ -46,8 +46,11 @@ def metric_curves(csv_path: Path, path: Path) -> Path:
     axes[0].legend()
     axes[1].plot(data["elapsed_s"], data["coverage"])
     axes[1].set_title("coverage")
-    axes[2].plot(data["elapsed_s"], data["qd_score"])
+    for key, label in (("qd_score", "offset (paper)"), ("qd_score_raw", "raw")):
+        if data.get(key):
+            axes[2].plot(data["elapsed_s"][-len(data[key]):], data[key], label=label)
     axes[2].set_title("QD-score")
+    axes[2].legend()
     for ax in axes:
         ax.set_xlabel("seconds")
         ax.grid(alpha=0.3)

@@ -6,7 +6,9 @@
 
 The run directory (``logging.output_dir / run_id``) receives the resolved config, the archive
 snapshots and journal, per-learner checkpoints, worker logs, ``metrics.csv`` (archive stats over
-time), ``events.csv`` (exploitations, restarts), TensorBoard scalars and the figures.
+time), ``rounds.csv`` (each round: when, its env steps, whether it exploited and called for a
+diversity phase), ``events.csv`` (exploitations as they happened, restarts, joins), TensorBoard
+scalars and the figures.
 """
 
 from __future__ import annotations
@@ -37,22 +39,26 @@ from pdo.protocol import (
     Command,
     DiversifierStatus,
     EliteBatchReply,
+    ExploitReport,
     JoinReply,
     JoinRequest,
     LearnerStatus,
+    RoundStatus,
     RunStatus,
     SelectRequest,
 )
 from pdo.transport import Latest, QueryServer, TransportError, open_router, publish, publisher, request, request_json
 
 from .defaults import default_config
-from .exploitation import ExploitationSchedule
 from .figures import archive_heatmap, metric_curves
+from .rounds import LearnerReport, Round, RoundSchedule
 from .supervisor import Supervisor
 
 log = logging.getLogger(__name__)
-METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "max_fitness", "mean_fitness", "min_fitness",
-           "num_submissions", "num_inserted", "min_learner_steps", "diversity_phases")
+METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "mean_fitness",
+           "min_fitness", "num_submissions", "num_inserted", "min_learner_steps", "rounds", "exploitations",
+           "diversity_phases")
+ROUNDS = ("round", "time", "env_steps", "archive_size", "started", "exploit_learner", "exploit_elite", "diversify")
 
 
 class Coordinator:
@@ -83,11 +89,17 @@ class Coordinator:
         self.commands = {i: publisher(self.session, self.keys.learner_command(i)) for i in range(config.population)}
         self.diversifier_command = publisher(self.session, self.keys.diversifier_command)
         self.archive_command = publisher(self.session, self.keys.archive_command)
+        self.round_out = publisher(self.session, self.keys.coordinator_round)
+        self.exploit_reports = self.session.declare_subscriber(self.keys.learner_exploits_all,
+                                                               zenoh.handlers.FifoChannel(256))
         self.supervisor = Supervisor(self.config_path, run_dir, config.zenoh.listen, max_restarts)
-        self.schedule = ExploitationSchedule(config.exploitation, config.population)
+        self.schedule = RoundSchedule(config, config.population)
+        self.exploitations = 0  # reported by the learners as done
+        self._exploit_rounds: set[int] = set()  # rounds whose exploit command is not reported on yet
         self.started = time.time()
         self.stats: ArchiveStatsReply | None = None
         self._metrics = self._open_csv("metrics.csv", METRICS)
+        self._rounds = self._open_csv("rounds.csv", ROUNDS)
         self._events = self._open_csv("events.csv", ("time", "event", "role", "index", "detail"))
         self._tb = None
         if config.logging.tensorboard:
@@ -120,14 +132,17 @@ class Coordinator:
                 self.supervisor.start("learner", index)
         if self.config.method == "pdo" and self.local_services:
             self.supervisor.start("diversifier")
-        last_stats = 0.0
+        last_stats = last_round_status = 0.0
         with Live(self._table(), console=self.console, refresh_per_second=2,
                   transient=not self.config.logging.progress) as live:
             while not stop.is_set() and not self._learners_done():
                 self.server.poll()
                 for worker in self.supervisor.check():
                     self.event("restart", worker.role, worker.index, f"exit {worker.exits[-1]}")
-                self._exploit_if_due()
+                if self._next_round() or time.monotonic() - last_round_status >= 1.0:
+                    publish(self.round_out, self.round_status())  # repeated: a late subscriber learns it too
+                    last_round_status = time.monotonic()
+                self._read_exploit_reports()
                 if time.monotonic() - last_stats >= 2.0:
                     self._record_stats()
                     last_stats = time.monotonic()
@@ -185,7 +200,8 @@ class Coordinator:
         """A learner joined beyond M: the run grows (exploitation covers it from now on)."""
         for index in range(self.population, population):
             self.commands[index] = publisher(self.session, self.keys.learner_command(index))
-        self.population = self.schedule.population = population
+        self.population = population
+        self.schedule.grow(population)
 
     def _wait_for_archive(self, stop: threading.Event, timeout: float = 60.0) -> None:
         deadline = time.monotonic() + timeout
@@ -215,24 +231,73 @@ class Coordinator:
     def _learner_steps(self) -> dict[int, int]:
         return {s.learner: s.env_steps for s in self.statuses.snapshot().values()}
 
-    def _exploit_if_due(self) -> None:
-        statuses = {s.learner: s for s in self.statuses.snapshot().values()}
-        worst = self.schedule.due({i: s.env_steps for i, s in statuses.items()},
-                                  {i: s.fitness for i, s in statuses.items()})
-        if worst is None:
-            return
-        mode = "clustered" if self.config.exploitation.selection == "clustered" else "sample"
+    def _next_round(self) -> Round | None:
+        """Count a round when every learner has reported a new evaluation; exploit when it says so."""
+        reports = {s.learner: LearnerReport(s.evaluations, s.env_steps, s.fitness, s.finished)
+                   for s in self.statuses.snapshot().values()}
+        if not self.schedule.reached(reports):
+            return None
+        found = self.schedule.observe(reports, self._archive_size())  # the start needs a fresh count
+        if found is None:
+            return None
+        elite = self._exploit(found) if found.exploit is not None else None
+        handle, writer = self._rounds
+        writer.writerow([found.number, f"{time.time():.3f}", found.env_steps, found.archive_size, int(found.started),
+                         "" if found.exploit is None else found.exploit, elite or "", int(found.diversify)])
+        handle.flush()
+        return found
+
+    def _archive_size(self) -> int:
         try:
-            batch = request(self.session, self.keys.archive_select, SelectRequest(mode=mode, k=1), EliteBatchReply,
-                            timeout=30.0)
+            self.stats = request(self.session, self.keys.archive_stats, None, ArchiveStatsReply, timeout=2.0)
+        except TransportError:
+            return 0
+        return self.stats.num_elites
+
+    def _exploit(self, found: Round) -> str | None:
+        """Choose the replacing elite from ids alone; the learner fetches its state itself."""
+        if self.config.exploitation.selection == "clustered":  # one of the bests of M clusters (EDO-CS)
+            select = SelectRequest(mode="clustered", k=1, clusters=self.population, parts="info")
+        else:
+            select = SelectRequest(mode="sample", k=1, parts="info")
+        try:
+            batch = request(self.session, self.keys.archive_select, select, EliteBatchReply, timeout=30.0)
         except TransportError as exc:
-            log.warning("exploitation skipped: %s", exc)
-            return
+            self.event("exploit_failed", "learner", found.exploit, f"round {found.number}: {exc}")
+            return None
         if not batch.elites:
-            return
+            self.event("exploit_failed", "learner", found.exploit, f"round {found.number}: the archive is empty")
+            return None
         elite = batch.elites[0].info
-        publish(self.commands[worst], Command(action="exploit", elite_id=elite.id, reason="worst current fitness"))
-        self.event("exploit", "learner", worst, f"{elite.id} fitness {elite.fitness:.2f}")
+        publish(self.commands[found.exploit], Command(action="exploit", elite_id=elite.id, round=found.number,
+                                                      reason="worst latest evaluation of the round"))
+        self._exploit_rounds.add(found.number)
+        return elite.id
+
+    def _read_exploit_reports(self) -> None:
+        """events.csv records each exploitation as the learner carried it out (or why it could not)."""
+        while (sample := self.exploit_reports.try_recv()) is not None:
+            try:
+                report = protocol.decode(sample.payload.to_bytes(), ExploitReport)
+            except protocol.ProtocolError as exc:
+                log.warning("ignored a bad exploit report: %s", exc)
+                continue
+            where = f"round {report.round}" if report.round is not None else "joining"
+            self._exploit_rounds.discard(report.round)
+            if report.loaded is None:
+                self.event("exploit_failed", "learner", report.learner, f"{where}: {report.requested}: {report.detail}")
+                continue
+            self.exploitations += 1
+            note = "" if report.loaded == report.requested else f" (instead of {report.requested}: {report.detail})"
+            fitness = "" if report.fitness is None else f" fitness {report.fitness:.2f}"
+            self.event("exploit", "learner", report.learner, f"{where}: {report.loaded}{fitness}{note}")
+
+    def round_status(self) -> RoundStatus:
+        rounds = self.schedule.rounds
+        due = [r.number for r in rounds if r.diversify]
+        return RoundStatus(round=len(rounds), env_steps=rounds[-1].env_steps if rounds else 0,
+                           started=bool(rounds) and rounds[-1].started, phases_due=len(due),
+                           last_phase_round=due[-1] if due else None, exploitations=self.schedule.exploitations)
 
     def _record_stats(self) -> None:
         try:
@@ -242,14 +307,16 @@ class Coordinator:
         steps = self._learner_steps()
         phases = self.diversifier.snapshot()
         row = {"elapsed_s": time.time() - self.started, "min_learner_steps": min(steps.values(), default=0),
+               "rounds": self.schedule.number, "exploitations": self.exploitations,
                "diversity_phases": max((p.phase + 1 for p in phases.values()), default=0),
                **self.stats.model_dump()}
         handle, writer = self._metrics
-        writer.writerow(["" if row[k] is None else row[k] for k in METRICS])
+        writer.writerow(["" if row.get(k) is None else row[k] for k in METRICS])
         handle.flush()
         if self._tb is not None:
-            for key in ("num_elites", "coverage", "qd_score", "max_fitness", "mean_fitness", "min_fitness"):
-                if row[key] is not None:
+            for key in ("num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "mean_fitness",
+                        "min_fitness"):
+                if row.get(key) is not None:
                     self._tb.add_scalar(f"archive/{key}", row[key], int(row["elapsed_s"]))
 
     # ------------------------------------------------------------------ views
@@ -308,8 +375,13 @@ class Coordinator:
         if listing is not None:
             heatmap = archive_heatmap(listing, self.run_dir / "archive.png")
             figures += [heatmap] if heatmap else []
+        self._read_exploit_reports()
+        for number in sorted(self._exploit_rounds):  # commands that came after the learner's last iteration
+            found = self.schedule.rounds[number - 1]
+            self.event("exploit_not_done", "learner", found.exploit, f"round {number}: the learner finished first")
         summary = {"stats": self.stats.model_dump() if self.stats else None, "figures": [str(f) for f in figures],
-                   "exploitations": len(self.schedule.history), "run_dir": str(self.run_dir)}
+                   "rounds": self.schedule.number, "exploitations": self.exploitations,
+                   "diversity_phases_due": self.schedule.phases_due, "run_dir": str(self.run_dir)}
         self._print_summary(summary)
         return summary
 
@@ -343,10 +415,12 @@ class Coordinator:
         table.add_column("metric")
         table.add_column("value", justify="right")
         stats = summary["stats"] or {}
-        for key in ("num_elites", "coverage", "qd_score", "max_fitness", "num_submissions", "num_inserted"):
+        for key in ("num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "num_submissions",
+                    "num_inserted"):
             value = stats.get(key)
             table.add_row(key, "-" if value is None else f"{value:.3f}" if isinstance(value, float) else str(value))
-        table.add_row("exploitations", str(summary["exploitations"]))
+        for key in ("rounds", "exploitations", "diversity_phases_due"):
+            table.add_row(key, str(summary[key]))
         table.add_row("run directory", summary["run_dir"])
         for figure in summary["figures"]:
             table.add_row("figure", figure)
@@ -359,9 +433,10 @@ class Coordinator:
         self._liveliness.undeclare()
         self._token.undeclare()
         self.server.close()
-        for pub in [*self.commands.values(), self.diversifier_command, self.archive_command]:
+        self.exploit_reports.undeclare()
+        for pub in [*self.commands.values(), self.diversifier_command, self.archive_command, self.round_out]:
             pub.undeclare()
-        for handle, _ in (self._metrics, self._events):
+        for handle, _ in (self._metrics, self._rounds, self._events):
             handle.close()
         if self._tb is not None:
             self._tb.close()

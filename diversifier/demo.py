@@ -84,11 +84,12 @@ def run_demo(config: RunConfig, console: Console) -> dict[str, float]:
     for column in ("step", "log det"):
         table.add_column(column, justify="right")
     every = max(1, config.diversity.epochs // 10)
-    for step, logdet in enumerate(result.logdets):
+    for step, logdet in enumerate(result.logdets):  # each step on its own draw of states
         if step % every == 0 or step == len(result.logdets) - 1:
             table.add_row(str(step), f"{logdet:.4f}")
     bound = surrogate_logdet_bound(m, config.diversity.beta)
-    table.caption = f"lemma's lower bound {bound:.4f}; {time.perf_counter() - started:.2f} s"
+    table.caption = (f"on one draw of states: before {result.logdet_before:.4f}, after {result.logdet_after:.4f}; "
+                     f"lemma's lower bound {bound:.4f}; {time.perf_counter() - started:.2f} s")
     console.print(table)
 
     inserted = 0
@@ -98,7 +99,7 @@ def run_demo(config: RunConfig, console: Console) -> dict[str, float]:
         inserted += archive.add(agent, fitness, elite_id=f"diverse-{i}", origin="diversity")
     console.print(_archive_table(archive, f"Archive after the diversity phase ({inserted} of {m} entered on merit)"))
     env.close()
-    return {"logdet_start": result.logdets[0], "logdet_end": result.logdets[-1], "inserted": float(inserted)}
+    return {"logdet_start": result.logdet_before, "logdet_end": result.logdet_after, "inserted": float(inserted)}
 
 
 def demo_config(population: int, env_id: str, steps: int) -> RunConfig:

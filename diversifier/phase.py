@@ -3,9 +3,13 @@
 The paper: "elect the best M agents from the archive, improve their population diversity via
 determinants". Each agent sees the sampled states through its own observation statistics;
 a fresh Adam (``diversity.learning_rate``) runs ``diversity.epochs`` steps maximising
-``log det(beta K + (1 - beta) I)`` of the configured kernel, each step on a fresh draw of
-``states_per_batch`` states. Only the policy networks move; value nets, optimiser moments and
-normalisers of each agent are carried over unchanged.
+``det(beta K + (1 - beta) I)`` (``diversity.objective``; the paper's J_D and the public code's
+objective) of the configured kernel, each step on a fresh draw of ``states_per_batch`` states
+(with replacement, as the public code draws). Only the policy networks move: an agent here is
+its ``policy.*`` and ``obs_norm.*`` tensors, all the phase reads or changes.
+
+The log-determinant before and after the phase is measured on one draw of states, the same for
+both, so the gain is not mixed with the noise of two different samples.
 """
 
 from __future__ import annotations
@@ -25,10 +29,12 @@ from pdo.nets import population_outputs
 
 @dataclass
 class PhaseResult:
-    states: list[dict[str, np.ndarray]]  # the agents' full states with diversified policy weights
+    states: list[dict[str, np.ndarray]]  # the agents' states as given, with diversified policy weights
     policies: list  # the diversified policy networks
     normalizers: list[ObservationNormalizer]
-    logdets: list[float]  # before the first step, then after each step
+    logdets: list[float]  # on each training step's own draw of states, before its update
+    logdet_before: float  # on the yardstick draw, before the first step (copies already separated)
+    logdet_after: float  # on the same draw, after the last step
 
 
 def policy_from_state(config: RunConfig, state: dict[str, np.ndarray], obs_space, action_space):
@@ -67,7 +73,14 @@ def _kernel(config: RunConfig, outputs, discrete: bool) -> torch.Tensor:
     if discrete:
         return population_kernel("jsd", probs=outputs)
     means, stds = outputs
-    return population_kernel("w2", means=means, stds=stds, include_std=config.diversity.include_std)
+    div = config.diversity
+    return population_kernel("w2", means=means, stds=stds, include_std=div.include_std,
+                             normalization=div.normalization)
+
+
+def _logdet(config: RunConfig, policies: list, normalizers: list, batch: np.ndarray, discrete: bool) -> torch.Tensor:
+    obs = torch.as_tensor(np.stack([n(batch) for n in normalizers]))  # (M, S, obs_dim), each agent's own view
+    return surrogate_logdet(_kernel(config, population_outputs(policies, obs), discrete), config.diversity.beta)
 
 
 def diversify(config: RunConfig, agents: list[dict[str, np.ndarray]], states: np.ndarray,
@@ -85,21 +98,27 @@ def diversify(config: RunConfig, agents: list[dict[str, np.ndarray]], states: np
     parameters = [p for policy in policies for p in policy.parameters()]
     optimizer = torch.optim.Adam(parameters, lr=config.diversity.learning_rate)
     div = config.diversity
+
+    def draw() -> np.ndarray:
+        return states[rng.choice(len(states), size=div.states_per_batch, replace=True)]
+
+    yardstick = draw()
+    with torch.no_grad():
+        before = float(_logdet(config, policies, normalizers, yardstick, discrete))
     logdets = []
-    for step in range(div.epochs + 1):
-        batch = states[rng.choice(len(states), size=min(div.states_per_batch, len(states)), replace=False)]
-        obs = torch.as_tensor(np.stack([n(batch) for n in normalizers]))  # (M, S, obs_dim), each agent's own view
-        logdet = surrogate_logdet(_kernel(config, population_outputs(policies, obs), discrete), div.beta)
+    for _ in range(div.epochs):
+        logdet = _logdet(config, policies, normalizers, draw(), discrete)
         logdets.append(float(logdet.detach()))
-        if step == div.epochs:
-            break
+        objective = logdet.exp() if div.objective == "det" else logdet
         optimizer.zero_grad(set_to_none=True)
-        (-logdet).backward()
+        (-objective).backward()
         optimizer.step()
+    with torch.no_grad():
+        after = float(_logdet(config, policies, normalizers, yardstick, discrete))
     new_states = []
     for agent, policy in zip(agents, policies, strict=True):
         updated = dict(agent)
         for name, tensor in policy.state_dict().items():
             updated[f"policy.{name}"] = tensor.detach().numpy().copy()
         new_states.append(updated)
-    return PhaseResult(new_states, policies, normalizers, logdets)
+    return PhaseResult(new_states, policies, normalizers, logdets, before, after)

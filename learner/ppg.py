@@ -51,6 +51,11 @@ class PPGLearner(PPOLearner):
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return {"optim": self.optimizer, "aux_optim": self.aux_optimizer}
 
+    def state_replaced(self) -> None:
+        """Called by :func:`~pdo.learner.state.load_learner_state`: the buffered states and returns
+        were normalised by the replaced statistics, so the next auxiliary phase must not use them."""
+        self._aux_obs, self._aux_returns = [], []
+
     def update(self, rollout: Rollout) -> dict[str, float]:
         ppo, ppg = self.config.learner.ppo, self.config.learner.ppg
         data, generator = rollout.flat(), self._generator()

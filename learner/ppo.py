@@ -145,6 +145,9 @@ class PPOLearner:
             for group in self.optimizer.param_groups:
                 group["lr"] = frac * ppo.learning_rate
 
+    def state_replaced(self) -> None:
+        """Hook after a loaded state (exploitation, resume): drop what belonged to the old one (PPO: nothing)."""
+
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         """Every optimiser whose state is part of the learner state, by state-dict prefix."""
         return {"optim": self.optimizer}

@@ -81,7 +81,9 @@ def _flat_params(optim_state: dict) -> list[int]:
 def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray], exploit: bool = False) -> None:
     """Copy a :func:`learner_state` snapshot into ``learner`` (``exploit=True``: PBT exploitation,
     which takes weights, optimiser and normaliser statistics but keeps the learner's own env-step
-    counters and random streams; otherwise everything, as for a resume).
+    counters and random streams; otherwise everything, as for a resume). Either way the learner's
+    ``state_replaced()`` is called after the copy: PPG drops its auxiliary buffer, whose states
+    and returns the replaced statistics normalised.
 
     Everything is validated against the learner's own shapes before anything changes, so a
     state from an incompatible network raises ValueError and leaves the learner untouched.
@@ -120,6 +122,7 @@ def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray], exploi
     reward = _section(state, "reward_norm")
     learner.reward_scaler.stats.load_state_dict({k: reward[k] for k in ("mean", "var", "count")})
     learner.reward_scaler.returns = np.asarray(reward["returns"], np.float64).copy()
+    learner.state_replaced()  # data kept across iterations (PPG's auxiliary buffer) belongs to the old state
     if exploit:
         return
     learner.env_steps = int(state["counters.env_steps"])

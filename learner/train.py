@@ -41,7 +41,10 @@ class TrainLogger:
         self.csv_path = run_dir / "metrics.csv"
         fresh = not self.csv_path.exists()
         # a resumed run keeps the columns its file was started with
-        fields = CSV_FIELDS if fresh else next(csv.reader(open(self.csv_path, newline="")), CSV_FIELDS)
+        fields = CSV_FIELDS
+        if not fresh:
+            with open(self.csv_path, newline="") as handle:
+                fields = next(csv.reader(handle), CSV_FIELDS)
         self._csv = open(self.csv_path, "a", newline="")  # noqa: SIM115 (closed in close())
         self._writer = csv.DictWriter(self._csv, fieldnames=fields, extrasaction="ignore")
         if fresh:

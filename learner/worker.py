@@ -2,7 +2,8 @@
 
 Loop: train one policy iteration; publish a sample of its rollout states (for the
 diversifier) and its status; every ``eval_interval`` iterations evaluate and submit to the
-archive; obey the coordinator's commands (exploit from an elite, stop). Submissions wait in
+archive (the coordinator counts these evaluations as rounds); obey the coordinator's commands
+(exploit from an elite, reporting what was actually loaded; stop). Submissions wait in
 ``pending/`` on disk until the archive acknowledges them, and a checkpoint follows every
 evaluation, so a killed learner restarts where it was and loses no evaluated agent.
 
@@ -31,6 +32,7 @@ from pdo.protocol import (
     Command,
     EliteBatchReply,
     EliteInfo,
+    ExploitReport,
     LearnerStatus,
     SelectRequest,
     StateSample,
@@ -62,6 +64,7 @@ class LearnerWorker:
         self._evaluated_at = self.learner.iteration
         self.status_out = publisher(session, self.keys.learner_status(index))
         self.states_out = publisher(session, self.keys.learner_states(index))
+        self.exploits_out = publisher(session, self.keys.learner_exploits(index))
         self.commands = session.declare_subscriber(self.keys.learner_command(index), zenoh.handlers.FifoChannel(64))
         self.rng = np.random.default_rng(config.seed_for("learner-states", index))
 
@@ -95,20 +98,36 @@ class LearnerWorker:
                 continue
             if command.action == "stop":
                 return True
-            self._exploit(command.elite_id)
+            self._exploit(command.elite_id, command.round)
         return False
 
-    def _exploit(self, elite_id: str) -> None:
-        """PBT exploitation: take an archive agent's weights, optimiser and normalisers."""
+    def _exploit(self, elite_id: str, round_: int | None = None) -> str | None:
+        """PBT exploitation: take an archive agent's weights, optimiser and normalisers.
+
+        The coordinator chose ``elite_id`` from the ids alone; if that elite has been evicted
+        since, another uniform sample is taken. The outcome goes to the coordinator either way.
+        Returns the id of the elite loaded, or None."""
+        loaded, detail = None, ""
         try:
-            reply = request(self.session, self.keys.archive_elite(elite_id), None, EliteBatchReply, timeout=30.0)
-            load_learner_state(self.learner, protocol.numpy_dict(reply.elites[0].state), exploit=True)
-            self.fitness = reply.elites[0].info.fitness
+            try:
+                reply = request(self.session, self.keys.archive_elite(elite_id), None, EliteBatchReply, timeout=30.0)
+            except RefusedError as exc:  # evicted meanwhile: a fresh uniform sample instead
+                detail = f"{elite_id} gone ({exc}); took another sample"
+                reply = request(self.session, self.keys.archive_select, SelectRequest(mode="sample", k=1),
+                                EliteBatchReply, timeout=30.0)
+            elite = reply.elites[0]
+            load_learner_state(self.learner, protocol.numpy_dict(elite.state), exploit=True)
+            loaded, self.fitness = elite.info.id, elite.info.fitness
             with (self.dir / "exploits.log").open("a") as handle:
-                handle.write(f"{time.time():.3f} {self.learner.env_steps} {elite_id}\n")
-            log.info("learner %d exploited elite %s", self.index, elite_id)
+                handle.write(f"{time.time():.3f} {self.learner.env_steps} {loaded}\n")
+            log.info("learner %d exploited elite %s", self.index, loaded)
         except (TransportError, ValueError, IndexError) as exc:
+            detail = f"{detail}; {exc}" if detail else str(exc)
             log.warning("learner %d could not exploit %s: %s", self.index, elite_id, exc)
+        publish(self.exploits_out, ExploitReport(learner=self.index, round=round_, requested=elite_id, loaded=loaded,
+                                                 fitness=self.fitness if loaded else None,
+                                                 env_steps=self.learner.env_steps, detail=detail[:1000]))
+        return loaded
 
     def start_from_archive(self) -> None:
         """A learner that joins late starts from a uniform archive sample (when there is one)."""
@@ -129,9 +148,11 @@ class LearnerWorker:
                                              obs=protocol.WireTensor.from_array(chosen.astype(np.float32))))
 
     def _publish_status(self) -> None:
-        publish(self.status_out, LearnerStatus(learner=self.index, env_steps=self.learner.env_steps,
-                                               iteration=self.learner.iteration, fitness=self.fitness,
-                                               time=time.time()))
+        learner = self.learner
+        publish(self.status_out, LearnerStatus(
+            learner=self.index, env_steps=learner.env_steps, iteration=learner.iteration, fitness=self.fitness,
+            evaluations=learner.iteration // self.config.learner.eval_interval,
+            finished=learner.env_steps >= self.config.budget.env_steps_per_learner, time=time.time()))
 
     def _evaluate_and_queue(self) -> None:
         self._evaluated_at = self.learner.iteration
@@ -176,6 +197,7 @@ class LearnerWorker:
         self.commands.undeclare()
         self.status_out.undeclare()
         self.states_out.undeclare()
+        self.exploits_out.undeclare()
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -127,18 +127,41 @@ class DiversityConfig(StrictModel):
     enabled: bool = Field(True, description="Run the auxiliary (diversity) phase.")
     kernel: Literal["w2", "jsd"] = Field("w2", description="w2: Gaussian actions; jsd: discrete actions.")
     include_std: bool = Field(True, description="Include the std term of the 2-Wasserstein distance.")
+    normalization: Literal["pooled", "per_state"] = Field(
+        "pooled", description="Variance normaliser of the w2 kernel. pooled: per action dim, the variance of "
+        "the means over all policies and states plus the mean action variance; per_state: the authors' code, "
+        "the variance across policies at each state (scale-free there). See docs/implementation_details.md."
+    )
     beta: float = Field(0.99, gt=0, lt=1, description="Smoothing of the surrogate det(beta K + (1-beta) I).")
+    objective: Literal["det", "logdet"] = Field(
+        "logdet", description="What the diversity phase maximises: det(beta K + (1-beta) I), the paper's J_D and "
+        "what the authors' code maximises, or its log (same maximisers, gradient not scaled by det; the default, "
+        "since with pooled normalisation det sits near its bound, ~5e-8 at M = 5, where Adam's epsilon stalls "
+        "the det's steps; see docs/implementation_details.md)."
+    )
     learning_rate: float = Field(3e-4, gt=0, le=1, description="Adam learning rate of the diversity phase.")
     epochs: int = Field(5, ge=1, description="Gradient steps per auxiliary phase.")
     states_per_batch: int = Field(256, ge=1, description="States sampled from the learners per step.")
-    selection: Literal["top", "clustered"] = Field("top", description="How the M agents are chosen.")
+    selection: Literal["top", "clustered"] | None = Field(
+        None, description="How the M agents are chosen: top M by fitness, or the fittest of each of M k-means "
+        "clusters over the descriptors; None: clustered for a grid archive, top for a priority one (the public "
+        "code's choice; see RunConfig.diversity_selection).")
     state_buffer_size: int = Field(8192, ge=1, description="Recent learner states kept for sampling.")
+    every_rounds: int = Field(1, ge=1, description="One diversity phase every this many rounds after the start "
+                              "(public code: every round; see coordinator/rounds.py).")
 
 
 class ExploitationConfig(StrictModel):
     enabled: bool = Field(True, description="Periodically replace the worst learner by an archive agent.")
-    interval_steps: int = Field(600_000, ge=1, description="Env steps of a learner between exploitations.")
-    start_steps: int = Field(0, ge=0, description="No exploitation before this many env steps.")
+    start_steps: int = Field(
+        0, ge=0, description="The start of exploitation and of the diversity phases: the first round in which "
+        "every training learner has passed this many env steps (and the archive holds M agents); the paper's "
+        "'after 6e5 steps', the public code's start_exploit_timestep.")
+    every_rounds: int = Field(1, ge=1, description="Exploit once every this many rounds after the start "
+                              "(public code: every round).")
+    interval_steps: int | None = Field(
+        None, ge=1, description="Instead of every_rounds: exploit at the first round at least this many env steps "
+        "after the previous exploitation (the first at the start); null: by rounds.")
     selection: Literal["uniform", "clustered"] = Field(
         "uniform", description="How the replacing agent is drawn: uniformly (paper) or clustered (EDO-CS)."
     )
@@ -234,14 +257,28 @@ class RunConfig(StrictModel):
                 raise ValueError(f"method {self.method} needs learner.algo: {self.method}")
         if self.method == "pdo" and not self.diversity.enabled:
             raise ValueError("method pdo needs diversity.enabled: true (without it, it is pbt)")
+        if self.method == "pdo" and self.population < 2:
+            raise ValueError("method pdo diversifies a population: set population >= 2")
         if self.method == "pbt" and self.diversity.enabled:
             raise ValueError("method pbt is pdo without the auxiliary phase: set diversity.enabled: false")
+        ex = self.exploitation
+        if ex.interval_steps is not None and ex.every_rounds != 1:
+            raise ValueError("exploitation: set every_rounds or interval_steps, not both")
+        if "clustered" in (self.diversity_selection, ex.selection) and self.env.descriptor is None:
+            raise ValueError("clustered selection clusters behaviour descriptors: set env.descriptor")
         if self.learner.ppo.minibatch_size > self.rollout_batch_size:
             raise ValueError(
                 f"learner.ppo.minibatch_size ({self.learner.ppo.minibatch_size}) exceeds the rollout batch "
                 f"env.num_envs * learner.ppo.num_steps = {self.rollout_batch_size}"
             )
         return self
+
+    @property
+    def diversity_selection(self) -> Literal["top", "clustered"]:
+        """How the diversity phase picks its M agents: as configured, else by archive kind."""
+        if self.diversity.selection is not None:
+            return self.diversity.selection
+        return "clustered" if isinstance(self.archive, GridArchiveConfig) else "top"
 
     def seed_for(self, role: str, index: int = 0) -> int:
         """A 32-bit seed for one process, derived from the run seed, the role and its index."""

@@ -5,9 +5,11 @@ Shapes: ``M`` policies, ``S`` sampled states, ``A`` action dimensions (or discre
 * Discrete actions: ``K_ij = mean_s [1 - JSD(pi_i(.|s), pi_j(.|s)) / ln 2]`` (paper, "Learning to
   Score Population Diversity").
 * Diagonal Gaussians: the closed-form 2-Wasserstein distance, put through an RBF kernel whose
-  length-scale comes from variance normalisation (see :func:`kernel_matrix_gaussian`).
-* Diversity objective: ``det(beta K + (1 - beta) I)`` through a Cholesky factor (paper,
-  "Surrogate Determinant Regularization"); positive definite even when two agents are copies.
+  length-scale comes from variance normalisation, pooled over states or per state (see
+  :func:`kernel_matrix_gaussian`).
+* Diversity objective: ``det(beta K + (1 - beta) I)`` (the paper's ``J_D``, also what the
+  public code maximises) or its log, through a Cholesky factor (paper, "Surrogate Determinant
+  Regularization"); positive definite even when two agents are copies.
 
 Pure torch: no processes, no transport.
 """
@@ -19,8 +21,8 @@ import math
 import torch
 
 LN2 = math.log(2.0)
-#: floor of the variance normaliser, relative to nothing: a population whose actions do not vary
-#: at all gets this length-scale instead of a division by zero.
+#: floor ("pooled") or additive term ("per_state", as the public code) of the variance
+#: normaliser: a population whose actions do not vary at all gets no division by zero.
 VARIANCE_FLOOR = 1e-8
 
 
@@ -74,33 +76,51 @@ def kernel_matrix_categorical(probs: torch.Tensor) -> torch.Tensor:
     return _symmetrise_unit_diagonal(kernel)
 
 
-def kernel_matrix_gaussian(means: torch.Tensor, stds: torch.Tensor, include_std: bool = True) -> torch.Tensor:
+#: the variance normalisers of :func:`kernel_matrix_gaussian`
+NORMALIZATIONS = ("pooled", "per_state")
+
+
+def kernel_matrix_gaussian(
+    means: torch.Tensor, stds: torch.Tensor, include_std: bool = True, normalization: str = "pooled"
+) -> torch.Tensor:
     """``(M, S, A)`` means and stds -> ``(M, M)`` RBF kernel of the 2-Wasserstein distance.
 
     Per state ``s``: ``K_ij(s) = exp(-(1 / 2A) sum_a [dmean_a^2 + include_std * dstd_a^2] / v_a)``,
-    then ``K = mean_s K(s)``. The variance normaliser ``v_a`` replaces the RBF length-scale (the
-    paper's "variance normalization to eliminate sigma^2"): it is the variance of action
-    dimension ``a`` under the mixture of all policies over all sampled states,
-    ``Var_{i,s}(mean) + E_{i,s}[std^2]`` (law of total variance), detached so that the
-    diversity gradient moves the policies, not the yardstick. The std term stays in the
-    yardstick even when ``include_std`` drops it from the distance: normalising by the spread of
-    the means alone would call a nearly identical population (tiny spread) maximally diverse
-    after a tiny change. Rescaling any action
-    dimension rescales both the distances and ``v_a``, so ``K`` does not change. Each ``K(s)``
-    is a Gaussian kernel on the vectors ``(mean / sqrt(v), std / sqrt(v))``, hence PSD, and so
-    is their mean. The authors' code normalised by the population variance at each state
-    separately (unbiased); for M = 2 that puts any two policies that differ in every action
-    dimension at exactly ``exp(-1)``, however small the difference, so we pool over states
-    (see docs/implementation_details.md).
+    then ``K = mean_s K(s)``. The variance normaliser ``v`` replaces the RBF length-scale (the
+    paper's "variance normalization to eliminate sigma^2"); it is detached so that the diversity
+    gradient moves the policies, not the yardstick.
+
+    * ``"pooled"``: ``v_a`` is the variance of action dimension ``a`` under the mixture of all
+      policies over all sampled states, ``Var_{i,s}(mean) + E_{i,s}[std^2]`` (law of total
+      variance), floored at 1e-8. The std term stays in the yardstick even when ``include_std``
+      drops it from the distance: normalising by the spread of the means alone would call a
+      nearly identical population (tiny spread) maximally diverse after a tiny change.
+    * ``"per_state"``: the authors' public code (``DSE.wd2``): ``v_{s,a}`` is the unbiased
+      variance of the means across the M policies at state ``s``, plus 1e-8, plus (with
+      ``include_std``, their ``alpha = 1``) the unbiased variance of the stds. Scale-free at each
+      state: for M = 2 any two policies that differ in every action dimension are exactly
+      ``exp(-1)`` similar, however small the difference (see docs/implementation_details.md).
+
+    Both are invariant to rescaling any action dimension. Each ``K(s)`` is a Gaussian kernel on
+    rescaled vectors ``(mean / sqrt(v), std / sqrt(v))``, hence PSD, and so is their mean.
     """
     _check_population("means", means)
     if stds.shape != means.shape:
         raise ValueError(f"stds shape {tuple(stds.shape)} must equal means shape {tuple(means.shape)}")
+    if normalization not in NORMALIZATIONS:
+        raise ValueError(f"unknown normalization {normalization!r}; expected one of {NORMALIZATIONS}")
     action_dim = means.shape[-1]
     with torch.no_grad():
-        flat_means = means.reshape(-1, action_dim)
-        variance = flat_means.var(dim=0, unbiased=False) + stds.reshape(-1, action_dim).square().mean(dim=0)
-        variance = variance.clamp_min(VARIANCE_FLOOR)
+        if normalization == "pooled":
+            flat_means = means.reshape(-1, action_dim)
+            variance = flat_means.var(dim=0, unbiased=False) + stds.reshape(-1, action_dim).square().mean(dim=0)
+            variance = variance.clamp_min(VARIANCE_FLOOR)
+        else:
+            # unbiased as torch.var's default in the public code; M = 1 (no spread) would be NaN
+            correction = 1 if means.shape[0] > 1 else 0
+            variance = means.var(dim=0, correction=correction) + VARIANCE_FLOOR  # (S, A)
+            if include_std:
+                variance = variance + stds.var(dim=0, correction=correction)
     squared = (means.unsqueeze(1) - means.unsqueeze(0)).square()  # (M, M, S, A)
     if include_std:
         squared = squared + (stds.unsqueeze(1) - stds.unsqueeze(0)).square()
@@ -161,6 +181,21 @@ def surrogate_det(kernel: torch.Tensor, beta: float) -> torch.Tensor:
     return torch.exp(surrogate_logdet(kernel, beta))
 
 
+#: what a diversity phase can maximise (``DiversityConfig.objective``)
+OBJECTIVES = ("det", "logdet")
+
+
+def surrogate_objective(objective: str, kernel: torch.Tensor, beta: float) -> torch.Tensor:
+    """Dispatch on the config's objective: ``"det"`` -> :func:`surrogate_det`, ``"logdet"`` ->
+    :func:`surrogate_logdet`. Same maximisers; the det's gradient is ``det`` times the log-det's,
+    so it shrinks with the determinant (tiny near copies, where Adam's epsilon then matters)."""
+    if objective == "det":
+        return surrogate_det(kernel, beta)
+    if objective == "logdet":
+        return surrogate_logdet(kernel, beta)
+    raise ValueError(f"unknown objective {objective!r}; expected one of {OBJECTIVES}")
+
+
 def population_kernel(
     kind: str,
     *,
@@ -168,8 +203,12 @@ def population_kernel(
     means: torch.Tensor | None = None,
     stds: torch.Tensor | None = None,
     include_std: bool = True,
+    normalization: str = "pooled",
 ) -> torch.Tensor:
-    """Dispatch on the config's kernel name: ``"jsd"`` needs ``probs``; ``"w2"`` means and stds."""
+    """Dispatch on the config's kernel name: ``"jsd"`` needs ``probs``; ``"w2"`` means and stds
+    (and uses ``include_std`` and ``normalization``, see :func:`kernel_matrix_gaussian`)."""
+    if normalization not in NORMALIZATIONS:
+        raise ValueError(f"unknown normalization {normalization!r}; expected one of {NORMALIZATIONS}")
     if kind == "jsd":
         if probs is None:
             raise ValueError("the jsd kernel needs action probabilities")
@@ -177,5 +216,5 @@ def population_kernel(
     if kind == "w2":
         if means is None or stds is None:
             raise ValueError("the w2 kernel needs action means and stds")
-        return kernel_matrix_gaussian(means, stds, include_std=include_std)
+        return kernel_matrix_gaussian(means, stds, include_std=include_std, normalization=normalization)
     raise ValueError(f"unknown kernel {kind!r}; expected 'jsd' or 'w2'")

@@ -79,6 +79,14 @@ class RunKeys:
         """Pub (coordinator -> learner): Command (exploit from an elite, stop)."""
         return f"{self.learner(index)}/command"
 
+    def learner_exploits(self, index: int) -> str:
+        """Pub (learner -> coordinator): ExploitReport, the exploitation that actually happened."""
+        return f"{self.learner(index)}/exploits"
+
+    @property
+    def learner_exploits_all(self) -> str:
+        return f"{self.prefix}/learner/*/exploits"
+
     @property
     def learner_states_all(self) -> str:
         return f"{self.prefix}/learner/*/states"
@@ -102,6 +110,11 @@ class RunKeys:
     def coordinator_join(self) -> str:
         """Query: JoinRequest -> JoinReply (the coordinator assigns learner indices)."""
         return f"{self.prefix}/coordinator/join"
+
+    @property
+    def coordinator_round(self) -> str:
+        """Pub: RoundStatus (rounds reached, diversity phases due), repeated every second."""
+        return f"{self.prefix}/coordinator/round"
 
     @property
     def coordinator_status(self) -> str:

@@ -22,7 +22,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from . import codec
 
-SCHEMA_VERSION = 1
+#: 2 (2026-12-15): rounds (learner_status.evaluations, round_status, exploit_report, command.round),
+#: partial agents (select_request.parts, agent_submission.parent), raw and offset QD-scores
+SCHEMA_VERSION = 2
 MAX_TENSORS_PER_DICT = 4096
 
 Origin = Literal["reward", "diversity"]
@@ -167,8 +169,13 @@ class AgentSubmission(Message):
     TYPE: ClassVar[str] = "agent_submission"
     request_id: str = Field(min_length=1, max_length=128, description="Idempotency key of this submission.")
     info: EliteInfo
-    state: TensorDict = Field(description="Policy, value, optimiser and normaliser tensors.")
+    state: TensorDict = Field(description="Policy, value, optimiser and normaliser tensors (with ``parent``: "
+                              "only the policy and observation-statistics tensors).")
     state_version: int = Field(0, ge=0, description="Weights version (policy iterations) of the state.")
+    parent: str | None = Field(
+        None, min_length=1, max_length=128,
+        description="A diversified agent: the elite it was made from. Its state then holds only what the "
+        "diversity phase changed (policy.*, obs_norm.*); the archive completes it from the parent's state.")
 
     @field_validator("state")
     @classmethod
@@ -191,7 +198,10 @@ class ArchiveStatsReply(Message):
     num_elites: int = Field(ge=0)
     num_cells: int = Field(ge=1, description="Cells of the grid, or capacity of the priority queue.")
     coverage: float = Field(ge=0, le=1)
-    qd_score: float
+    qd_score: float = Field(description="Sum over elites of fitness - qd_offset (the paper's QD-score).")
+    # defaults keep replies of older senders (before the raw score) readable; None: not reported
+    qd_score_raw: float | None = Field(None, description="Sum over elites of fitness.")
+    qd_offset: float | None = Field(None, description="Subtracted from each fitness in qd_score.")
     max_fitness: float | None = None
     min_fitness: float | None = None
     mean_fitness: float | None = None
@@ -199,7 +209,7 @@ class ArchiveStatsReply(Message):
     num_inserted: int = Field(0, ge=0)
     time: float = 0.0
 
-    @field_validator("qd_score", "max_fitness", "min_fitness", "mean_fitness", "time")
+    @field_validator("qd_score", "qd_score_raw", "qd_offset", "max_fitness", "min_fitness", "mean_fitness", "time")
     @classmethod
     def _finite_number(cls, value: float | None) -> float | None:
         return _finite(value, "value")
@@ -213,13 +223,30 @@ class EliteListing(Message):
     elites: list[EliteInfo] = Field(default_factory=list)
 
 
+#: tensor-name prefixes of the part of an agent the diversity phase reads and changes
+POLICY_PARTS = ("policy.", "obs_norm.")
+
+
 class SelectRequest(Message):
-    """Read agents: ``sample`` (exploitation), ``top`` or ``clustered`` (the diversifier)."""
+    """Read agents: ``sample`` (exploitation), ``top`` or ``clustered`` (the diversifier).
+
+    ``parts``: ``full`` states, only the ``policy`` part (:data:`POLICY_PARTS`), or ``info``
+    (ids and fitness, no tensors). ``clusters``: for ``clustered``, the number of k-means
+    clusters (default ``k``); with fewer places than clusters, ``k`` of the cluster bests are
+    drawn uniformly."""
 
     TYPE: ClassVar[str] = "select_request"
     mode: Literal["sample", "top", "clustered"]
     k: int = Field(ge=1, le=4096)
     seed: int | None = Field(None, ge=0)
+    parts: Literal["full", "policy", "info"] = "full"
+    clusters: int | None = Field(None, ge=1, le=4096)
+
+    @model_validator(mode="after")
+    def _clusters_cover_k(self) -> SelectRequest:
+        if self.clusters is not None and (self.mode != "clustered" or self.clusters < self.k):
+            raise ValueError("clusters is for mode clustered and must be >= k")
+        return self
 
 
 class EliteState(BaseModel):
@@ -253,7 +280,9 @@ class LearnerStatus(Message):
     learner: int = Field(ge=0)
     env_steps: int = Field(ge=0)
     iteration: int = Field(0, ge=0)
-    fitness: float | None = None
+    fitness: float | None = Field(None, description="The latest evaluation.")
+    evaluations: int = Field(0, ge=0, description="Evaluations so far (iteration // eval_interval): rounds.")
+    finished: bool = Field(False, description="At its budget: it evaluates no more.")
     time: float = 0.0
 
     @field_validator("fitness", "time")
@@ -285,6 +314,7 @@ class Command(Message):
     action: Literal["exploit", "stop"]
     elite_id: str | None = Field(None, min_length=1, max_length=128)
     reason: str = ""
+    round: int | None = Field(None, ge=1, description="The round that decided an exploitation.")
 
     @model_validator(mode="after")
     def _exploit_needs_elite(self) -> Command:
@@ -293,10 +323,47 @@ class Command(Message):
         return self
 
 
+class ExploitReport(Message):
+    """Learner -> coordinator: the exploitation that actually happened (or why none did)."""
+
+    TYPE: ClassVar[str] = "exploit_report"
+    JSON: ClassVar[bool] = True
+    learner: int = Field(ge=0)
+    round: int | None = Field(None, ge=1)
+    requested: str = Field(min_length=1, max_length=128, description="The elite the coordinator chose.")
+    loaded: str | None = Field(None, min_length=1, max_length=128,
+                               description="The elite whose state the learner took (another sample if the "
+                               "requested one had been evicted); None: no exploitation.")
+    fitness: float | None = None
+    env_steps: int = Field(0, ge=0)
+    detail: str = Field("", max_length=1000)
+
+    @field_validator("fitness")
+    @classmethod
+    def _finite_number(cls, value: float | None) -> float | None:
+        return _finite(value, "fitness")
+
+
+class RoundStatus(Message):
+    """Coordinator -> diversifier (and any client): the run's rounds, repeated every second so a
+    worker that subscribes late still learns of the phase it owes."""
+
+    TYPE: ClassVar[str] = "round_status"
+    JSON: ClassVar[bool] = True
+    round: int = Field(0, ge=0, description="Rounds reached so far.")
+    env_steps: int = Field(0, ge=0, description="The slowest training learner's env steps at that round.")
+    started: bool = Field(False, description="Past the start (archive >= M, steps >= start_steps).")
+    phases_due: int = Field(0, ge=0, description="Rounds so far that called for a diversity phase.")
+    last_phase_round: int | None = Field(None, ge=1, description="The latest round that called for one.")
+    exploitations: int = Field(0, ge=0)
+
+
 class DiversifierStatus(Message):
     TYPE: ClassVar[str] = "diversifier_status"
     JSON: ClassVar[bool] = True
     phase: int = Field(ge=0)
+    round: int | None = Field(None, ge=1, description="The round this phase answers.")
+    rounds_skipped: int = Field(0, ge=0, description="Rounds that called for a phase while one was running.")
     started_at: float
     ended_at: float | None = None
     agents: list[str] = Field(default_factory=list)

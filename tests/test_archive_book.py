@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pdo import protocol
+from pdo import codec, protocol
 from pdo.archive_service.book import ArchiveBook
 from pdo.config import GridArchiveConfig, PriorityArchiveConfig
 from pdo.protocol import AgentSubmission, EliteInfo, ErrorReply, SelectRequest
@@ -91,3 +91,18 @@ def test_a_bad_submission_is_refused_alone_and_changes_nothing(tmp_path):
     _assert_state(book, "good", arrays)
     book.journal.close()
     assert [e.id for e in ArchiveBook(book.config, tmp_path).archive] == ["good"]  # only it was journaled
+
+
+def test_stats_reply_carries_the_raw_and_the_offset_qd_score(tmp_path):
+    book = ArchiveBook(PriorityArchiveConfig(capacity=4, qd_offset=-2001.0), tmp_path)
+    book.submit_many([_submission("a", -5.0, seed=0)[0], _submission("b", 12.0, seed=1)[0]])
+    reply = protocol.decode(protocol.encode(book.stats()), protocol.ArchiveStatsReply)
+    assert (reply.qd_score, reply.qd_score_raw, reply.qd_offset) == (4009.0, 7.0, -2001.0)
+    shown = protocol.from_json(protocol.to_json(reply), protocol.ArchiveStatsReply)
+    assert (shown.qd_score_raw, shown.qd_offset) == (7.0, -2001.0)
+    # a reply from a sender that predates the raw score still decodes; the unknowns are None
+    old = codec.unpack(protocol.encode(reply))
+    del old["qd_score_raw"], old["qd_offset"]
+    legacy = protocol.decode(codec.pack(old), protocol.ArchiveStatsReply)
+    assert (legacy.qd_score, legacy.qd_score_raw, legacy.qd_offset) == (4009.0, None, None)
+    book.close()

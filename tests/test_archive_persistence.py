@@ -391,6 +391,8 @@ def test_v1_fixture_still_loads() -> None:
         "num_elites": 3,
         "coverage": 0.5,
         "qd_score": 6.5,
+        "qd_score_raw": 3.5,
+        "qd_offset": -1.0,
         "max_fitness": 3.0,
         "min_fitness": -0.75,
         "mean_fitness": pytest.approx(7 / 6),

@@ -88,3 +88,4 @@ def test_coverage_is_fraction_of_capacity() -> None:
         p.add("a", f)
     s = p.stats()
     assert (s.coverage, s.qd_score, s.mean_fitness, s.num_cells_or_capacity) == (0.25, 1.0, 1.5, 8)
+    assert (s.qd_score_raw, s.qd_offset) == (3.0, 1.0)

@@ -35,6 +35,8 @@ def assert_same(ours: GridArchive, ribs) -> None:
     assert s.num_elites == r.num_elites
     assert s.coverage == pytest.approx(float(r.coverage), rel=1e-12)
     assert s.qd_score == pytest.approx(float(r.qd_score), rel=1e-9, abs=1e-6)
+    raw = float(r.qd_score) + ours.qd_offset * r.num_elites  # pyribs reports only the offset score
+    assert s.qd_score_raw == pytest.approx(raw, rel=1e-9, abs=1e-6)
     if r.obj_max is None:
         assert s.max_fitness is None
     else:

@@ -23,7 +23,7 @@ def _submission(name: str, fitness: float, descriptor=None) -> AgentSubmission:
 def service(tmp_path, free_port):
     port = free_port
     config = RunConfig(run_id="svc", archive={"kind": "grid", "dims": [4], "ranges": [[0.0, 1.0]]},
-                       zenoh={"listen": [f"tcp/127.0.0.1:{port}"]})
+                       env={"descriptor": "mean_action"}, zenoh={"listen": [f"tcp/127.0.0.1:{port}"]})
     router = open_router(config.zenoh)
     archive_session, client = open_client(config.zenoh), open_client(config.zenoh)
     stop = threading.Event()
@@ -60,6 +60,7 @@ def test_refused_submissions_are_told_why_and_the_rest_are_served(service):
         request(client, keys.archive_submit, SubmitReply(request_id="x", elite_id="x", inserted=True), SubmitReply)
     stats = request_json(client, keys.archive_stats)
     assert stats["num_elites"] == 1 and stats["num_submissions"] == 1 and stats["coverage"] == 0.25
+    assert (stats["qd_score"], stats["qd_score_raw"], stats["qd_offset"]) == (1.0, 1.0, 0.0)  # `pdo archive stats`
     # a key nobody serves is a transport failure, not a refusal: the sender keeps and retries
     with pytest.raises(TransportError) as missing:
         request(client, "pdo/svc/nobody", None, SubmitReply, timeout=0.5)

@@ -38,13 +38,20 @@ def test_paper_hyperparameters():
     assert dogfight.learner.ppo.hidden_sizes == [128, 128] and dogfight.learner.ppo.activation == "tanh"
     assert dogfight.archive.kind == "grid" and dogfight.archive.dims == [10, 10]
     assert dogfight.budget.env_steps_per_learner == 3_000_000
-    assert dogfight.exploitation.interval_steps == 600_000 and dogfight.learner.eval_interval == 25
+    # the public code's rhythm: from 6e5 steps (dogfight) / 2e5 (MuJoCo) on, one exploitation and
+    # one diversity phase per evaluation round; "after 6e5 steps" is the start, not an interval
+    assert dogfight.exploitation.start_steps == 600_000 and dogfight.learner.eval_interval == 25
+    assert dogfight.exploitation.interval_steps is None and dogfight.exploitation.every_rounds == 1
+    assert dogfight.diversity.every_rounds == 1 and dogfight.diversity_selection == "clustered"
     assert dogfight.diversity.states_per_batch == 256 and dogfight.diversity.beta == 0.99
     assert not dogfight.diversity.include_std
+    assert load_config(CONFIGS / "dogfight/pdo-priority.yaml").diversity_selection == "top"
     hopper = load_config(CONFIGS / "mujoco/hopper-pdo.yaml")
     assert hopper.learner.algo == "ppg" and hopper.learner.ppo.hidden_sizes == [64, 64]
     assert hopper.archive.kind == "priority" and hopper.archive.capacity == 10
     assert hopper.diversity.epochs == 5 and hopper.learner.eval_interval == 10
+    assert hopper.exploitation.start_steps == 200_000 and hopper.exploitation.interval_steps is None
+    assert hopper.diversity_selection == "top"
     assert load_config(CONFIGS / "dogfight/dvd.yaml").bandit.algorithm == "thompson"
     assert load_config(CONFIGS / "dogfight/edo-cs.yaml").exploitation.selection == "clustered"
 

@@ -95,6 +95,60 @@ def test_below_the_floor_ends_the_episode_with_the_penalty():
     assert info["descriptor"].shape == (2,)
 
 
+@pytest.mark.parametrize("mode", ["shaped", "eval"])
+def test_blue_leaving_the_arena_ends_the_episode_without_a_penalty_to_red(mode):
+    _, reward, terminated, truncated, info = _first_step(_ic(), _ic(north=5000.0, alt=900.0), reward_mode=mode)
+    assert terminated and not truncated and info["termination"] == "blue_out_of_bounds"
+    assert info["eval_reward"] == 0.0 and not info["blue_locks_red"]
+    assert reward == info["reward_shaping"] > -10  # shaping only (-Phi(start) at the end), no -1000
+
+
+def test_both_leaving_in_one_step_is_red_out_of_bounds_penalised_once():
+    _, reward, terminated, _, info = _first_step(_ic(alt=900.0), _ic(north=5000.0, alt=900.0), reward_mode="eval")
+    assert terminated and info["termination"] == "red_out_of_bounds" and reward == -1000.0
+
+
+def lowest_episode_return(env: DogfightEnv) -> float:
+    """The lowest eval-reward episode return (docs/dogfight.md): each step pays at most
+    -lock_reward (both locks in one step pay 0), blue's lock counts up to lock_limit + 1 steps
+    (the step that exceeds the limit still pays), and red's exit may fall on that same step."""
+    assert env.lock_counting == "cumulative"  # consecutive counting allows more locked steps
+    locked_steps = min(env.lock_limit + 1, env.max_steps)
+    return -abs(env.lock_reward) * locked_steps + min(0.0, env.out_of_bounds_penalty)
+
+
+def test_the_lowest_episode_return_is_reached_by_a_lock_out_and_exit_in_one_step():
+    """Blue 400 m behind red locks it from the first step; red, flying north at ~25 m per step,
+    crosses the arena's edge on the step its locked count exceeds the limit of 5."""
+    env = DogfightEnv(reward_mode="eval", lock_limit=5)
+    edge = env.arena.half_width_m - 5.5 * 25.0
+    env.reset(seed=0, options={"red": _ic(north=edge), "blue": _ic(north=edge - 400.0)})
+    total, steps, done = 0.0, 0, False
+    while not done:
+        _, reward, terminated, truncated, info = env.step(np.zeros(4))
+        total, steps, done = total + reward, steps + 1, terminated or truncated
+    assert (steps, info["blue_lock_count"], info["termination"]) == (6, 6, "red_out_of_bounds")
+    assert total == lowest_episode_return(env) == -1006.0
+
+
+def test_the_dogfight_qd_offset_is_the_lowest_episode_return_of_the_eval_env():
+    """Every dogfight archive counts each agent positively in the offset QD-score: the offset is
+    the bound computed from the eval env's parameters, so a change of a default breaks this."""
+    from pdo.config_loader import load_config
+
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    checked = 0
+    for path in sorted((root / "configs/dogfight").glob("*.yaml")):
+        if path.name.startswith("_"):
+            continue
+        config = load_config(path)
+        env = DogfightEnv(**(config.env.kwargs | config.env.eval_kwargs))
+        assert env.reward_mode == "eval"
+        assert config.archive.qd_offset == lowest_episode_return(env) == -2001.0, path.name
+        checked += 1
+    assert checked >= 7
+
+
 @pytest.mark.parametrize("counting", ["cumulative", "consecutive"])
 def test_lock_limit_ends_the_episode(counting):
     env = DogfightEnv(lock_limit=5, lock_counting=counting, reward_mode="eval")

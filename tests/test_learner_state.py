@@ -91,3 +91,35 @@ def test_ppg_state_carries_both_optimisers_and_improves_on_cartpole():
                                learner.aux_optimizer.state_dict()["state"][0]["exp_avg"])
     learner.close()
     copy.close()
+
+
+def test_ppg_exploitation_drops_the_auxiliary_buffer_of_the_replaced_state():
+    """The buffered states and returns were normalised by the replaced learner's statistics: the
+    first auxiliary phase after exploitation uses only the rollouts collected since."""
+    from pdo.learner.ppg import PPGLearner
+
+    config = RunConfig(
+        method="ppg", population=1,
+        env={"id": "Pendulum-v1", "num_envs": 2, "eval_episodes": 1},
+        learner={"algo": "ppg", "ppo": {"num_steps": 32, "minibatch_size": 16, "hidden_sizes": [16, 16]},
+                 "ppg": {"n_pi": 3, "epoch_pi": 1, "epoch_vf": 1, "epoch_aux": 1, "aux_minibatch_size": 32}},
+        budget={"env_steps_per_learner": 10_000},
+    )
+    learner, elite = PPGLearner(config, seed=0), PPGLearner(config, seed=1)
+    learner.train_iteration()
+    learner.train_iteration()  # two iterations buffered; the auxiliary phase is due after the third
+    elite.train_iteration()
+    load_learner_state(learner, learner_state(elite), exploit=True)
+    seen = []
+    phase = learner.auxiliary_phase
+
+    def spy():
+        seen.append(torch.cat(learner._aux_obs).clone())
+        return phase()
+
+    learner.auxiliary_phase = spy
+    rollout, stats = learner.train_iteration()
+    assert "aux_kl" in stats and len(seen) == 1
+    torch.testing.assert_close(seen[0], rollout.flat()["obs"], rtol=0, atol=0)
+    learner.close()
+    elite.close()

@@ -88,6 +88,7 @@ def test_pdo_run_fills_the_archive_from_both_phases_in_parallel(tmp_path, free_p
     events = _rows(run / "events.csv")
     assert any(e["event"] == "exploit" for e in events)
     assert any((run / "learners" / str(i) / "exploits.log").exists() for i in range(2))
+    _check_rounds_agree(run, output)
     # the auxiliary phase ran while the learners trained
     phases = [(float(p["started_at"]), float(p["ended_at"])) for p in _rows(run / "diversifier" / "phases.csv")]
     assert phases
@@ -96,6 +97,32 @@ def test_pdo_run_fills_the_archive_from_both_phases_in_parallel(tmp_path, free_p
                  .splitlines()]
         assert any(start < times[-1] and end > times[0] for start, end in phases), (phases, times[0], times[-1])
     assert (run / "metrics.png").exists() and (run / "archive.png").exists()
+
+
+def _check_rounds_agree(run: Path, output: str) -> None:
+    """rounds.csv, events.csv and phases.csv tell one story, and it is the public code's rule:
+    from the start on (256 steps and 2 elites), one exploitation and one phase due per round."""
+    rounds = _rows(run / "rounds.csv")
+    assert [int(r["round"]) for r in rounds] == list(range(1, len(rounds) + 1)) and len(rounds) >= 4
+    started = [r for r in rounds if r["started"] == "1"]
+    assert started and all(int(r["env_steps"]) >= 256 for r in started)
+    assert all(r["started"] == "1" for r in rounds[rounds.index(started[0]):])
+    assert all((r["exploit_learner"] != "") == (r["started"] == "1") for r in rounds)
+    assert all((r["diversify"] == "1") == (r["started"] == "1") for r in rounds)
+    # each exploitation command is accounted for: done (by the learner's report) or not done
+    outcomes = [e for e in _rows(run / "events.csv") if e["event"].startswith("exploit")]
+    assert len(outcomes) == len(started)
+    for event in outcomes:
+        number = int(event["detail"].split(":")[0].removeprefix("round "))
+        assert rounds[number - 1]["exploit_learner"] == event["index"]
+    # every phase answers a round that called for one; the skipped ones are counted
+    due_rounds = [int(r["round"]) for r in rounds if r["diversify"] == "1"]
+    for phase in _rows(run / "diversifier" / "phases.csv"):
+        assert int(phase["round"]) in due_rounds
+        assert int(phase["phases_due"]) == due_rounds.index(int(phase["round"])) + 1
+    phases = _rows(run / "diversifier" / "phases.csv")
+    assert sum(1 + int(p["rounds_skipped"]) for p in phases) <= len(due_rounds)
+    assert f"{len(rounds)}" in output.split("rounds", 1)[1].split("\n", 1)[0]
 
 
 def test_status_join_kill_and_restart_lose_nothing(tmp_path, free_port):

@@ -28,7 +28,9 @@ learner:
     ent_coef: 0.05
     hidden_sizes: [128, 128]
     activation: tanh
-archive: {kind: grid, dims: [10, 10], ranges: [[-1.0, 1.0], [-1.0, 1.0]]}
+# qd_offset: the lowest possible eval episode return, -(lock_limit + 1) - 1000, so every agent
+# counts positively in the QD-score (the paper's convention; derivation in docs/dogfight.md)
+archive: {kind: grid, dims: [10, 10], ranges: [[-1.0, 1.0], [-1.0, 1.0]], qd_offset: -2001.0}
 diversity:
   kernel: w2
   include_std: false   # "without the Frobenius norm ... because we use deterministic evaluation"
@@ -36,5 +38,5 @@ diversity:
   learning_rate: 3.0e-4
   epochs: 20
   states_per_batch: 256
-exploitation: {interval_steps: 600000, start_steps: 600000}
+exploitation: {start_steps: 600000}  # the paper's "after 6e5 steps": the start; then every round (public code)
 budget: {env_steps_per_learner: 3000000}

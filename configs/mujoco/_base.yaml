@@ -32,5 +32,5 @@ diversity:
   learning_rate: 3.0e-4
   epochs: 5
   states_per_batch: 256
-exploitation: {interval_steps: 600000, start_steps: 200000}
+exploitation: {start_steps: 200000}  # public code: start_exploit_timestep 2e5, then every round
 budget: {env_steps_per_learner: 1000000}

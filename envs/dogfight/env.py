@@ -59,8 +59,12 @@ class DogfightEnv(gym.Env):
 
     ## Rewards
     Evaluation reward (``reward_mode="eval"``, the paper's): +``lock_reward`` per step while red
-    locks blue, -``lock_reward`` while blue locks red, ``out_of_bounds_penalty`` (-1000) once
-    when an aircraft leaves the arena. ``reward_mode="shaped"`` adds potential-based shaping
+    locks blue, -``lock_reward`` while blue locks red (both in one step: 0),
+    ``out_of_bounds_penalty`` (-1000) once when red leaves the arena (blue leaving ends the
+    episode without a penalty). The lowest possible episode return (cumulative counting) is
+    ``-lock_reward * min(lock_limit + 1, max_steps) + out_of_bounds_penalty`` (-2001; see
+    docs/dogfight.md).
+    ``reward_mode="shaped"`` adds potential-based shaping
     ``gamma * Phi(s') - Phi(s)`` (``Phi(terminal) = 0``), which leaves the optimal policy
     unchanged: ``Phi = w_track (1 - ATA_red / pi) + w_tail (1 - AA_blue / pi)
     - w_threat (1 - ATA_blue / pi) + w_range exp(-max(0, range - lock_range) / range_scale)``.
@@ -97,7 +101,8 @@ class DogfightEnv(gym.Env):
     episode) and ``record`` (keep an EpisodeRecording for plots and Tacview export).
 
     ## Version history
-    v0: initial version.
+    v0: initial version. Changed within v0: red's out-of-bounds penalty is for its own exit only
+    (it was also given when blue left the arena); blue's exit still ends the episode.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "render_fps": 10}
@@ -254,7 +259,7 @@ class DogfightEnv(gym.Env):
             cause = "red_locked_out"
         elif self._red_locks > self.lock_limit:
             cause = "blue_locked_out"
-        if cause in ("red_out_of_bounds", "blue_out_of_bounds"):
+        if cause == "red_out_of_bounds":  # only red's own exit (the paper); blue's just ends the episode
             eval_reward += self.out_of_bounds_penalty
         terminated = cause is not None
         truncated = not terminated and self._step >= self.max_steps
