@@ -1,0 +1,36 @@
+"""The learner worker's own rules, on a real Zenoh session (no archive needed)."""
+
+import threading
+
+from pdo.config import RunConfig
+from pdo.learner.worker import LearnerWorker
+from pdo.transport import open_router
+
+
+def test_a_resumed_learner_already_at_its_budget_submits_nothing_again(tmp_path, free_port):
+    config = RunConfig(
+        method="pbt", population=1, diversity={"enabled": False},
+        env={"id": "Pendulum-v1", "num_envs": 2, "eval_episodes": 1},
+        learner={"eval_interval": 10, "ppo": {"num_steps": 32, "minibatch_size": 32, "hidden_sizes": [8]}},
+        budget={"env_steps_per_learner": 128}, zenoh={"listen": [f"tcp/127.0.0.1:{free_port}"]},
+    )
+    session = open_router(config.zenoh)
+    pending = tmp_path / "learners" / "0" / "pending"
+    try:
+        first = LearnerWorker(config, 0, tmp_path, session)
+        while first.learner.env_steps < 128:  # 2 iterations: the budget ends between evaluations
+            first.learner.train_iteration()
+        first._evaluate_and_queue()  # what run() does at the end: the last submission and checkpoint
+        submitted = list(pending.glob("*.msg"))
+        assert len(submitted) == 1
+        submitted[0].unlink()  # the archive acknowledged it
+        first.close()
+
+        resumed = LearnerWorker(config, 0, tmp_path, session)
+        assert resumed.restarted and resumed.learner.env_steps == 128 and resumed.learner.iteration == 2
+        resumed.run(threading.Event())  # trains nothing: its weights were submitted already
+        resumed.close()
+        assert list(pending.glob("*.msg")) == []
+        assert (tmp_path / "learners" / "0" / "submissions.csv").read_text().count("\n") == 1  # the header
+    finally:
+        session.close()
