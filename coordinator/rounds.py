@@ -1,7 +1,7 @@
 """The rhythm of a population run, counted in rounds (pure: no transport, no clock).
 
-The authors' public code (``pdo/server.py``) works in *rounds*: every ``eval_interval`` policy
-iterations all M learners are evaluated, and once the archive holds at least M agents and the
+The authors' public code (``pdo/server.py``) works in *rounds*: before training and then every
+``eval_interval`` policy iterations all M learners are evaluated, and once the archive holds at least M agents and the
 learners are past ``start_steps``, that same round replaces the worst learner of the round by a
 uniform archive sample and runs one diversity phase. Here the learners never wait for each
 other: a round is reached when every learner has reported a new evaluation since the last
@@ -27,7 +27,7 @@ from pdo.config import RunConfig
 class LearnerReport:
     """What the coordinator knows of one learner: its latest status."""
 
-    evaluations: int  # evaluations so far (policy iterations // eval_interval)
+    evaluations: int  # evaluations so far (the one before training, then one per eval_interval iterations)
     env_steps: int
     fitness: float | None  # its latest evaluation
     finished: bool = False  # at its budget: evaluates no more

@@ -79,8 +79,12 @@ class PPOLearner:
         self.policy = build_policy(config, obs_space, action_space, aux_value=config.learner.algo == "ppg")
         self.value = ValueNet(int(np.prod(obs_space.shape)), ppo.hidden_sizes, ppo.activation)
         self._parameters = [*self.policy.parameters(), *self.value.parameters()]
+        # clipped as one vector (CleanRL) or each network on its own (the authors' pbrl), see _step
+        self._clip_groups = ([list(self.policy.parameters()), list(self.value.parameters())]
+                             if ppo.clip_grad_per_network else [self._parameters])
         # fused Adam: one kernel for all tensors; on CPU the per-tensor loop costs a fifth of the update
-        self.optimizer = torch.optim.Adam(self._parameters, lr=ppo.learning_rate, eps=1e-5, fused=True)
+        self.optimizer = torch.optim.Adam(self._parameters, lr=ppo.learning_rate, eps=1e-5, fused=True,
+                                          weight_decay=ppo.weight_decay)
         self.obs_normalizer = ObservationNormalizer(obs_space.shape, ppo.obs_clip, ppo.normalize_obs)
         self.reward_scaler = RewardScaler(
             config.env.num_envs, ppo.gamma, ppo.reward_clip, ppo.normalize_reward
@@ -187,7 +191,8 @@ class PPOLearner:
         optimizer = optimizer or self.optimizer
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(self._parameters, self.config.learner.ppo.max_grad_norm, foreach=True)
+        for group in self._clip_groups:
+            torch.nn.utils.clip_grad_norm_(group, self.config.learner.ppo.max_grad_norm, foreach=True)
         optimizer.step()
 
     def update(self, rollout: Rollout) -> dict[str, float]:

@@ -56,6 +56,7 @@ class LearnerWorker:
             (self.dir / "submissions.csv").write_text("id,env_steps,fitness,inserted,cell\n")
         self.learner = make_learner(config, config.seed_for("learner", index))
         self.fitness: float | None = None
+        self.from_archive = False  # a late joiner that started from an archive sample
         self.restarted = (self.dir / "last.pdoc").exists()
         if self.restarted:
             load_learner_state(self.learner, load_checkpoint(self.dir / "last.pdoc"))
@@ -72,6 +73,12 @@ class LearnerWorker:
 
     def run(self, stop: threading.Event) -> None:
         budget = self.config.budget.env_steps_per_learner
+        if self.learner.iteration == 0 and not self.restarted and not self.from_archive:
+            # Algorithm 1 (and the public code) adds the untrained agents to the archive first:
+            # that evaluation is round 1, before any training
+            self._evaluate_and_queue()
+            self._flush_pending()
+            self._publish_status()
         while self.learner.env_steps < budget and not stop.is_set():
             if self._handle_commands():
                 break
@@ -138,7 +145,7 @@ class LearnerWorker:
             log.warning("learner %d starts fresh: %s", self.index, exc)
             return
         if batch.elites:
-            self._exploit(batch.elites[0].info.id)
+            self.from_archive = self._exploit(batch.elites[0].info.id) is not None
 
     def _publish_states(self, raw_obs: np.ndarray) -> None:
         flat = raw_obs.reshape(-1, raw_obs.shape[-1])
@@ -151,7 +158,7 @@ class LearnerWorker:
         learner = self.learner
         publish(self.status_out, LearnerStatus(
             learner=self.index, env_steps=learner.env_steps, iteration=learner.iteration, fitness=self.fitness,
-            evaluations=learner.iteration // self.config.learner.eval_interval,
+            evaluations=learner.iteration // self.config.learner.eval_interval + 1,  # + the one before training
             finished=learner.env_steps >= self.config.budget.env_steps_per_learner, time=time.time()))
 
     def _evaluate_and_queue(self) -> None:

@@ -56,7 +56,12 @@ class PPOConfig(StrictModel):
     clip_vloss: bool = Field(True, description="Clip the value loss as in the PPO reference code.")
     ent_coef: float = Field(0.0, ge=0, description="Entropy bonus coefficient.")
     vf_coef: float = Field(0.5, ge=0, description="Value loss coefficient.")
-    max_grad_norm: float = Field(0.5, gt=0, description="Global gradient-norm clip.")
+    max_grad_norm: float = Field(0.5, gt=0, description="Gradient-norm clip.")
+    clip_grad_per_network: bool = Field(
+        False, description="Clip the policy's and the value net's gradients each to max_grad_norm (the authors' "
+        "pbrl) instead of one global norm (CleanRL); with unscaled rewards the value gradient would otherwise "
+        "take the whole global norm.")
+    weight_decay: float = Field(0.0, ge=0, description="Adam weight decay (the authors' pbrl: 1e-6).")
     norm_adv: bool = Field(True, description="Normalise advantages per minibatch.")
     target_kl: float | None = Field(None, gt=0, description="Stop the epoch loop early above this KL.")
     normalize_obs: bool = Field(True, description="Running mean/std observation normalisation.")

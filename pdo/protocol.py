@@ -281,7 +281,8 @@ class LearnerStatus(Message):
     env_steps: int = Field(ge=0)
     iteration: int = Field(0, ge=0)
     fitness: float | None = Field(None, description="The latest evaluation.")
-    evaluations: int = Field(0, ge=0, description="Evaluations so far (iteration // eval_interval): rounds.")
+    evaluations: int = Field(0, ge=0, description="Evaluations so far (one before training, then one every "
+                             "eval_interval iterations): rounds.")
     finished: bool = Field(False, description="At its budget: it evaluates no more.")
     time: float = 0.0
 
