@@ -353,8 +353,10 @@ class Coordinator:
         if self.stats is not None:
             phases = max((p.phase + 1 for p in self.diversifier.snapshot().values()), default=0)
             best = "-" if self.stats.max_fitness is None else f"{self.stats.max_fitness:.1f}"
+            raw = "" if self.stats.qd_score_raw is None else f" (raw {self.stats.qd_score_raw:.1f})"
             table.caption = (f"archive: {self.stats.num_elites} elites, coverage {self.stats.coverage:.2f}, "
-                             f"QD-score {self.stats.qd_score:.1f}, best {best}; diversity phases {phases}")
+                             f"QD-score {self.stats.qd_score:.1f}{raw}, best {best}; round {self.schedule.number}, "
+                             f"exploitations {self.exploitations}, diversity phases {phases}")
         return table
 
     # ------------------------------------------------------------------ the end
