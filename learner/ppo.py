@@ -43,7 +43,8 @@ def build_policy(config: RunConfig, obs_space: gym.Space, action_space: gym.Spac
     if isinstance(action_space, gym.spaces.Discrete):
         return CategoricalPolicy(obs_dim, int(action_space.n), ppo.hidden_sizes, ppo.activation, aux_value)
     action_dim = int(np.prod(action_space.shape))
-    return GaussianPolicy(obs_dim, action_dim, ppo.hidden_sizes, ppo.activation, ppo.init_log_std, aux_value)
+    return GaussianPolicy(obs_dim, action_dim, ppo.hidden_sizes, ppo.activation, ppo.init_log_std, aux_value,
+                          ppo.max_log_std)
 
 
 @dataclass

@@ -71,6 +71,9 @@ class PPOConfig(StrictModel):
     hidden_sizes: list[int] = Field([64, 64], min_length=1, description="MLP hidden layer widths.")
     activation: Literal["tanh", "relu"] = Field("tanh", description="Hidden activation.")
     init_log_std: float = Field(0.0, ge=-10, le=5, description="Initial state-independent log std.")
+    max_log_std: float | None = Field(
+        None, ge=-10, le=5, description="Upper bound of the log std (None: unbounded). On [-1, 1] actions a std "
+        "above 1 is clipped noise; the entropy bonus under normalised advantages drives it there (docs/dogfight.md).")
 
     @field_validator("hidden_sizes")
     @classmethod

@@ -44,6 +44,8 @@ class GaussianPolicy(nn.Module):
     """Diagonal Gaussian policy: MLP mean, state-independent log std.
 
     ``aux_value`` adds PPG's auxiliary value head on the policy trunk's output features.
+    ``max_log_std`` (None: unbounded) clamps the log std from above; past the bound its
+    gradient is zero, so an entropy bonus cannot push the noise beyond it.
     """
 
     discrete = False
@@ -56,8 +58,10 @@ class GaussianPolicy(nn.Module):
         activation: str = "tanh",
         init_log_std: float = 0.0,
         aux_value: bool = False,
+        max_log_std: float | None = None,
     ) -> None:
         super().__init__()
+        self.max_log_std = max_log_std
         self.trunk = mlp(obs_dim, hidden_sizes[:-1], hidden_sizes[-1], activation, math.sqrt(2.0))
         self.trunk.append(ACTIVATIONS[activation]())
         self.mean_head = _init(nn.Linear(hidden_sizes[-1], action_dim), 0.01)
@@ -67,7 +71,7 @@ class GaussianPolicy(nn.Module):
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(..., obs_dim)`` -> means and stds, each ``(..., action_dim)``."""
         mean = self.mean_head(self.trunk(obs))
-        return mean, self.log_std.exp().expand_as(mean)
+        return mean, self._log_std().exp().expand_as(mean)
 
     def distribution(self, obs: torch.Tensor) -> Independent:
         mean, std = self(obs)
@@ -76,18 +80,22 @@ class GaussianPolicy(nn.Module):
     def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Actions and their log-probabilities (closed form: no distribution objects)."""
         mean = self.mean_head(self.trunk(obs))
-        action = mean + self.log_std.exp() * torch.randn_like(mean)
+        action = mean + self._log_std().exp() * torch.randn_like(mean)
         return action, self._log_prob(mean, action)
 
     def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Log-probabilities of ``actions`` and the entropy, both ``(...)``."""
         mean = self.mean_head(self.trunk(obs))
-        entropy = (0.5 * _LOG_2PI_E + self.log_std).sum().expand(mean.shape[:-1])
+        entropy = (0.5 * _LOG_2PI_E + self._log_std()).sum().expand(mean.shape[:-1])
         return self._log_prob(mean, actions), entropy
 
+    def _log_std(self) -> torch.Tensor:
+        return self.log_std if self.max_log_std is None else self.log_std.clamp(max=self.max_log_std)
+
     def _log_prob(self, mean: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        z = (actions - mean) * torch.exp(-self.log_std)
-        return -0.5 * z.square().sum(-1) - self.log_std.sum() - 0.5 * mean.shape[-1] * _LOG_2PI
+        log_std = self._log_std()
+        z = (actions - mean) * torch.exp(-log_std)
+        return -0.5 * z.square().sum(-1) - log_std.sum() - 0.5 * mean.shape[-1] * _LOG_2PI
 
     def deterministic_action(self, obs: torch.Tensor) -> torch.Tensor:
         return self(obs)[0]

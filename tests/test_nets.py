@@ -54,3 +54,17 @@ def test_policy_kl_matches_torch_distributions():
     torch.testing.assert_close(policy_kl((m1, s1), (m2, s2), discrete=False), expected)
     p, q = torch.softmax(torch.randn(6, 4), -1), torch.softmax(torch.randn(6, 4), -1)
     torch.testing.assert_close(policy_kl(p, q, discrete=True), kl_divergence(Categorical(p), Categorical(q)))
+
+
+def test_a_bounded_log_std_caps_the_noise_and_stops_the_entropy_push():
+    policy = GaussianPolicy(3, 2, (8,), init_log_std=0.5, max_log_std=0.0)
+    obs, actions = torch.zeros(4, 3), torch.zeros(4, 2)
+    _, std = policy(obs)
+    assert torch.allclose(std, torch.ones_like(std))  # exp(min(0.5, 0)) = 1
+    logprob, entropy = policy.evaluate_actions(obs, actions)
+    assert torch.allclose(logprob, torch.distributions.Normal(0.0, 1.0).log_prob(torch.zeros(4, 2)).sum(-1), atol=1e-2)
+    (-entropy.mean()).backward()  # an entropy bonus alone
+    assert policy.log_std.grad is not None and torch.all(policy.log_std.grad == 0)
+    unbounded = GaussianPolicy(3, 2, (8,), init_log_std=0.5)
+    (-unbounded.evaluate_actions(obs, actions)[1].mean()).backward()
+    assert torch.all(unbounded.log_std.grad < 0)  # it would keep growing
