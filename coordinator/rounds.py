@@ -66,21 +66,23 @@ class RoundSchedule:
     def phases_due(self) -> int:
         return sum(r.diversify for r in self.rounds)
 
+    def _training(self, reports: dict[int, LearnerReport]) -> list[int] | None:
+        """The learners still training, or None while some learner has not reported yet."""
+        if any(i not in reports for i in range(self.population)):
+            return None
+        return [i for i in range(self.population) if not reports[i].finished]
+
     def reached(self, reports: dict[int, LearnerReport]) -> bool:
         """Whether these reports complete a round: every learner still training has a new evaluation."""
-        indices = range(self.population)
-        if any(i not in reports for i in indices):
-            return False
-        training = [i for i in indices if not reports[i].finished]
+        training = self._training(reports)
         return bool(training) and all(reports[i].evaluations > self._marks.get(i, 0) for i in training)
 
     def observe(self, reports: dict[int, LearnerReport], archive_size: int) -> Round | None:
         """The round reached with these reports, or None (at most one round per call)."""
         if not self.reached(reports):
             return None
-        indices = range(self.population)
-        training = [i for i in indices if not reports[i].finished]
-        self._marks = {i: reports[i].evaluations for i in indices}
+        training = self._training(reports)
+        self._marks = {i: reports[i].evaluations for i in range(self.population)}
         steps = min(reports[i].env_steps for i in training)
         started = archive_size >= self.population and steps >= self.config.exploitation.start_steps
         exploit, diversify = None, False
