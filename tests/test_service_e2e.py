@@ -12,6 +12,9 @@ from pathlib import Path
 import pytest
 
 from pdo.archive_service import load_archive
+from pdo.config import ZenohConfig
+from pdo.keys import RunKeys
+from pdo.transport import TransportError, open_client, request_json
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
@@ -54,6 +57,7 @@ def _rows(path: Path) -> list[dict]:
 
 
 def _wait_json(port: int, *args: str, deadline_s: float = 60.0, check=lambda data: True) -> dict:
+    """Poll the ``pdo`` command itself until its JSON passes ``check``."""
     deadline = time.monotonic() + deadline_s
     while time.monotonic() < deadline:
         result = _pdo(port, *args)
@@ -63,6 +67,21 @@ def _wait_json(port: int, *args: str, deadline_s: float = 60.0, check=lambda dat
                 return data
         time.sleep(0.5)
     raise AssertionError(f"pdo {' '.join(args)} never answered as expected: {result.stdout} {result.stderr}")
+
+
+def _wait_reply(session, key: str, deadline_s: float = 60.0, check=lambda data: True) -> dict:
+    """Poll one query from this process (a ``pdo`` process per poll costs a core-second of imports)."""
+    deadline = time.monotonic() + deadline_s
+    error: Exception | None = None
+    while time.monotonic() < deadline:
+        try:
+            data = request_json(session, key, timeout=5.0)
+            if check(data):
+                return data
+        except TransportError as exc:  # the archive is restarting, say
+            error = exc
+        time.sleep(0.3)
+    raise AssertionError(f"{key} never answered as expected ({error})")
 
 
 def test_pdo_run_fills_the_archive_from_both_phases_in_parallel(tmp_path, free_port):
@@ -130,11 +149,15 @@ def test_status_join_kill_and_restart_lose_nothing(tmp_path, free_port):
     # a budget no learner reaches: the test ends the run with SIGTERM (the wall-clock limit is a backstop)
     coordinator = _coordinator(run, port, "budget.env_steps_per_learner=10000000", "budget.wall_time_s=400",
                                "exploitation.interval_steps=100000000", "learner.eval_interval=4")
+    session = None
     try:
+        # the commands a user types, then the same queries from this process
         status = _wait_json(port, "status", "--json", check=lambda d: len(d["actors"]) >= 3)
         assert {a["role"] for a in status["actors"]} >= {"archive", "learner"}
         stats = _wait_json(port, "archive", "stats", check=lambda d: d["num_elites"] > 0)
         assert {"num_elites", "coverage", "qd_score", "max_fitness"} <= set(stats)
+        session = open_client(ZenohConfig(), [f"tcp/127.0.0.1:{port}"])
+        keys = RunKeys(f"e2e-{port}")
 
         # a worker started separately joins through the router and contributes
         worker = subprocess.Popen(
@@ -144,24 +167,25 @@ def test_status_join_kill_and_restart_lose_nothing(tmp_path, free_port):
 
         # SIGKILL a learner mid-run: the supervisor restarts it from its checkpoint
         learner0 = next(a for a in status["actors"] if a["role"] == "learner" and a["index"] == 0)
-        _wait_json(port, "archive", "stats", check=lambda d: d["num_submissions"] >= 4)
+        _wait_reply(session, keys.archive_stats, check=lambda d: d["num_submissions"] >= 4)
         os.kill(learner0["pid"], signal.SIGKILL)
-        _wait_json(port, "status", "--json", deadline_s=60, check=lambda d: any(
+        _wait_reply(session, keys.coordinator_status, check=lambda d: any(
             a["role"] == "learner" and a["index"] == 0 and a["restarts"] >= 1 and a["alive"] for a in d["actors"]))
 
         # SIGKILL the archive: every acknowledged elite survives its restart
-        before = _wait_json(port, "archive", "elites")
-        archive_pid = next(a["pid"] for a in _wait_json(port, "status", "--json")["actors"] if a["role"] == "archive")
+        before = _wait_reply(session, keys.archive_elites)
+        actors = _wait_reply(session, keys.coordinator_status)["actors"]
+        archive_pid = next(a["pid"] for a in actors if a["role"] == "archive")
         os.kill(archive_pid, signal.SIGKILL)
-        after = _wait_json(port, "archive", "elites", deadline_s=60,
-                           check=lambda d: len(d["elites"]) >= len(before["elites"]))
+        after = _wait_reply(session, keys.archive_elites,
+                            check=lambda d: len(d["elites"]) >= len(before["elites"]))
         survivors = {e["id"] for e in after["elites"]}
         lost = [e["id"] for e in before["elites"] if e["id"] not in survivors]
         # an elite may only leave by being beaten (the grid keeps one per cell), never by the restart
         beaten = {e["cell"] for e in before["elites"] if e["id"] in lost}
         assert all(any(a["cell"] == cell for a in after["elites"]) for cell in beaten)
 
-        _wait_json(port, "status", "--json", check=lambda d: any(
+        _wait_reply(session, keys.coordinator_status, check=lambda d: any(
             a["role"] == "learner" and a["index"] == 2 and a["env_steps"] > 0 for a in d["actors"]))
         coordinator.send_signal(signal.SIGTERM)  # the run stops cleanly: learners get a stop command
         output = _finish(coordinator)
@@ -171,6 +195,8 @@ def test_status_join_kill_and_restart_lose_nothing(tmp_path, free_port):
         remote = next((tmp_path / "remote").glob("learners/*"))
         assert _rows(remote / "progress.csv") and not list((remote / "pending").glob("*.msg"))
     finally:
+        if session is not None:
+            session.close()
         _stop_everything(coordinator, run)
     events = _rows(run / "events.csv")
     assert any(e["event"] == "restart" and e["role"] == "learner" for e in events)
