@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 HOPPER = ROOT / "configs" / "smoke" / "pdo-hopper-grid.toml"
 PENDULUM = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
 # 3 iterations; exploitation and diversity from round 2 on, so that every part of Algorithm 1 runs
-RHYTHM = ["exploitation.start_steps=128", "budget.env_steps_per_learner=384"]
+RHYTHM = ["exploitation.start_steps=128", "budget.env_steps_per_learner=384", "env.eval_episodes=1"]
 
 
 def _elites(run_dir: Path) -> dict:
