@@ -1,7 +1,7 @@
 """The expert validated: over seeded episodes against three scripted red pilots, how long blue
 locks red, how long red locks blue, and whether blue (or red) crashes.
 
-    python bench/dogfight_expert.py [--episodes 10]
+    python bench/dogfight_expert.py [--episodes 10] [--rule bank_to_turn|literal [--guards]]
 
 Episodes run to the paper's end conditions with two changes, so that the share of locked steps
 over the full 3000 steps shows: the lock limit is lifted (the default env ends an episode once
@@ -21,8 +21,9 @@ from pdo.envs.dogfight.env import DogfightEnv
 from pdo.envs.dogfight.pilots import constant_bank_turn, straight_and_level, uniform_random
 
 
-def run_episode(pilot_name: str, seed: int, max_steps: int) -> dict:
-    env = DogfightEnv(reward_mode="eval", lock_limit=10**6, max_steps=max_steps, half_width_m=200_000.0)
+def run_episode(pilot_name: str, seed: int, max_steps: int, expert: dict | None = None) -> dict:
+    env = DogfightEnv(reward_mode="eval", lock_limit=10**6, max_steps=max_steps, half_width_m=200_000.0,
+                      expert=expert)
     env.reset(seed=seed)
     red, _ = env.kinematics()
     pilot = {"straight and level": straight_and_level(red.altitude),
@@ -46,14 +47,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--max-steps", type=int, default=3000)
+    parser.add_argument("--rule", default="bank_to_turn", choices=("bank_to_turn", "literal"),
+                        help="the expert's rule (ExpertParams.rule)")
+    parser.add_argument("--guards", action="store_true", help="the literal rule with the floor and ceiling guards")
     args = parser.parse_args()
-    table = Table(title=f"Blue expert vs scripted red, {args.episodes} seeded episodes each (10 Hz steps)",
+    expert = {"rule": args.rule, "literal_guards": args.guards}
+    name = args.rule + (" + guards" if args.guards else "")
+    table = Table(title=f"Blue expert ({name}) vs scripted red, {args.episodes} seeded episodes each (10 Hz steps)",
                   expand=True)
     for column in ("red pilot", "episode steps (mean)", "blue locks red: steps (mean)", "share of episode",
                    "red locks blue (mean)", "blue crashes / out", "red crashes / out"):
         table.add_column(column, justify="right")
     for pilot in ("straight and level", "constant-bank turn (45 deg)", "uniformly random"):
-        results = [run_episode(pilot, seed, args.max_steps) for seed in range(args.episodes)]
+        results = [run_episode(pilot, seed, args.max_steps, expert) for seed in range(args.episodes)]
         steps = np.mean([r["steps"] for r in results])
         locks = np.mean([r["blue_locks"] for r in results])
         share = np.mean([r["blue_locks"] / r["steps"] for r in results])

@@ -133,7 +133,7 @@ class DogfightEnv(gym.Env):
         w_range: float = 1.0,
         range_scale_m: float = 3000.0,
         opponent: Opponent | None = None,
-        expert: ExpertParams | None = None,
+        expert: ExpertParams | dict | None = None,
         origin: tuple[float, float] = (0.0, 0.0),
         fuel_fraction: float = 1.0,
         record: bool = False,
@@ -156,7 +156,9 @@ class DogfightEnv(gym.Env):
         self.shaping_gamma = shaping_gamma
         self.weights = (w_track, w_tail, w_threat, w_range)
         self.range_scale_m = range_scale_m
-        self.opponent, self.expert = opponent, expert or ExpertParams()
+        # a dict from a config file, e.g. {rule: literal}
+        self.opponent = opponent
+        self.expert = expert if isinstance(expert, ExpertParams) else ExpertParams(**(expert or {}))
         self.origin, self.record, self.fuel_fraction = origin, record, fuel_fraction
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (len(OBSERVATION_NAMES),), np.float32)

@@ -18,6 +18,11 @@ behind its target), so, as documented in docs/dogfight.md:
   overshooting;
 * a low-altitude guard (and a ceiling guard) levels the wings and pulls up (or pushes over).
 
+``ExpertParams(rule="literal")`` flies the paper's sentence as written instead (``literal_action``):
+elevator and rudder at +-0.9 towards the line of sight, -0.9 (idle and speedbrake) under the
+braking condition, every other volume from U[-0.1, 0.1], no guards. It is a much weaker pilot
+(docs/dogfight.md measures both), and the only reading of the paper's expert with no parts of ours.
+
 Pure: it sees only the two aircraft's kinematics (what red's observation holds) and its own rng.
 """
 
@@ -33,6 +38,7 @@ from .geometry import Engagement
 
 @dataclass(frozen=True)
 class ExpertParams:
+    rule: str = "bank_to_turn"  # or "literal": the paper's sentence as written (literal_action)
     command: float = 0.9  # the paper's "definite value"
     noise: float = 0.1  # undecided volumes ~ U[-noise, noise]
     roll_gain: float = 1.2  # aileron per rad of bank error
@@ -48,6 +54,11 @@ class ExpertParams:
     floor_guard_m: float = 1200.0  # start recovering this far above the floor
     ceiling_guard_m: float = 800.0
     max_dive_deg: float = 35.0  # below the floor guard's double, never dive steeper
+    literal_guards: bool = False  # the literal rule with the floor and ceiling guards
+
+    def __post_init__(self) -> None:
+        if self.rule not in ("bank_to_turn", "literal"):
+            raise ValueError(f"expert rule must be 'bank_to_turn' or 'literal', not {self.rule!r}")
 
 
 def expert_action(
@@ -58,6 +69,8 @@ def expert_action(
     params: ExpertParams = ExpertParams(),
 ) -> np.ndarray:
     """The 4-D action (brake-and-throttle, elevator, roll, rudder) for ``e.own`` chasing ``e.other``."""
+    if params.rule == "literal":
+        return literal_action(e, rng, floor_m, ceiling_m, params)
     own, c = e.own, params.command
     x, y, z = own.to_body(e.los)
     off_boresight = math.atan2(math.hypot(y, z), x)
@@ -72,11 +85,21 @@ def expert_action(
         rudder = rng.uniform(-params.noise, params.noise)
 
     throttle = c
-    if e.aspect < math.radians(params.brake_aspect_deg) and e.range_m < params.brake_range_m:
+    if _braking(e, params):
         wanted_closure = (e.range_m - params.standoff_m) / params.closure_time_s
         if e.closing_mps > wanted_closure:
             throttle = -c
 
+    throttle, elevator, aileron = _guarded(own, (throttle, elevator, aileron), floor_m, ceiling_m, params)
+    return np.array([min(c, max(-c, v)) for v in (throttle, elevator, aileron, rudder)])
+
+
+def _guarded(own, commands: tuple[float, float, float], floor_m: float, ceiling_m: float,
+             params: ExpertParams) -> tuple[float, float, float]:
+    """Throttle, elevator and aileron, overridden near the floor (wings level, pull, full power)
+    or the ceiling (push over)."""
+    throttle, elevator, aileron = commands
+    c = params.command
     altitude = own.altitude
     climb_angle = -math.asin(max(-1.0, min(1.0, own.velocity[2] / max(own.speed, 1.0))))
     if altitude < floor_m + params.floor_guard_m or (
@@ -87,4 +110,26 @@ def expert_action(
         throttle = c
     elif altitude > ceiling_m - params.ceiling_guard_m:
         elevator = 0.5 * c
+    return throttle, elevator, aileron
+
+
+def _braking(e: Engagement, params: ExpertParams) -> bool:
+    return e.aspect < math.radians(params.brake_aspect_deg) and e.range_m < params.brake_range_m
+
+
+def literal_action(e: Engagement, rng: np.random.Generator, floor_m: float, ceiling_m: float,
+                   params: ExpertParams = ExpertParams()) -> np.ndarray:
+    """The paper's expert word for word: elevator and rudder at the definite value 0.9, each
+    towards the line of sight (shrinking the antenna train angle); decelerate and brake (-0.9)
+    when the aspect angle is below 30 degrees inside 3 km; the remaining volumes (throttle
+    otherwise, and roll) from U[-0.1, 0.1]. With ``params.literal_guards`` the floor and
+    ceiling guards of the bank-to-turn rule keep it in the arena."""
+    c, noise = params.command, params.noise
+    _, y, z = e.own.to_body(e.los)
+    elevator = -c if z < 0 else c  # line of sight above the nose (body z down): pull
+    rudder = c if y > 0 else -c  # to the right: right rudder
+    throttle = -c if _braking(e, params) else rng.uniform(-noise, noise)
+    aileron = rng.uniform(-noise, noise)
+    if params.literal_guards:
+        throttle, elevator, aileron = _guarded(e.own, (throttle, elevator, aileron), floor_m, ceiling_m, params)
     return np.array([min(c, max(-c, v)) for v in (throttle, elevator, aileron, rudder)])
