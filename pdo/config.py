@@ -14,7 +14,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-Method = Literal["ppo", "ppg", "pbt", "pdo", "dvd", "dse_ucb", "edo_cs"]
+Method = Literal["ppo", "ppg", "pbt", "pdo", "dvd", "dse_ucb", "edo_cs", "ddes"]
 #: methods that train one learner alone; the rest are population-based.
 SINGLE_LEARNER_METHODS = ("ppo", "ppg")
 #: methods that add lambda * det(K) to the reward objective, lambda picked by a bandit.
@@ -95,10 +95,28 @@ class PPGConfig(StrictModel):
     aux_learning_rate: float = Field(3e-4, gt=0, le=1, description="Adam learning rate, auxiliary phase.")
 
 
+class DDESConfig(StrictModel):
+    """DDES (Hong et al. 2018) on PPO: the loss gains -alpha E_{pi' in Pi'}[D(pi, pi')] over recent policies."""
+
+    buffer_size: int = Field(5, ge=1, le=100, description="Prior policies kept (Pi'), oldest evicted first.")
+    refresh_interval: int = Field(1, ge=1, description="Policy iterations between copies into the buffer.")
+    distance: Literal["kl", "reverse_kl", "mse"] = Field("kl", description="D(pi, pi') on the minibatch states.")
+    alpha_mode: Literal["distance", "proactive", "reactive"] = Field(
+        "distance", description="Distance-based alpha (one, adapted against delta) or performance-based (one per "
+        "prior from the priors' returns: proactive in [-1, 1], reactive in [0, 1]).")
+    initial_alpha: float = Field(0.1, gt=0, le=100, description="Distance-based: the starting alpha.")
+    delta: float = Field(0.05, ge=0, description="Distance-based: the distance alpha is adapted towards.")
+    grow: float = Field(1.01, gt=1, le=10, description="Distance-based: alpha *= grow when D <= delta.")
+    shrink: float = Field(0.99, gt=0, lt=1, description="Distance-based: alpha *= shrink when D > delta.")
+    max_alpha: float | None = Field(None, gt=0, description="Distance-based: a cap on alpha (null: none).")
+
+
 class LearnerConfig(StrictModel):
-    algo: Literal["ppo", "ppg"] = Field("ppo", description="Base on-policy algorithm of every learner.")
+    algo: Literal["ppo", "ppg", "ddes"] = Field("ppo", description="Base on-policy algorithm of every learner "
+                                                "(ddes: PPO plus the DDES distance term).")
     ppo: PPOConfig = Field(default_factory=PPOConfig, description="PPO hyperparameters (PPG uses them too).")
     ppg: PPGConfig = Field(default_factory=PPGConfig, description="PPG-only hyperparameters.")
+    ddes: DDESConfig = Field(default_factory=DDESConfig, description="DDES-only hyperparameters.")
     eval_interval: int = Field(10, ge=1, description="Policy iterations between evaluations/submissions.")
     torch_threads: int = Field(1, ge=1, description="torch.set_num_threads in worker processes.")
 
@@ -270,6 +288,10 @@ class RunConfig(StrictModel):
                 raise ValueError(f"method {self.method} trains one learner: set population: 1")
             if self.learner.algo != self.method:
                 raise ValueError(f"method {self.method} needs learner.algo: {self.method}")
+        if (self.method == "ddes") != (self.learner.algo == "ddes"):
+            raise ValueError("method ddes and learner.algo: ddes go together")
+        if self.method == "ddes" and self.diversity.enabled:
+            raise ValueError("method ddes has no diversity phase: set diversity.enabled: false")
         if self.method == "pdo" and not self.diversity.enabled:
             raise ValueError("method pdo needs diversity.enabled: true (without it, it is pbt)")
         if self.method == "pdo" and self.population < 2:
