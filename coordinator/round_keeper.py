@@ -14,16 +14,20 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
+from pdo.bandits import LambdaSchedule, make_bandit
 from pdo.bus import TransportError
-from pdo.config import RunConfig
-from pdo.protocol import ArchiveStatsReply, Command, RoundStatus, SelectRequest
+from pdo.config import BANDIT_METHODS, RunConfig
+from pdo.protocol import ArchiveStatsReply, BanditInfo, Command, RoundStatus, SelectRequest
 from pdo.runlog import RunLog
 from pdo.wiring import Ports
 
 from .rounds import LearnerReport, Round, RoundSchedule
 
 log = logging.getLogger(__name__)
-ROUNDS = ("round", "time", "env_steps", "archive_size", "started", "exploit_learner", "exploit_elite", "diversify")
+ROUNDS = ("round", "time", "env_steps", "archive_size", "started", "exploit_learner", "exploit_elite", "diversify",
+          "best_fitness", "bandit_reward", "lambda")
 EVENTS = ("time", "event", "role", "index", "detail")
 Event = Callable[..., None]
 
@@ -42,6 +46,22 @@ class RoundKeeper:
         self.pending_exploits: set[int] = set()  # rounds whose exploit command is not reported on yet
         self.stats: ArchiveStatsReply | None = None
         self._announced = 0.0
+        # the DvD methods' lambda, one bandit update per round (pdo/bandits.py); None for the others
+        self.lambdas = (LambdaSchedule(make_bandit(config.bandit.algorithm, config.bandit.arms,
+                                                   np.random.default_rng(config.seed_for("bandit"))))
+                        if config.method in BANDIT_METHODS else None)
+
+    @property
+    def weight(self) -> float:
+        """lambda for the training that follows (0 for methods without the joint term)."""
+        return 0.0 if self.lambdas is None else self.lambdas.value
+
+    def bandit_info(self) -> BanditInfo | None:
+        if self.lambdas is None:
+            return None
+        state = self.lambdas.bandit.state()
+        state.pop("lambda")
+        return BanditInfo(arms=self.lambdas.bandit.arms, weight=self.lambdas.value, **state)
 
     @property
     def population(self) -> int:
@@ -63,13 +83,26 @@ class RoundKeeper:
             self.rounds.write({"round": found.number, "time": f"{time.time():.3f}", "env_steps": found.env_steps,
                                "archive_size": found.archive_size, "started": int(found.started),
                                "exploit_learner": found.exploit, "exploit_elite": elite,
-                               "diversify": int(found.diversify)})
+                               "diversify": int(found.diversify), **self._bandit_round(reports)})
         now = time.monotonic()
         if found is not None or (announce_every is not None and now - self._announced >= announce_every):
             self.ports.round.put(self.round_status())
             self._announced = now
         self.read_exploit_reports()
         return found
+
+    def _bandit_round(self, reports: dict[int, LearnerReport]) -> dict:
+        """The round's bandit update: rewarded when the round's best fitness beats the previous round's."""
+        fitnesses = [r.fitness for r in reports.values() if r.fitness is not None]
+        if not fitnesses:
+            return {}
+        best = max(fitnesses)
+        if self.lambdas is None:
+            return {"best_fitness": f"{best:.6f}"}
+        previous = self.lambdas.last_best
+        weight = self.lambdas.round(fitnesses)
+        reward = "" if previous is None else int(best > previous)
+        return {"best_fitness": f"{best:.6f}", "bandit_reward": reward, "lambda": weight}
 
     def _archive_size(self) -> int:
         """A fresh count: the round's start depends on it."""
@@ -84,8 +117,14 @@ class RoundKeeper:
         return self.stats
 
     def _exploit(self, found: Round) -> str | None:
-        """Choose the replacing elite from ids alone; the learner fetches its state itself."""
-        if self.config.exploitation.selection == "clustered":  # one of the bests of M clusters (EDO-CS)
+        """Choose the replacing elite from ids alone; the learner fetches its state itself.
+
+        EDO-CS loads the fittest elite of each of M k-means clusters (over the descriptors) into
+        the M learners, one each; the other methods replace the round's worst learner."""
+        everyone = self.config.method == "edo_cs"
+        if everyone:
+            select = SelectRequest(mode="clustered", k=self.population, clusters=self.population, parts="info")
+        elif self.config.exploitation.selection == "clustered":  # one of the bests of M clusters
             select = SelectRequest(mode="clustered", k=1, clusters=self.population, parts="info")
         else:
             select = SelectRequest(mode="sample", k=1, parts="info")
@@ -97,11 +136,13 @@ class RoundKeeper:
         if not batch.elites:
             self.event("exploit_failed", "learner", found.exploit, f"round {found.number}: the archive is empty")
             return None
-        elite = batch.elites[0].info
-        self.ports.learner_commands[found.exploit].put(Command(
-            action="exploit", elite_id=elite.id, round=found.number, reason="worst latest evaluation of the round"))
+        targets = list(range(self.population)) if everyone else [found.exploit]
+        reason = "the fittest of a cluster (EDO-CS)" if everyone else "worst latest evaluation of the round"
+        for learner, elite in zip(targets, batch.elites, strict=False):
+            self.ports.learner_commands[learner].put(Command(
+                action="exploit", elite_id=elite.info.id, round=found.number, reason=reason))
         self.pending_exploits.add(found.number)
-        return elite.id
+        return " ".join(e.info.id for e in batch.elites[:len(targets)])
 
     def read_exploit_reports(self) -> None:
         """events.csv records each exploitation as the learner carried it out (or why it could not)."""

@@ -26,16 +26,17 @@ from rich.live import Live
 from rich.table import Table
 
 from pdo.bus import TransportError
-from pdo.config import RunConfig
+from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.config_loader import save_config
 from pdo.keys import RunKeys
-from pdo.protocol import ActorInfo, Command, JoinReply, JoinRequest, RunStatus
+from pdo.protocol import ActorInfo, Command, JoinReply, JoinRequest, LearnerStatus, RunStatus
 from pdo.runlog import RunLog
 from pdo.summary import Summary
 from pdo.transport import ZenohBus, open_router
 from pdo.wiring import connect
 
 from .figures import archive_heatmap, metric_curves
+from .lockstep_hub import HubThread
 from .round_keeper import EVENTS, RoundKeeper, write_event
 from .supervisor import Supervisor
 
@@ -57,6 +58,14 @@ def metrics_row(started: float, keeper: RoundKeeper, phases: int) -> dict:
     return {"elapsed_s": f"{time.time() - started:.3f}", "min_learner_steps": min(steps.values(), default=0),
             "rounds": keeper.schedule.number, "exploitations": keeper.exploitations, "diversity_phases": phases,
             **(keeper.stats.model_dump() if keeper.stats else {})}
+
+
+def _progress(status: LearnerStatus | None) -> dict:
+    """An actor's row from its learner's latest status (nothing for other roles)."""
+    if status is None:
+        return {}
+    return {"env_steps": status.env_steps, "fitness": status.fitness, "lockstep_steps": status.lockstep_steps,
+            "lockstep_missed": status.lockstep_missed, "lockstep_wait_s": status.lockstep_wait_s}
 
 
 def finish_figures(run_dir: Path, listing: dict | None) -> list[str]:
@@ -111,6 +120,8 @@ class Coordinator:
         self.keeper = RoundKeeper(config, self.ports, run_dir, self.event)
         self.started = time.time()
         self.metrics = open_metrics(config, run_dir)
+        # the DvD methods' minibatch lockstep, in this process (docs/methods/dvd.md)
+        self.hub = HubThread(config, self.bus, run_dir).start() if config.method in BANDIT_METHODS else None
 
     @property
     def population(self) -> int:
@@ -139,6 +150,8 @@ class Coordinator:
                 for worker in self.supervisor.check():
                     self.event("restart", worker.role, worker.index, f"exit {worker.exits[-1]}")
                 self.keeper.update()
+                if self.hub is not None:
+                    self.hub.hub.weight = self.keeper.weight
                 if time.monotonic() - last_stats >= 2.0:
                     self._record_stats()
                     last_stats = time.monotonic()
@@ -232,18 +245,16 @@ class Coordinator:
         for (role, index), worker in sorted(self.supervisor.workers.items()):
             status = statuses.get(index) if role == "learner" else None
             actors.append(ActorInfo(role=role, index=index, host=socket.gethostname(), pid=worker.pid,
-                                    alive=worker.running, env_steps=status.env_steps if status else 0,
-                                    fitness=status.fitness if status else None, restarts=worker.restarts))
+                                    alive=worker.running, restarts=worker.restarts, **_progress(status)))
         local = {(a.role, a.index) for a in actors}
         for key, info in sorted(self.remote.items()):
             if key in local:
                 continue
             status = statuses.get(key[1]) if key[0] == "learner" else None
-            actors.append(info.model_copy(update={
-                "alive": key in self.alive, "env_steps": status.env_steps if status else 0,
-                "fitness": status.fitness if status else None}))
-        return RunStatus(run_id=self.config.run_id, started_at=self.started, elapsed_s=time.time() - self.started,
-                         actors=actors)
+            actors.append(info.model_copy(update={"alive": key in self.alive, **_progress(status)}))
+        return RunStatus(run_id=self.config.run_id, method=self.config.method, started_at=self.started,
+                         elapsed_s=time.time() - self.started, actors=actors, bandit=self.keeper.bandit_info(),
+                         lockstep=self.hub.info() if self.hub is not None else None)
 
     def _table(self) -> Table:
         table = Table(title=f"PDO run {self.config.run_id}: {self.config.method}, M = {self.config.population}, "
@@ -319,6 +330,8 @@ class Coordinator:
         self.supervisor.stop_all()
         self._liveliness.close()
         self._token.close()
+        if self.hub is not None:
+            self.hub.close()
         self.ports.close()
         for runlog in (self.metrics, self.events):
             runlog.close()

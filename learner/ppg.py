@@ -58,13 +58,13 @@ class PPGLearner(PPOLearner):
 
     def update(self, rollout: Rollout) -> dict[str, float]:
         ppo, ppg = self.config.learner.ppo, self.config.learner.ppg
-        data, generator = rollout.flat(), self._generator()
+        data, generator = self._training_data(rollout), self._generator()
         last = math.ceil(len(data["obs"]) / ppo.minibatch_size) - 1
         diagnostics = torch.zeros(len(DIAGNOSTICS))
         for _ in range(ppg.epoch_pi):
             for index, batch in enumerate(minibatches(data, ppo.minibatch_size, generator)):
                 loss, measured = self._ppo_loss(batch, with_value=False, diagnose=index == last)
-                self._step(loss)
+                self._policy_step(loss, batch)
                 diagnostics = measured if measured is not None else diagnostics
         for _ in range(ppg.epoch_vf):
             for batch in minibatches(data, ppo.minibatch_size, generator):

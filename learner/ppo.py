@@ -94,6 +94,8 @@ class PPOLearner:
         self.iteration = 0
         self._episode_return = np.zeros(config.env.num_envs)
         self._raw_obs, _ = self.envs.reset(seed=seed)
+        #: the DvD methods' lockstep (learner/joint_term.py), attached by the worker; None: plain steps
+        self.joint_term = None
 
     # ------------------------------------------------------------------ acting
 
@@ -188,13 +190,30 @@ class PPOLearner:
         clip = ppo.clip_coef if ppo.clip_vloss else None
         return value_loss(self.value(batch["obs"]), batch["values"], batch["returns"], clip)
 
+    def _clip(self) -> None:
+        for group in self._clip_groups:
+            torch.nn.utils.clip_grad_norm_(group, self.config.learner.ppo.max_grad_norm, foreach=True)
+
     def _step(self, loss: torch.Tensor, optimizer: torch.optim.Optimizer | None = None) -> None:
         optimizer = optimizer or self.optimizer
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        for group in self._clip_groups:
-            torch.nn.utils.clip_grad_norm_(group, self.config.learner.ppo.max_grad_norm, foreach=True)
+        self._clip()
         optimizer.step()
+
+    def _policy_step(self, loss: torch.Tensor, batch: dict[str, torch.Tensor]) -> None:
+        """A step of the clipped objective: plain, or in the DvD lockstep with the joint term."""
+        if self.joint_term is None:
+            self._step(loss)
+            return
+        self.joint_term.minibatch_step(loss, batch["raw_obs"].numpy(), self.policy, self.obs_normalizer,
+                                       self.optimizer, self._clip)
+
+    def _training_data(self, rollout: Rollout) -> dict[str, torch.Tensor]:
+        data = rollout.flat()
+        if self.joint_term is not None:  # the hub draws the shared states from raw observations
+            data["raw_obs"] = torch.as_tensor(rollout.raw_obs).flatten(0, 1)
+        return data
 
     def update(self, rollout: Rollout) -> dict[str, float]:
         """Clipped PPO epochs over the rollout.
@@ -203,13 +222,13 @@ class PPOLearner:
         epoch, as in CleanRL; returns those of the last epoch.
         """
         ppo = self.config.learner.ppo
-        data, generator = rollout.flat(), self._generator()
+        data, generator = self._training_data(rollout), self._generator()
         last = math.ceil(len(data["obs"]) / ppo.minibatch_size) - 1
         diagnostics = torch.zeros(len(DIAGNOSTICS))
         for _ in range(ppo.update_epochs):
             for index, batch in enumerate(minibatches(data, ppo.minibatch_size, generator)):
                 loss, measured = self._ppo_loss(batch, diagnose=index == last)
-                self._step(loss)
+                self._policy_step(loss, batch)
                 diagnostics = measured if measured is not None else diagnostics
             if ppo.target_kl is not None and diagnostics[3] > ppo.target_kl:
                 break

@@ -23,7 +23,7 @@ import numpy as np
 
 from pdo import protocol
 from pdo.bus import Bus, RefusedError, TransportError
-from pdo.config import RunConfig
+from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.files import atomic_write_bytes
 from pdo.keys import RunKeys
 from pdo.process import run_worker, worker_arguments
@@ -40,6 +40,7 @@ from pdo.runlog import RunLog
 from pdo.wiring import connect
 
 from .factory import make_learner
+from .joint_term import JointTerm
 from .state import learner_state, load_checkpoint, load_learner_state, save_checkpoint
 
 log = logging.getLogger(__name__)
@@ -80,6 +81,11 @@ class LearnerWorker:
         self._evaluated_at = self.learner.iteration
         keys = RunKeys(config.run_id)
         self.ports = connect(bus, "learner", keys, index)
+        # the DvD methods step in a minibatch lockstep with the hub (learner/joint_term.py)
+        self.lockstep_ports = connect(bus, "lockstep_member", keys, index) if config.method in BANDIT_METHODS else None
+        if self.lockstep_ports is not None:
+            self.learner.joint_term = JointTerm(self.lockstep_ports, index, "jsd" if self.learner.discrete else "w2",
+                                                timeout_s=2 * config.lockstep.gather_timeout_s + 10.0)
         self.rng = np.random.default_rng(config.seed_for("learner-states", index))
         # when the archive's or the coordinator's token vanished (absent: present, or never seen);
         # with the router gone, only the coordinator's token is seen to vanish
@@ -191,10 +197,13 @@ class LearnerWorker:
 
     def _publish_status(self) -> None:
         learner = self.learner
+        counters = learner.joint_term.counters if learner.joint_term is not None else None
+        lockstep = {} if counters is None else {"lockstep_steps": counters.steps, "lockstep_missed": counters.missed,
+                                                "lockstep_wait_s": counters.wait_s}
         self.ports.status.put(LearnerStatus(
             learner=self.index, env_steps=learner.env_steps, iteration=learner.iteration, fitness=self.fitness,
             evaluations=learner.iteration // self.config.learner.eval_interval + 1,  # + the one before training
-            finished=learner.env_steps >= self.config.budget.env_steps_per_learner, time=time.time()))
+            finished=learner.env_steps >= self.config.budget.env_steps_per_learner, time=time.time(), **lockstep))
 
     def _agent_id(self) -> str:
         if self.deterministic_ids:
@@ -248,6 +257,8 @@ class LearnerWorker:
         for watch in self._watches:
             watch.close()
         self.ports.close()
+        if self.lockstep_ports is not None:
+            self.lockstep_ports.close()
         for runlog in (self.submissions, self.progress, self.exploits):
             runlog.close()
 

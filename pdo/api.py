@@ -61,9 +61,9 @@ def run(config: RunConfig | str | Path | dict | None = None, mode: Mode = "proce
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     resolved = resolve_config(config, overrides)
-    if resolved.method in BANDIT_METHODS:
-        raise ValueError(f"method {resolved.method} cannot run yet: its bandit-weighted DvD objective is not built "
-                         "(the config validates); runnable methods: ppo, ppg (pdo train), pbt, pdo")
+    if resolved.method in BANDIT_METHODS and mode == "serial":
+        raise ValueError(f"method {resolved.method} trains its learners in a minibatch lockstep, which needs them "
+                         "running at once: use mode='processes'")
     directory = Path(run_dir) if run_dir is not None else Path(resolved.logging.output_dir) / resolved.run_id
     stop = stop or threading.Event()
     if mode == "serial":

@@ -207,6 +207,17 @@ class BanditConfig(StrictModel):
         return arms
 
 
+class LockstepConfig(StrictModel):
+    """The DvD methods' minibatch lockstep (pdo/lockstep.py): the hub's sample and its waits."""
+
+    sample_size: int = Field(256, ge=2, le=65536, description="Shared states per step, drawn with replacement "
+                             "from the members' raw minibatch observations (the authors' DSE sample size).")
+    gather_timeout_s: float = Field(30.0, gt=0, le=3600, description="How long the hub waits for every expected "
+                                    "learner at each exchange before it goes on with those present.")
+    stale_s: float = Field(60.0, gt=0, le=86400, description="A learner not heard from for this long is no "
+                           "longer waited for (until it sends again).")
+
+
 class BudgetConfig(StrictModel):
     env_steps_per_learner: int = Field(1_000_000, ge=1, description="Training env steps of each learner.")
     wall_time_s: float | None = Field(None, gt=0, description="Optional wall-clock limit of the run.")
@@ -262,6 +273,8 @@ class RunConfig(StrictModel):
         description="When the worst learner is replaced by an archive agent, and which.")
     bandit: BanditConfig = Field(default_factory=BanditConfig,
         description="The DvD / DSE-UCB bandit over the diversity weight (baselines).")
+    lockstep: LockstepConfig = Field(default_factory=LockstepConfig,
+        description="The DvD methods' lockstep: shared states per step and the hub's waits.")
     budget: BudgetConfig = Field(default_factory=BudgetConfig,
         description="Env steps per learner and an optional wall-time limit.")
     logging: LoggingConfig = Field(default_factory=LoggingConfig,
@@ -292,6 +305,8 @@ class RunConfig(StrictModel):
             raise ValueError("method ddes and learner.algo: ddes go together")
         if self.method == "ddes" and self.diversity.enabled:
             raise ValueError("method ddes has no diversity phase: set diversity.enabled: false")
+        if self.method in BANDIT_METHODS and self.population < 2:
+            raise ValueError(f"method {self.method} trains a population jointly: set population >= 2")
         if self.method == "pdo" and not self.diversity.enabled:
             raise ValueError("method pdo needs diversity.enabled: true (without it, it is pbt)")
         if self.method == "pdo" and self.population < 2:

@@ -102,6 +102,32 @@ class RunKeys:
     def learner_status_all(self) -> str:
         return f"{self.prefix}/learner/*/status"
 
+    # --- the DvD lockstep (bandit methods only)
+    def lockstep_obs(self, index: int) -> str:
+        """Pub (learner -> hub): LockstepObs, the raw observations of its next minibatch."""
+        return f"{self.learner(index)}/lockstep/obs"
+
+    def lockstep_outputs(self, index: int) -> str:
+        """Pub (learner -> hub): LockstepOutputs, its actor's outputs on the step's states."""
+        return f"{self.learner(index)}/lockstep/outputs"
+
+    def lockstep_grads(self, index: int) -> str:
+        """Pub (hub -> learner): LockstepGrads, its slice of the joint term's output gradient."""
+        return f"{self.learner(index)}/lockstep/grads"
+
+    @property
+    def lockstep_obs_all(self) -> str:
+        return f"{self.prefix}/learner/*/lockstep/obs"
+
+    @property
+    def lockstep_outputs_all(self) -> str:
+        return f"{self.prefix}/learner/*/lockstep/outputs"
+
+    @property
+    def lockstep_states(self) -> str:
+        """Pub (hub -> learners): LockstepStates, the step's shared states and lambda."""
+        return f"{self.prefix}/coordinator/lockstep/states"
+
     # --- diversifier
     @property
     def diversifier_status(self) -> str:

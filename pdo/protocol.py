@@ -24,8 +24,10 @@ from . import codec
 
 #: 2 (2026-12-15): rounds (learner_status.evaluations, round_status, exploit_report, command.round),
 #: partial agents (select_request.parts, agent_submission.parent), raw and offset QD-scores.
-#: 3: agent_submission.state_version removed (it was stored, never read); older senders' value is dropped
-SCHEMA_VERSION = 3
+#: 3: agent_submission.state_version removed (it was stored, never read); older senders' value is dropped.
+#: 4: the DvD lockstep (lockstep_obs, lockstep_states, lockstep_outputs, lockstep_grads) and the
+#: learner_status lockstep counters
+SCHEMA_VERSION = 4
 #: fields a version no longer has: ``(type, field) -> last version that had it``, dropped on decode
 _REMOVED_FIELDS = {("agent_submission", "state_version"): 2}
 MAX_TENSORS_PER_DICT = 4096
@@ -272,8 +274,11 @@ class LearnerStatus(Message):
                              "eval_interval iterations): rounds.")
     finished: bool = Field(False, description="At its budget: it evaluates no more.")
     time: float = 0.0
+    lockstep_steps: int = Field(0, ge=0, description="DvD methods: minibatch steps taken in the lockstep.")
+    lockstep_missed: int = Field(0, ge=0, description="Steps taken without the joint term (no answer in time).")
+    lockstep_wait_s: float = Field(0.0, ge=0, description="Wall time spent waiting for the lockstep hub.")
 
-    @field_validator("fitness", "time")
+    @field_validator("fitness", "time", "lockstep_wait_s")
     @classmethod
     def _finite_number(cls, value: float | None) -> float | None:
         return _finite(value, "value")
@@ -361,6 +366,85 @@ class DiversifierStatus(Message):
     inserted: int = Field(0, ge=0)
 
 
+# ---------------------------------------------------------------- DvD lockstep
+# One minibatch step of the DvD methods, two exchanges (docs/methods/dvd.md): every learner sends
+# its raw minibatch observations; the hub draws the shared states from their union and sends them
+# with lambda; every learner sends its actor's outputs on them; the hub sends each its gradient.
+
+MAX_LOCKSTEP_ROWS = 65536
+
+
+class LockstepObs(Message):
+    """Learner -> hub: the raw (unnormalised) observations of its next minibatch, shape (N, obs_dim)."""
+
+    TYPE: ClassVar[str] = "lockstep_obs"
+    learner: int = Field(ge=0, le=1_000_000)
+    seq: int = Field(ge=0, description="The learner's own request counter (matches the hub's answer).")
+    obs: WireTensor
+
+    @field_validator("obs")
+    @classmethod
+    def _rows(cls, value: WireTensor) -> WireTensor:
+        if len(value.shape) != 2 or not 1 <= value.shape[0] <= MAX_LOCKSTEP_ROWS:
+            raise ValueError(f"obs must have shape (N, obs_dim) with 1 <= N <= {MAX_LOCKSTEP_ROWS}, got {value.shape}")
+        return value
+
+
+class LockstepStates(Message):
+    """Hub -> learners: the step's shared raw states and lambda, for the members it lists."""
+
+    TYPE: ClassVar[str] = "lockstep_states"
+    step: int = Field(ge=0)
+    weight: float = Field(ge=0, le=1, description="lambda: the joint term's weight; the PPO loss gets 1 - lambda.")
+    members: list[tuple[int, int]] = Field(max_length=4096, description="(learner index, the seq of the request "
+                                           "this step answers) per member.")
+    states: WireTensor
+
+    @field_validator("states")
+    @classmethod
+    def _rows(cls, value: WireTensor) -> WireTensor:
+        if len(value.shape) != 2 or not 1 <= value.shape[0] <= MAX_LOCKSTEP_ROWS:
+            raise ValueError(f"states must have shape (S, obs_dim), got {value.shape}")
+        return value
+
+
+class LockstepOutputs(Message):
+    """Learner -> hub: its actor's outputs on the step's states (means [and stds], or probs), (S, A) each."""
+
+    TYPE: ClassVar[str] = "lockstep_outputs"
+    learner: int = Field(ge=0, le=1_000_000)
+    step: int = Field(ge=0)
+    outputs: TensorDict
+
+    @field_validator("outputs")
+    @classmethod
+    def _outputs(cls, value: TensorDict) -> TensorDict:
+        _check_tensor_dict(value, "outputs")
+        if not value or any(len(t.shape) != 2 for t in value.values()):
+            raise ValueError("outputs must be one or more (states, actions) tensors")
+        return value
+
+
+class LockstepGrads(Message):
+    """Hub -> one learner: d(-lambda det) / d(its outputs); empty when it was left out of the step."""
+
+    TYPE: ClassVar[str] = "lockstep_grads"
+    step: int = Field(ge=0)
+    det: float | None = Field(None, description="det(beta K + (1 - beta) I) over the step's members.")
+    members: list[int] = Field(default_factory=list, description="The learners in the step's determinant.")
+    grads: TensorDict = Field(default_factory=dict)
+
+    @field_validator("det")
+    @classmethod
+    def _finite_det(cls, value: float | None) -> float | None:
+        return _finite(value, "det")
+
+    @field_validator("grads")
+    @classmethod
+    def _grads(cls, value: TensorDict) -> TensorDict:
+        return _check_tensor_dict(value, "grads")
+
+
 # ---------------------------------------------------------------- coordinator
 
 
@@ -390,15 +474,47 @@ class ActorInfo(BaseModel):
     env_steps: int = Field(0, ge=0)
     fitness: float | None = None
     restarts: int = Field(0, ge=0)
+    lockstep_steps: int = Field(0, ge=0)
+    lockstep_missed: int = Field(0, ge=0)
+    lockstep_wait_s: float = Field(0.0, ge=0)
+
+
+class BanditInfo(BaseModel):
+    """The DvD methods' bandit over lambda (pdo/bandits.py state)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    algorithm: Literal["thompson", "ucb"]
+    arms: list[float] = Field(default_factory=list)
+    arm: int = Field(0, ge=0)
+    weight: float = Field(0.0, ge=0, le=1, description="The current lambda.")
+    updates: int = Field(0, ge=0)
+    alpha: list[float] = Field(default_factory=list, description="Thompson: Beta posteriors' alpha per arm.")
+    beta: list[float] = Field(default_factory=list, description="Thompson: Beta posteriors' beta per arm.")
+    pulls: list[int] = Field(default_factory=list, description="UCB: updates per arm.")
+    rewards: list[int] = Field(default_factory=list, description="UCB: rewards per arm.")
+
+
+class LockstepInfo(BaseModel):
+    """The DvD methods' lockstep hub: steps so far and their waits."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    steps: int = Field(0, ge=0)
+    rejected: int = Field(0, ge=0, description="Messages that did not fit (late, wrong shape).")
+    mean_step_wait_s: float | None = Field(None, ge=0, description="Over the last 100 steps.")
+    last_members: list[int] = Field(default_factory=list)
+    last_answered: list[int] = Field(default_factory=list)
 
 
 class RunStatus(Message):
     TYPE: ClassVar[str] = "run_status"
     JSON: ClassVar[bool] = True
     run_id: str
+    method: str = ""
     started_at: float
     elapsed_s: float = Field(ge=0)
     actors: list[ActorInfo] = Field(default_factory=list)
+    bandit: BanditInfo | None = None
+    lockstep: LockstepInfo | None = None
 
 
 # ---------------------------------------------------------------- encode / decode

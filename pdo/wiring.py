@@ -35,6 +35,10 @@ from .protocol import (
     JoinReply,
     JoinRequest,
     LearnerStatus,
+    LockstepGrads,
+    LockstepObs,
+    LockstepOutputs,
+    LockstepStates,
     Message,
     RoundStatus,
     RunStatus,
@@ -109,6 +113,20 @@ WIRING: dict[str, tuple[Port, ...]] = {
         Port("archive_stats", "ask", _run(lambda k: k.archive_stats), None, ArchiveStatsReply),
         Port("archive_elites", "ask", _run(lambda k: k.archive_elites), None, EliteListing),
         Port("select", "ask", _run(lambda k: k.archive_select), SelectRequest, EliteBatchReply),
+    ),
+    # the DvD methods' lockstep (docs/methods/dvd.md): a learner joins it besides its own ports,
+    # and the coordinator process runs the hub
+    "lockstep_member": (
+        Port("obs", "publish", _learner(RunKeys.lockstep_obs), LockstepObs),
+        Port("outputs", "publish", _learner(RunKeys.lockstep_outputs), LockstepOutputs),
+        Port("states", "inbox", _run(lambda k: k.lockstep_states), LockstepStates, capacity=16),
+        Port("grads", "inbox", _learner(RunKeys.lockstep_grads), LockstepGrads, capacity=16),
+    ),
+    "lockstep_hub": (
+        Port("obs", "inbox", _run(lambda k: k.lockstep_obs_all), LockstepObs, capacity=1024),
+        Port("outputs", "inbox", _run(lambda k: k.lockstep_outputs_all), LockstepOutputs, capacity=1024),
+        Port("states", "publish", _run(lambda k: k.lockstep_states), LockstepStates),
+        Port("grads", "publish", _learner(RunKeys.lockstep_grads), LockstepGrads, per_learner=True),
     ),
 }
 

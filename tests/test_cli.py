@@ -145,9 +145,10 @@ def test_an_invalid_set_is_one_clear_error(fake_run, command, override, message)
 
 
 def test_a_config_that_cannot_run_is_one_line():
-    result = _pdo("run", "--set", "method=dvd", "--set", "population=3", "--run-dir", "/nonexistent/never")
+    result = _pdo("run", "--mode", "serial", "--set", "method=dvd", "--set", "population=3", "--run-dir",
+                  "/nonexistent/never")
     assert result.returncode == 1
-    assert result.stderr.startswith("pdo run: method dvd cannot run yet")
+    assert result.stderr.startswith("pdo run: method dvd trains its learners in a minibatch lockstep")
     assert "Traceback" not in result.stderr
 
 

@@ -6,10 +6,12 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SHELLS = {"service.py", "worker.py", "run.py", "serial.py", "cli.py", "supervisor.py", "train.py", "replay.py"}
+SHELLS = {"service.py", "worker.py", "run.py", "serial.py", "cli.py", "supervisor.py", "train.py", "replay.py",
+          "lockstep_hub.py"}
 PURE_FILES = [
     *(ROOT / "pdo" / f for f in ("config.py", "config_loader.py", "diversity.py", "nets.py", "codec.py",
-                                  "protocol.py", "keys.py", "files.py", "plots.py")),
+                                  "protocol.py", "keys.py", "files.py", "plots.py", "lockstep.py", "bandits.py",
+                                  "joint_diversity.py")),
     *(p for folder in ("archive_service", "learner", "diversifier", "coordinator", "envs", "envs/dogfight")
       for p in sorted((ROOT / folder).glob("*.py")) if p.name not in SHELLS),
 ]

@@ -54,10 +54,12 @@ def _field_strategy(annotation, field=None):
         return st.sampled_from(args)
     if origin is list:
         return st.lists(_field_strategy(args[0]), max_size=3)
+    if origin is tuple:
+        return st.tuples(*(_field_strategy(a) for a in args))
     if origin is dict:
-        return st.dictionaries(_names, _field_strategy(args[1]), max_size=3)
-    if annotation is WireTensor:
-        return wire_tensors(dims=2) if field == "obs" else wire_tensors()
+        return st.dictionaries(_names, _field_strategy(args[1], field), max_size=3)
+    if annotation is WireTensor:  # these fields must be (rows, columns)
+        return wire_tensors(dims=2) if field in ("obs", "states", "outputs") else wire_tensors()
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
         return _model_strategy(annotation)
     if annotation is bool:
@@ -76,6 +78,8 @@ _SPECIAL = {
     "num_cells": st.integers(1, 10_000),
     "elapsed_s": st.floats(0, 1e6),
     "k": st.integers(1, 4096),
+    "weight": st.floats(0, 1),
+    "learner": st.integers(0, 1_000_000),
 }
 
 

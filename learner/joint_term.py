@@ -1,0 +1,101 @@
+"""A learner's side of the DvD lockstep: one exchange with the hub per minibatch step.
+
+``PPOLearner.update`` calls :meth:`JointTerm.minibatch_step` in place of its plain step when
+the run's method is a bandit method (DvD, DSE-UCB, EDO-CS). The step's loss is the authors'
+``(1 - lambda) * (vf_coef * L_V - L_clip - ent_coef * H)`` plus the gradient of
+``-lambda * det(beta K + (1 - beta) I)`` that the hub sends for this learner's actor outputs on
+the step's shared states (``pdo/lockstep.py``). If the hub does not answer within
+``timeout_s``, the learner steps on its own PPO term (scaled by the last lambda it knew) and
+counts the step as missed: the lockstep never stalls a learner for ever.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from pdo.bus import Inbox
+from pdo.joint_diversity import apply_output_gradient
+from pdo.protocol import LockstepGrads, LockstepObs, LockstepOutputs, LockstepStates, WireTensor, tensor_dict
+from pdo.wiring import Ports
+
+log = logging.getLogger(__name__)
+
+
+def wait_for(inbox: Inbox, accept: Callable[[object], bool], timeout: float):
+    """The first message of ``inbox`` that ``accept`` takes, within ``timeout`` s (others are dropped)."""
+    deadline = time.monotonic() + timeout
+    pause = 2e-5
+    while True:
+        for message in inbox.drain():
+            if accept(message):
+                return message
+        if time.monotonic() >= deadline:
+            return None
+        time.sleep(pause)
+        pause = min(pause * 2, 1e-3)  # answers usually come within a millisecond: poll fast first
+
+
+@dataclass
+class LockstepCounters:
+    steps: int = 0
+    missed: int = 0  # stepped without the joint term
+    wait_s: float = 0.0  # waiting for states and gradients
+
+
+class JointTerm:
+    def __init__(self, ports: Ports, index: int, kernel: str, timeout_s: float = 10.0) -> None:
+        self.ports, self.index, self.kernel, self.timeout_s = ports, index, kernel, timeout_s
+        self.weight = 0.0  # the last lambda the hub sent
+        self.counters = LockstepCounters()
+        self._seq = 0
+
+    def _states(self, raw_obs: np.ndarray) -> LockstepStates | None:
+        seq, self._seq = self._seq, self._seq + 1
+        self.ports.obs.put(LockstepObs(learner=self.index, seq=seq, obs=WireTensor.from_array(
+            np.asarray(raw_obs, np.float32))))
+        return wait_for(self.ports.states, lambda m: (self.index, seq) in m.members, self.timeout_s)
+
+    def _grads(self, step: int, outputs: dict[str, torch.Tensor]) -> LockstepGrads | None:
+        self.ports.outputs.put(LockstepOutputs(learner=self.index, step=step, outputs=tensor_dict(
+            {k: v.detach().to(torch.float32) for k, v in outputs.items()})))
+        return wait_for(self.ports.grads, lambda m: m.step == step, self.timeout_s)
+
+    def outputs(self, policy: torch.nn.Module, obs: torch.Tensor) -> dict[str, torch.Tensor]:
+        """What the kernel reads of the actor, with the graph kept (means and stds, or probs)."""
+        if self.kernel == "jsd":
+            return {"probs": policy(obs)}
+        mean, std = policy(obs)
+        return {"means": mean, "stds": std.expand_as(mean)}
+
+    def minibatch_step(self, loss: torch.Tensor, raw_obs: np.ndarray, policy: torch.nn.Module,
+                       normalize: Callable[[np.ndarray], np.ndarray], optimizer: torch.optim.Optimizer,
+                       clip: Callable[[], None]) -> None:
+        """Exchange with the hub, then one optimiser step on (1 - lambda) * loss plus the joint term."""
+        started = time.monotonic()
+        states = self._states(raw_obs)
+        waited = time.monotonic() - started
+        grads = outputs = None
+        if states is not None:
+            self.weight = states.weight
+            outputs = self.outputs(policy, torch.as_tensor(normalize(states.states.to_numpy())))
+            sent = time.monotonic()
+            reply = self._grads(states.step, outputs)
+            waited += time.monotonic() - sent
+            grads = None if reply is None else {k: torch.as_tensor(v.to_numpy()) for k, v in reply.grads.items()}
+        optimizer.zero_grad(set_to_none=True)
+        ((1.0 - self.weight) * loss).backward()
+        if grads:
+            apply_output_gradient(outputs, grads)
+        clip()
+        optimizer.step()
+        self.counters.steps += 1
+        self.counters.wait_s += waited
+        if grads is None:
+            self.counters.missed += 1
+            log.debug("learner %d: lockstep step without the joint term", self.index)
