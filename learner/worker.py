@@ -49,7 +49,7 @@ SUBMISSIONS = ("id", "env_steps", "fitness", "inserted", "cell")
 #: before the learner stops waiting to submit (longer than a supervised restart of the archive;
 #: the unacknowledged submissions stay on disk for the next start)
 GONE_GRACE_S = 5.0
-PROGRESS = ("time", "env_steps")
+PROGRESS = ("time", "env_steps", "lockstep_wait_s")  # the wait: DvD methods only (learner/joint_term.py)
 EXPLOITS = ("time", "env_steps", "elite")
 
 
@@ -130,7 +130,9 @@ class LearnerWorker:
             self._evaluate_and_queue()
         self._flush_pending()
         self._publish_status()
-        self.progress.write({"time": f"{time.time():.3f}", "env_steps": self.learner.env_steps})
+        term = self.learner.joint_term
+        self.progress.write({"time": f"{time.time():.3f}", "env_steps": self.learner.env_steps,
+                             "lockstep_wait_s": "" if term is None else f"{term.counters.wait_s:.4f}"})
         return evaluated
 
     def train_to_next_evaluation(self) -> None:
