@@ -91,9 +91,28 @@ def status(args: argparse.Namespace) -> int:
             fitness = "" if actor["fitness"] is None else f"{actor['fitness']:.1f}"
             print(f"{actor['role']:<12}{actor['index']:>6}  {actor['host']:<16}{actor['pid']:>8}"
                   f"{'yes' if actor['alive'] else 'no':>7}{actor['env_steps']:>11}{fitness:>10}{actor['restarts']:>10}")
+        _print_method_state(data)
         return 0
     finally:
         session.close()
+
+
+def _print_method_state(data: dict) -> None:
+    """The DvD methods' bandit and lockstep, under the actors."""
+    bandit, lockstep = data.get("bandit"), data.get("lockstep")
+    if bandit:
+        counts = (f"alpha {bandit['alpha']} beta {bandit['beta']}" if bandit["algorithm"] == "thompson"
+                  else f"pulls {bandit['pulls']} rewards {bandit['rewards']}")
+        print(f"bandit ({bandit['algorithm']}): lambda {bandit['weight']} (arm {bandit['arm']} of {bandit['arms']}), "
+              f"{bandit['updates']} updates, {counts}")
+    if lockstep:
+        wait = lockstep["mean_step_wait_s"]
+        print(f"lockstep: {lockstep['steps']} steps, last members {lockstep['last_answered']}, "
+              f"mean step wait {'-' if wait is None else f'{wait * 1000:.1f} ms'}, {lockstep['rejected']} rejected")
+        for actor in data["actors"]:
+            if actor["role"] == "learner" and actor.get("lockstep_steps"):
+                print(f"  learner {actor['index']}: {actor['lockstep_steps']} steps, {actor['lockstep_missed']} "
+                      f"without the hub, {actor['lockstep_wait_s']:.1f} s waiting")
 
 
 def archive(args: argparse.Namespace) -> int:

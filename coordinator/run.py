@@ -43,7 +43,7 @@ from .supervisor import Supervisor
 log = logging.getLogger(__name__)
 METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "mean_fitness",
            "min_fitness", "num_submissions", "num_inserted", "min_learner_steps", "rounds", "exploitations",
-           "diversity_phases")
+           "diversity_phases", "lambda")
 ARCHIVE_SCALARS = ("num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "mean_fitness", "min_fitness")
 
 
@@ -57,6 +57,7 @@ def metrics_row(started: float, keeper: RoundKeeper, phases: int) -> dict:
     steps = keeper.learner_steps()
     return {"elapsed_s": f"{time.time() - started:.3f}", "min_learner_steps": min(steps.values(), default=0),
             "rounds": keeper.schedule.number, "exploitations": keeper.exploitations, "diversity_phases": phases,
+            "lambda": "" if keeper.lambdas is None else keeper.weight,
             **(keeper.stats.model_dump() if keeper.stats else {})}
 
 
@@ -234,8 +235,10 @@ class Coordinator:
     def _record_stats(self) -> None:
         if self.keeper.refresh_stats() is None:
             return
-        self.metrics.write(metrics_row(self.started, self.keeper, self._phases()),
-                           step=min(self.keeper.learner_steps().values(), default=0))
+        step = min(self.keeper.learner_steps().values(), default=0)
+        self.metrics.write(metrics_row(self.started, self.keeper, self._phases()), step=step)
+        if self.keeper.lambdas is not None:  # the DvD methods' bandit choice
+            self.metrics.scalars({"bandit/lambda": self.keeper.weight}, step)
 
     # ------------------------------------------------------------------ views
 

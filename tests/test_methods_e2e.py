@@ -101,6 +101,9 @@ def test_a_dvd_learner_killed_mid_run_rejoins_the_lockstep(tmp_path, free_port):
             raise AssertionError(f"the learners never reached the lockstep: {status}")
         assert status["method"] == "dvd" and status["bandit"]["algorithm"] == "thompson"
         assert status["lockstep"]["steps"] >= 20 and status["lockstep"]["last_answered"] == [0, 1]
+        shown = subprocess.run([sys.executable, "-m", "pdo.coordinator.cli", "status", "--connect",
+                                f"tcp/127.0.0.1:{free_port}"], capture_output=True, text=True, timeout=60).stdout
+        assert "bandit (thompson): lambda" in shown and "lockstep: " in shown and "s waiting" in shown, shown
         victim = next(a for a in status["actors"] if a["role"] == "learner" and a["index"] == 1)
         os.kill(victim["pid"], signal.SIGKILL)
         killed = time.time()
