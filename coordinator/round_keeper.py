@@ -50,6 +50,7 @@ class RoundKeeper:
         self.lambdas = (LambdaSchedule(make_bandit(config.bandit.algorithm, config.bandit.arms,
                                                    np.random.default_rng(config.seed_for("bandit"))))
                         if config.method in BANDIT_METHODS else None)
+        self.bandit_reward: int | None = None  # the latest round's reward to the bandit
 
     @property
     def weight(self) -> float:
@@ -102,6 +103,7 @@ class RoundKeeper:
         previous = self.lambdas.last_best
         weight = self.lambdas.round(fitnesses)
         reward = "" if previous is None else int(best > previous)
+        self.bandit_reward = None if previous is None else int(best > previous)
         return {"best_fitness": f"{best:.6f}", "bandit_reward": reward, "lambda": weight}
 
     def _archive_size(self) -> int:

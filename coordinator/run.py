@@ -43,7 +43,7 @@ from .supervisor import Supervisor
 log = logging.getLogger(__name__)
 METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "mean_fitness",
            "min_fitness", "num_submissions", "num_inserted", "min_learner_steps", "rounds", "exploitations",
-           "diversity_phases", "lambda")
+           "diversity_phases", "lambda", "bandit_reward")
 ARCHIVE_SCALARS = ("num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "mean_fitness", "min_fitness")
 
 
@@ -57,7 +57,7 @@ def metrics_row(started: float, keeper: RoundKeeper, phases: int) -> dict:
     steps = keeper.learner_steps()
     return {"elapsed_s": f"{time.time() - started:.3f}", "min_learner_steps": min(steps.values(), default=0),
             "rounds": keeper.schedule.number, "exploitations": keeper.exploitations, "diversity_phases": phases,
-            "lambda": "" if keeper.lambdas is None else keeper.weight,
+            "lambda": "" if keeper.lambdas is None else keeper.weight, "bandit_reward": keeper.bandit_reward,
             **(keeper.stats.model_dump() if keeper.stats else {})}
 
 
@@ -238,7 +238,9 @@ class Coordinator:
         step = min(self.keeper.learner_steps().values(), default=0)
         self.metrics.write(metrics_row(self.started, self.keeper, self._phases()), step=step)
         if self.keeper.lambdas is not None:  # the DvD methods' bandit choice
-            self.metrics.scalars({"bandit/lambda": self.keeper.weight}, step)
+            reward = self.keeper.bandit_reward
+            self.metrics.scalars({"bandit/lambda": self.keeper.weight,
+                                  **({} if reward is None else {"bandit/reward": float(reward)})}, step)
 
     # ------------------------------------------------------------------ views
 
