@@ -43,12 +43,20 @@ class ArchiveService:
         if any(command.action == "stop" for command in self.ports.commands.drain()):
             return False
         now = time.monotonic()
+        # housekeeping never ends the serving loop: a failed snapshot (a full disk) is retried at the
+        # next interval while the journal keeps every acknowledged elite; failed stats are skipped
         if self.book.dirty and now - self._last_snapshot >= self.config.logging.snapshot_interval_s:
-            self.book.snapshot()
             self._last_snapshot = now
+            try:
+                self.book.snapshot()
+            except Exception:
+                log.exception("archive: snapshot failed; the journal still holds every acknowledged elite")
         if now - self._last_stats >= 1.0:
-            self.ports.stats_out.put(self.book.stats())
             self._last_stats = now
+            try:
+                self.ports.stats_out.put(self.book.stats())
+            except Exception:
+                log.exception("archive: the stats could not be published")
         return True
 
     def close(self) -> None:

@@ -44,6 +44,15 @@ class ArchiveStats:
         return dataclasses.asdict(self)
 
 
+def _sum(values: Sequence[float]) -> float:
+    """``math.fsum``, which raises OverflowError past the float range; then the plain, infinite, sum.
+    Stats must never raise: the archive's bounds keep real runs far below that range."""
+    try:
+        return math.fsum(values)
+    except OverflowError:
+        return sum(values)
+
+
 def compute_stats(
     fitnesses: Sequence[float], *, slots: int, qd_offset: float, num_adds: int, num_inserted: int
 ) -> ArchiveStats:
@@ -53,11 +62,11 @@ def compute_stats(
     on the order elites are stored in and does not drift over a long run (it is recomputed,
     not maintained incrementally).
     """
-    n, raw = len(fitnesses), math.fsum(fitnesses)
+    n, raw = len(fitnesses), _sum(fitnesses)
     return ArchiveStats(
         num_elites=n,
         coverage=n / slots,
-        qd_score=math.fsum(f - qd_offset for f in fitnesses),
+        qd_score=_sum([f - qd_offset for f in fitnesses]),
         qd_score_raw=raw,
         qd_offset=qd_offset,
         max_fitness=max(fitnesses) if n else None,

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from pdo.keys import key_safe
+
 from .elite import ORIGINS
 
 
@@ -68,9 +70,10 @@ def check_origin(value: Any) -> str:
 
 
 def check_elite_id(value: Any) -> str:
-    if not isinstance(value, str) or not value:
-        raise ValueError(f"elite_id must be a non-empty str, got {value!r}")
-    return value
+    """A non-empty key-safe str: an elite id is a key chunk and a file name (``pdo archive export``)."""
+    if not isinstance(value, str) or not value or len(value) > 128:
+        raise ValueError(f"elite_id must be a non-empty str of at most 128 characters, got {value!r:.140}")
+    return key_safe(value, "elite_id")
 
 
 def check_ranges(

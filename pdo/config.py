@@ -7,6 +7,7 @@ follow the paper's MuJoCo settings and the authors' public code.
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -121,7 +122,34 @@ class LearnerConfig(StrictModel):
     torch_threads: int = Field(1, ge=1, description="torch.set_num_threads in worker processes.")
 
 
-class GridArchiveConfig(StrictModel):
+class ArchiveBounds(StrictModel):
+    """What the archive admits: a submission outside these bounds is refused with a reason, so no
+    finite but absurd value (fitness 1.7e308) can poison the statistics or the journal."""
+
+    fitness_bounds: tuple[float, float] = Field(
+        (-1e9, 1e9), description="(low, high): a fitness outside is refused; per task, e.g. the dogfight's "
+        "(-2001, 1001).")
+    descriptor_bound: float = Field(1e6, gt=0, description="A descriptor value with |value| above it is refused.")
+
+    @field_validator("fitness_bounds")
+    @classmethod
+    def _finite_bounds(cls, bounds: tuple[float, float]) -> tuple[float, float]:
+        low, high = bounds
+        if not (math.isfinite(low) and math.isfinite(high) and low < high):
+            raise ValueError(f"fitness_bounds: need finite low < high, got {bounds}")
+        if max(abs(low), abs(high)) > 1e15:
+            raise ValueError("fitness_bounds: at most 1e15 in magnitude, so that sums over an archive stay exact")
+        return bounds
+
+    @field_validator("descriptor_bound")
+    @classmethod
+    def _finite_descriptor_bound(cls, bound: float) -> float:
+        if not math.isfinite(bound):
+            raise ValueError("descriptor_bound must be finite")
+        return bound
+
+
+class GridArchiveConfig(ArchiveBounds):
     kind: Literal["grid"] = "grid"
     dims: list[int] = Field(..., min_length=1, description="Cells per descriptor dimension.")
     ranges: list[tuple[float, float]] = Field(..., min_length=1, description="(low, high) per dimension.")
@@ -139,7 +167,7 @@ class GridArchiveConfig(StrictModel):
         return self
 
 
-class PriorityArchiveConfig(StrictModel):
+class PriorityArchiveConfig(ArchiveBounds):
     kind: Literal["priority"] = "priority"
     capacity: int = Field(10, ge=1, description="Agents kept: the best by fitness.")
     qd_offset: float = Field(0.0, description="Subtracted from every fitness in the QD-score.")
@@ -285,8 +313,9 @@ class RunConfig(StrictModel):
     @field_validator("run_id")
     @classmethod
     def _run_id_is_a_key_chunk(cls, run_id: str) -> str:
-        if not _RUN_ID.match(run_id):
-            raise ValueError("run_id may only hold letters, digits, '_', '-' and '.' (a Zenoh key chunk)")
+        if not _RUN_ID.match(run_id) or set(run_id) == {"."}:
+            raise ValueError("run_id may only hold letters, digits, '_', '-' and '.', and not only dots "
+                             "(a Zenoh key chunk and a directory name)")
         return run_id
 
     @property

@@ -16,10 +16,17 @@ _CHUNK = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
 def _chunk(value: str | int, what: str) -> str:
+    """One key chunk: a run id, an index, an elite id. No '/', wildcards or spaces, and not '.' or
+    '..' (which name directories when a chunk becomes a file name)."""
     text = str(value)
-    if not _CHUNK.match(text):
-        raise ValueError(f"{what} {text!r} may only hold letters, digits, '_', '-' and '.'")
+    if not _CHUNK.match(text) or set(text) == {"."}:
+        raise ValueError(f"{what} {text!r} may only hold letters, digits, '_', '-' and '.' (and not only dots)")
     return text
+
+
+def key_safe(text: str, what: str = "id") -> str:
+    """``text`` if it can be one chunk of a key expression and a file name; ValueError otherwise."""
+    return _chunk(text, what)
 
 
 @dataclass(frozen=True)

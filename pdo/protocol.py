@@ -15,12 +15,13 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
-from typing import Any, ClassVar, Literal, TypeVar
+from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from . import codec
+from .keys import key_safe
 
 #: 2 (2026-12-15): rounds (learner_status.evaluations, round_status, exploit_report, command.round),
 #: partial agents (select_request.parts, agent_submission.parent), raw and offset QD-scores.
@@ -45,6 +46,9 @@ def _finite(value: float | None, what: str) -> float | None:
         raise ValueError(f"{what} must be finite, got {value}")
     return value
 
+
+#: an elite or request id: one key chunk (``archive/elite/<id>``) and a file name (``pdo archive export``)
+Id = Annotated[str, Field(min_length=1, max_length=128), AfterValidator(key_safe)]
 
 #: the allowed dtypes as little-endian numpy dtypes (built once: decoding checks every tensor).
 
@@ -131,7 +135,7 @@ class EliteInfo(BaseModel):
     """Metadata of one archive elite (no weights)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    id: str = Field(min_length=1, max_length=128)
+    id: Id
     fitness: float
     descriptor: list[float] | None = None
     origin: Origin = "reward"
@@ -157,12 +161,12 @@ class AgentSubmission(Message):
     """Learner/diversifier -> archive: an evaluated agent with its full learner state."""
 
     TYPE: ClassVar[str] = "agent_submission"
-    request_id: str = Field(min_length=1, max_length=128, description="Idempotency key of this submission.")
+    request_id: Id = Field(description="Idempotency key of this submission.")
     info: EliteInfo
     state: TensorDict = Field(description="Policy, value, optimiser and normaliser tensors (with ``parent``: "
                               "only the policy and observation-statistics tensors).")
-    parent: str | None = Field(
-        None, min_length=1, max_length=128,
+    parent: Id | None = Field(
+        None,
         description="A diversified agent: the elite it was made from. Its state then holds only what the "
         "diversity phase changed (policy.*, obs_norm.*); the archive completes it from the parent's state.")
 
@@ -174,8 +178,8 @@ class AgentSubmission(Message):
 
 class SubmitReply(Message):
     TYPE: ClassVar[str] = "submit_reply"
-    request_id: str = Field(min_length=1, max_length=128)
-    elite_id: str = Field(min_length=1, max_length=128)
+    request_id: Id
+    elite_id: Id
     inserted: bool
     cell: int | None = Field(None, ge=0)
 
@@ -305,7 +309,7 @@ class Command(Message):
 
     TYPE: ClassVar[str] = "command"
     action: Literal["exploit", "stop"]
-    elite_id: str | None = Field(None, min_length=1, max_length=128)
+    elite_id: Id | None = None
     reason: str = ""
     round: int | None = Field(None, ge=1, description="The round that decided an exploitation.")
 

@@ -46,6 +46,8 @@ def _field_strategy(annotation, field=None):
     """A hypothesis strategy for one pydantic field annotation (the subset our messages use)."""
     origin = typing.get_origin(annotation)
     args = typing.get_args(annotation)
+    if origin is typing.Annotated:  # constraints are checked by the model: candidates it refuses are dropped
+        return _field_strategy(args[0], field)
     if origin in (typing.Union, types.UnionType):
         return st.one_of(*(_field_strategy(a) for a in args))
     if annotation is type(None):

@@ -33,7 +33,8 @@ learner:
     max_log_std: 0.0
 # qd_offset: the lowest possible eval episode return, -(lock_limit + 1) - 1000, so every agent
 # counts positively in the QD-score (the paper's convention; derivation in docs/dogfight.md)
-archive: {kind: grid, dims: [10, 10], ranges: [[-1.0, 1.0], [-1.0, 1.0]], qd_offset: -2001.0}
+archive: {kind: grid, dims: [10, 10], ranges: [[-1.0, 1.0], [-1.0, 1.0]], qd_offset: -2001.0,
+          fitness_bounds: [-2001.0, 1001.0]}  # the eval return's range (docs/dogfight.md)
 diversity:
   kernel: w2
   include_std: false   # "without the Frobenius norm ... because we use deterministic evaluation"

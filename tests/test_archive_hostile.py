@@ -1,0 +1,87 @@
+"""Valid-looking but hostile input to the archive (issue 12): absurd fitness, keys that are not
+keys, a snapshot that cannot be written. Each is refused or survived; none ends the service."""
+
+import numpy as np
+import pytest
+
+from pdo import codec, protocol
+from pdo.archive_service.book import ArchiveBook
+from pdo.archive_service.priority import PriorityArchive
+from pdo.archive_service.service import ArchiveService
+from pdo.archive_service.stats import compute_stats
+from pdo.bus import LocalBus, RefusedError
+from pdo.config import PriorityArchiveConfig, RunConfig
+from pdo.keys import RunKeys
+from pdo.protocol import AgentSubmission, EliteInfo, ProtocolError, SubmitReply
+
+
+def _submission(name: str, fitness: float, descriptor=None) -> AgentSubmission:
+    info = EliteInfo(id=name, fitness=fitness, descriptor=descriptor)
+    return AgentSubmission(request_id=name, info=info, state=protocol.tensor_dict({"w": np.ones(3, np.float32)}))
+
+
+def _service(tmp_path, **archive) -> tuple[ArchiveService, LocalBus, RunKeys]:
+    config = RunConfig(run_id="hostile", archive={"kind": "priority", "capacity": 8, **archive})
+    bus = LocalBus()
+    return ArchiveService(config, tmp_path, bus), bus, RunKeys("hostile")
+
+
+def test_two_huge_but_finite_fitnesses_are_refused_and_the_service_goes_on(tmp_path):
+    """The reproduced defect: 1.7e308 is finite, two of them overflowed the stats' fsum, and the
+    stats publish killed the archive for the rest of the run."""
+    service, bus, keys = _service(tmp_path)
+    for name in ("poison-1", "poison-2"):
+        with pytest.raises(RefusedError, match=r"fitness 1\.7e\+308 is outside the run's bounds"):
+            bus.request(keys.archive_submit, _submission(name, 1.7e308), SubmitReply)
+    assert len(service.book.archive) == 0 and service.book.num_submissions == 0  # unchanged
+    assert bus.request(keys.archive_submit, _submission("fine", 1e9), SubmitReply).inserted  # the bound itself
+    service._last_stats = -1e9  # the stats publish is due at this poll
+    assert service.poll() is True
+    assert bus.request_json(keys.archive_stats)["max_fitness"] == 1e9
+    service.close()
+
+
+def test_a_descriptor_beyond_its_bound_is_refused(tmp_path):
+    service, bus, keys = _service(tmp_path, descriptor_bound=10.0)
+    with pytest.raises(RefusedError, match="descriptor value is outside the run's bound"):
+        bus.request(keys.archive_submit, _submission("far", 1.0, [0.0, 11.0]), SubmitReply)
+    service.close()
+
+
+def test_per_task_bounds_come_from_the_config_and_must_make_sense():
+    assert PriorityArchiveConfig(fitness_bounds=(-2001, 1001)).fitness_bounds == (-2001, 1001)
+    for bad in ((1.0, 1.0), (float("-inf"), 0.0), (-1e300, 1e300)):
+        with pytest.raises(ValueError):
+            PriorityArchiveConfig(fitness_bounds=bad)
+
+
+def test_stats_never_raise_even_past_the_float_range():
+    stats = compute_stats([1.7e308, 1.7e308], slots=4, qd_offset=0.0, num_adds=2, num_inserted=2)
+    assert stats.qd_score_raw == float("inf") and stats.max_fitness == 1.7e308
+
+
+@pytest.mark.parametrize("bad", ["a/b", "*", "x?y", "../..", "a b", "..", ".", "a$*", "$*"])
+def test_ids_that_are_not_key_chunks_are_refused_everywhere(bad):
+    with pytest.raises(ValueError):
+        EliteInfo(id=bad, fitness=1.0)
+    raw = _submission("ok", 1.0).model_dump(mode="python")
+    raw["request_id"] = raw["info"]["id"] = bad
+    with pytest.raises(ProtocolError):  # as it arrives over the network
+        protocol.decode(codec.pack({"type": "agent_submission", **raw}), AgentSubmission)
+    with pytest.raises(ValueError):
+        PriorityArchive(4).add({}, 1.0, elite_id=bad)
+    with pytest.raises(ValueError):
+        RunConfig(run_id=bad)
+
+
+def test_a_snapshot_that_cannot_be_written_does_not_end_the_service(tmp_path):
+    service, bus, keys = _service(tmp_path)
+    (tmp_path / "archive" / "archive.pdoa").mkdir()  # the atomic rename onto it fails
+    assert bus.request(keys.archive_submit, _submission("kept", 3.0), SubmitReply).inserted
+    service._last_snapshot = -1e9
+    assert service.poll() is True and service.book.dirty  # the snapshot failed, the loop goes on
+    assert bus.request(keys.archive_submit, _submission("also-kept", 4.0), SubmitReply).inserted
+    service.ports.close()
+    (tmp_path / "archive" / "archive.pdoa").rmdir()
+    reopened = ArchiveBook(service.config.archive, tmp_path / "archive")  # from the journal alone
+    assert {e.id for e in reopened.archive} == {"kept", "also-kept"}
