@@ -78,6 +78,10 @@ class RoundKeeper:
         late subscriber learns it too); None: only on a new round."""
         reports = {s.learner: LearnerReport(s.evaluations, s.env_steps, s.fitness, s.finished)
                    for s in self.ports.statuses.snapshot().values()}
+        # a joiner beyond M counts from its first report on (one that never reports holds no round),
+        # and only next to the others: rounds wait for every index below the largest
+        while self.schedule.population in reports and self.schedule.population < self.config.max_population:
+            self.schedule.grow(self.schedule.population + 1)
         found = self.schedule.observe(reports, self._archive_size()) if self.schedule.reached(reports) else None
         if found is not None:
             elite = self._exploit(found) if found.exploit is not None else None

@@ -192,13 +192,16 @@ class Coordinator:
                         if key not in self._seen_alive and time.time() - when < 120.0}
             busy = self.alive | reserved | {key for key, w in self.supervisor.workers.items() if w.running}
             free = [i for i in range(self.population) if ("learner", i) not in busy]
+            following = max([self.population] + [i + 1 for role, i in busy if role == "learner"])
             index = request_.requested_index if request_.requested_index is not None else (
-                free[0] if free else self.population)
+                free[0] if free else following)
+            # no gaps (rounds wait for every index below the largest) and no more than max_population
+            if index > following or index >= self.config.max_population:
+                return JoinReply(accepted=False, reason=f"learner index {index} is out of range: the next one is "
+                                 f"{following}, and the run accepts at most {self.config.max_population}")
             taken = ("learner", index) in busy
         if taken:
             return JoinReply(accepted=False, reason=f"{request_.role} {index} is already running")
-        if request_.role == "learner" and index >= self.population:
-            self.keeper.schedule.grow(index + 1)  # the run grows: exploitation covers it from now on
         self._joined_at[(request_.role, index)] = time.time()
         self._seen_alive.discard((request_.role, index))
         self.remote[(request_.role, index)] = ActorInfo(role=request_.role, index=index, host=request_.host,
@@ -218,13 +221,17 @@ class Coordinator:
             time.sleep(0.2)
 
     def _learners_done(self) -> bool:
-        """Every learner index has finished: a local process that exited 0, or a status at budget."""
+        """Every learner of the configured M has finished (a local process that exited 0, or a status
+        at budget); a joiner beyond M holds the end only while it is alive and has reported."""
         budget = self.config.budget.env_steps_per_learner
         steps = self.keeper.learner_steps()
         for index in range(self.population):
             worker = self.supervisor.workers.get(("learner", index))
             if worker is not None and worker.finished:
                 continue
+            joiner = index >= self.config.population
+            if joiner and (index not in steps or ("learner", index) not in self.alive):
+                continue  # it never reported, or it is gone: the run does not wait for it
             if steps.get(index, 0) < budget:
                 return False
         return True

@@ -289,6 +289,8 @@ class RunConfig(StrictModel):
     seed: int = Field(0, ge=0, description="Root seed; every process derives its own (seed_for).")
     method: Method = Field("pdo", description="Algorithm: pdo or a baseline.")
     population: int = Field(5, ge=1, le=256, description="Number of reward learners M.")
+    max_population: int = Field(64, ge=1, le=256, description="The most learners a run accepts, joiners "
+                                "(pdo worker) included; a join beyond it is refused.")
     env: EnvConfig = Field(default_factory=EnvConfig,
         description="The task: Gymnasium id, vector size, evaluation, behaviour descriptor.")
     learner: LearnerConfig = Field(default_factory=LearnerConfig,
@@ -334,6 +336,8 @@ class RunConfig(StrictModel):
             raise ValueError("method ddes and learner.algo: ddes go together")
         if self.method == "ddes" and self.diversity.enabled:
             raise ValueError("method ddes has no diversity phase: set diversity.enabled: false")
+        if self.max_population < self.population:
+            raise ValueError(f"max_population ({self.max_population}) is below population ({self.population})")
         if self.method in BANDIT_METHODS and self.population < 2:
             raise ValueError(f"method {self.method} trains a population jointly: set population >= 2")
         if self.method == "pdo" and not self.diversity.enabled:

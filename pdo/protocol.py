@@ -457,7 +457,7 @@ class JoinRequest(Message):
     role: Role
     host: str = Field(min_length=1, max_length=255)
     pid: int = Field(ge=0)
-    requested_index: int | None = Field(None, ge=0)
+    requested_index: int | None = Field(None, ge=0, le=1_000_000)
 
 
 class JoinReply(Message):

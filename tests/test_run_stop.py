@@ -84,6 +84,29 @@ def test_joins_are_refused_once_the_run_is_over(coordinator):
     assert coordinator.population == 2  # a refused join does not grow the run
 
 
+def test_a_join_beyond_the_next_index_or_max_population_is_refused_and_changes_nothing(coordinator):
+    """The reproduced defect: index 100000 made the coordinator declare that many publishers, and
+    any join at an index >= M kept a run without a wall-time limit from ever ending."""
+    ask = JoinRequest(role="learner", host="elsewhere", pid=1)
+    for index in (100_000, 3, 64):
+        reply = coordinator.join(ask.model_copy(update={"requested_index": index}))
+        assert not reply.accepted and "out of range" in reply.reason, reply
+    assert coordinator.join(ask.model_copy(update={"requested_index": 2})).accepted  # the next one
+    assert coordinator.join(ask.model_copy(update={"requested_index": 3})).accepted  # and the one after
+    assert coordinator.population == 2  # rounds wait for a joiner only once it reports
+    assert [e["event"] for e in read_rows(coordinator.run_dir / "events.csv")] == ["join", "join"]
+    # the run's own learners at budget: the joiners, which never reported, do not hold its end
+    budget = coordinator.config.budget.env_steps_per_learner
+    publisher = coordinator.bus.publisher(coordinator.keys.learner_status(0))
+    other = coordinator.bus.publisher(coordinator.keys.learner_status(1))
+    for learner, channel in ((0, publisher), (1, other)):
+        channel.put(protocol.LearnerStatus(learner=learner, env_steps=budget, finished=True))
+    deadline = time.monotonic() + 10
+    while not coordinator._learners_done():
+        assert time.monotonic() < deadline, coordinator.keeper.learner_steps()
+        time.sleep(0.05)
+
+
 def _pdo_worker(endpoint: str, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", "from pdo.coordinator.cli import worker; worker()", "--connect",
                            endpoint, "--role", "learner", *args], capture_output=True, text=True, timeout=60)
