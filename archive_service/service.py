@@ -10,6 +10,7 @@ from pathlib import Path
 from pdo.bus import Bus
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
+from pdo.run_lock import RunLock
 from pdo.wiring import connect
 
 from .book import ArchiveBook
@@ -24,9 +25,15 @@ class ArchiveService:
     serial runner calls it between the other roles' steps (and the in-process bus answers a
     query asked on the same thread at once)."""
 
-    def __init__(self, config: RunConfig, run_dir: Path, bus: Bus) -> None:
+    def __init__(self, config: RunConfig, run_dir: Path, bus: Bus, lock_wait_s: float = 30.0) -> None:
         self.config, self.run_dir = config, run_dir
-        self.book = ArchiveBook(config.archive, run_dir / "archive", seed=config.seed_for("archive"))
+        # one archive per run: a quick restart waits for the old archive to drain and let go
+        self.lock = RunLock(run_dir / "archive" / ".lock", "archive", wait_s=lock_wait_s)
+        try:
+            self.book = ArchiveBook(config.archive, run_dir / "archive", seed=config.seed_for("archive"))
+        except BaseException:
+            self.lock.release()
+            raise
         book = self.book
         self.ports = connect(bus, "archive", RunKeys(config.run_id), handlers={
             "submit": book.submit_many,
@@ -66,6 +73,7 @@ class ArchiveService:
             self.book.close()
         finally:
             self.ports.close()
+            self.lock.release()
         log.info("archive service stopped; snapshot in %s", self.run_dir / "archive")
 
 

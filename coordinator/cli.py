@@ -42,6 +42,7 @@ from pdo.config import ZenohConfig
 from pdo.config_loader import ConfigError
 from pdo.keys import ANY_RUN_STATUS, RunKeys
 from pdo.protocol import EliteBatchReply, JoinReply, JoinRequest
+from pdo.run_lock import RunDirLocked
 from pdo.transport import RefusedError, TransportError, open_client, request, request_json
 
 from .supervisor import MODULES
@@ -284,7 +285,7 @@ def run_command(args: argparse.Namespace) -> int:
         api.run(config, mode=args.mode, run_dir=args.run_dir,
                 local_learners=not (args.no_local_learners or args.no_local_workers),
                 local_services=not args.no_local_workers, max_restarts=args.max_restarts, stop=stop)
-    except ValueError as exc:  # a config that validates but cannot run (a bandit method), a bad mode
+    except (ValueError, RunDirLocked) as exc:  # a config that cannot run in this mode; a run dir in use
         raise SystemExit(f"pdo run: {exc}") from None
     return 0
 

@@ -30,6 +30,7 @@ from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.config_loader import save_config
 from pdo.keys import RunKeys
 from pdo.protocol import ActorInfo, Command, JoinReply, JoinRequest, LearnerStatus, RunStatus
+from pdo.run_lock import RunLock
 from pdo.runlog import RunLog
 from pdo.summary import Summary
 from pdo.transport import ZenohBus, open_router
@@ -41,6 +42,7 @@ from .round_keeper import EVENTS, RoundKeeper, write_event
 from .supervisor import Supervisor
 
 log = logging.getLogger(__name__)
+COORDINATOR_LOCK = ".coordinator.lock"
 METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "mean_fitness",
            "min_fitness", "num_submissions", "num_inserted", "min_learner_steps", "rounds", "exploitations",
            "diversity_phases", "lambda", "bandit_reward")
@@ -104,6 +106,14 @@ class Coordinator:
         self.console = console or Console()
         self.keys = RunKeys(config.run_id)
         run_dir.mkdir(parents=True, exist_ok=True)
+        self.lock = RunLock(run_dir / COORDINATOR_LOCK, "coordinator")  # before anything is written
+        try:
+            self._open(config, run_dir, max_restarts)
+        except BaseException:
+            self.lock.release()
+            raise
+
+    def _open(self, config: RunConfig, run_dir: Path, max_restarts: int) -> None:
         self.config_path = save_config(config, run_dir / "config.yaml")
         self.bus = ZenohBus(open_router(config.zenoh))
         self.ports = connect(self.bus, "coordinator", self.keys, handlers={
@@ -349,3 +359,4 @@ class Coordinator:
             runlog.close()
         self.keeper.close()
         self.bus.close()
+        self.lock.release()

@@ -28,12 +28,13 @@ from pdo.diversifier.worker import DiversifierWorker
 from pdo.keys import RunKeys
 from pdo.learner.worker import LearnerWorker
 from pdo.protocol import ActorInfo, JoinReply, RunStatus
+from pdo.run_lock import RunLock
 from pdo.runlog import RunLog
 from pdo.summary import Summary
 from pdo.wiring import connect
 
 from .round_keeper import EVENTS, RoundKeeper, write_event
-from .run import finish_figures, metrics_row, open_metrics, summary_table
+from .run import COORDINATOR_LOCK, finish_figures, metrics_row, open_metrics, summary_table
 
 
 def algorithm_1(learners: list[LearnerWorker], archive: ArchiveService, diversifier: DiversifierWorker | None,
@@ -68,6 +69,7 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
     """Run ``config`` in this process to its budget; the summary is also written to ``summary.json``."""
     stop, console = stop or threading.Event(), console or Console()
     run_dir.mkdir(parents=True, exist_ok=True)
+    lock = RunLock(run_dir / COORDINATOR_LOCK, "coordinator")  # one runner per run directory
     save_config(config, run_dir / "config.yaml")
     threads = torch.get_num_threads()
     torch.set_num_threads(config.learner.torch_threads)  # as in the workers; also keeps the run reproducible
@@ -131,6 +133,7 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
             runlog.close()
         bus.close()
         torch.set_num_threads(threads)
+        lock.release()
     summary.save(run_dir)
     if config.logging.progress:
         console.print(summary_table(summary))

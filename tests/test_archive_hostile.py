@@ -13,6 +13,7 @@ from pdo.bus import LocalBus, RefusedError
 from pdo.config import PriorityArchiveConfig, RunConfig
 from pdo.keys import RunKeys
 from pdo.protocol import AgentSubmission, EliteInfo, ProtocolError, SubmitReply
+from pdo.run_lock import RunDirLocked
 
 
 def _submission(name: str, fitness: float, descriptor=None) -> AgentSubmission:
@@ -85,3 +86,12 @@ def test_a_snapshot_that_cannot_be_written_does_not_end_the_service(tmp_path):
     (tmp_path / "archive" / "archive.pdoa").rmdir()
     reopened = ArchiveBook(service.config.archive, tmp_path / "archive")  # from the journal alone
     assert {e.id for e in reopened.archive} == {"kept", "also-kept"}
+
+
+def test_one_archive_per_run_directory(tmp_path):
+    """The reproduced defect: a quick coordinator restart gave two archives writing one journal."""
+    first, _, _ = _service(tmp_path)
+    with pytest.raises(RunDirLocked, match=r"another archive \(pid \d+\) is using"):
+        ArchiveService(first.config, tmp_path, LocalBus(), lock_wait_s=0.3)
+    first.close()
+    ArchiveService(first.config, tmp_path, LocalBus(), lock_wait_s=0.0).close()  # free once the first is gone

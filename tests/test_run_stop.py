@@ -21,6 +21,7 @@ from pdo.coordinator.run import Coordinator
 from pdo.keys import RunKeys
 from pdo.process import CoordinatorWatch
 from pdo.protocol import Command, JoinRequest
+from pdo.run_lock import RunDirLocked
 from pdo.runlog import read_rows
 from pdo.transport import ZenohBus, open_client, open_router
 
@@ -105,6 +106,14 @@ def test_a_join_beyond_the_next_index_or_max_population_is_refused_and_changes_n
     while not coordinator._learners_done():
         assert time.monotonic() < deadline, coordinator.keeper.learner_steps()
         time.sleep(0.05)
+
+
+def test_a_second_coordinator_on_the_same_run_directory_is_refused(coordinator, free_port):
+    config = coordinator.config.model_copy(update={"zenoh": ZenohConfig(listen=[f"tcp/127.0.0.1:{free_port + 1}"])})
+    with pytest.raises(RunDirLocked, match=r"another coordinator \(pid \d+\) is using"):
+        Coordinator(config, coordinator.run_dir, local_learners=False, local_services=False,
+                    console=Console(file=io.StringIO()))
+    assert len(read_rows(coordinator.run_dir / "events.csv")) == 0  # the refused one wrote nothing
 
 
 def _pdo_worker(endpoint: str, *args: str) -> subprocess.CompletedProcess:
