@@ -86,12 +86,14 @@ def status(args: argparse.Namespace) -> int:
             print(json.dumps(data, indent=2))
             return 0
         print(f"run {data['run_id']}: {data['elapsed_s']:.0f} s")
-        header = ("role", "index", "host", "pid", "alive", "env steps", "fitness", "restarts")
-        print("{:<12}{:>6}  {:<16}{:>8}{:>7}{:>11}{:>10}{:>10}".format(*header))
+        header = ("role", "index", "host", "pid", "alive", "env steps", "fitness", "restarts", "heard")
+        print("{:<12}{:>6}  {:<16}{:>8}{:>7}{:>11}{:>10}{:>10}{:>10}".format(*header))
         for actor in data["actors"]:
             fitness = "" if actor["fitness"] is None else f"{actor['fitness']:.1f}"
+            heard = "" if actor.get("last_heard_s") is None else f"{actor['last_heard_s']:.0f} s ago"
+            alive = ("STALLED" if actor.get("stalled") else "yes") if actor["alive"] else "no"
             print(f"{actor['role']:<12}{actor['index']:>6}  {actor['host']:<16}{actor['pid']:>8}"
-                  f"{'yes' if actor['alive'] else 'no':>7}{actor['env_steps']:>11}{fitness:>10}{actor['restarts']:>10}")
+                  f"{alive:>7}{actor['env_steps']:>11}{fitness:>10}{actor['restarts']:>10}{heard:>10}")
         _print_method_state(data)
         return 0
     finally:

@@ -263,20 +263,34 @@ class Coordinator:
 
     def run_status(self) -> RunStatus:
         statuses = {s.learner: s for s in self.ports.statuses.snapshot().values()}
+        ages = {int(key.split("/")[-2]): age for key, age in self.ports.statuses.ages().items()
+                if key.split("/")[-2].isdigit()}
         actors = []
         for (role, index), worker in sorted(self.supervisor.workers.items()):
             status = statuses.get(index) if role == "learner" else None
-            actors.append(ActorInfo(role=role, index=index, host=socket.gethostname(), pid=worker.pid,
-                                    alive=worker.running, restarts=worker.restarts, **_progress(status)))
+            actors.append(self._heard(ActorInfo(role=role, index=index, host=socket.gethostname(), pid=worker.pid,
+                                                alive=worker.running, restarts=worker.restarts,
+                                                **_progress(status)), ages))
         local = {(a.role, a.index) for a in actors}
         for key, info in sorted(self.remote.items()):
             if key in local:
                 continue
             status = statuses.get(key[1]) if key[0] == "learner" else None
-            actors.append(info.model_copy(update={"alive": key in self.alive, **_progress(status)}))
+            actors.append(self._heard(info.model_copy(update={"alive": key in self.alive, **_progress(status)}),
+                                      ages))
         return RunStatus(run_id=self.config.run_id, method=self.config.method, started_at=self.started,
                          elapsed_s=time.time() - self.started, actors=actors, bandit=self.keeper.bandit_info(),
                          lockstep=self.hub.info() if self.hub is not None else None)
+
+    def _heard(self, actor: ActorInfo, ages: dict[int, float]) -> ActorInfo:
+        """A learner's last-heard age, and a stall flag when it is alive but silent too long."""
+        if actor.role != "learner" or actor.index not in ages:
+            return actor
+        age = ages[actor.index]
+        stalled = actor.alive and age > self.config.zenoh.stall_after_s
+        if stalled:
+            log.warning("learner %d is alive but has not reported for %.0f s", actor.index, age)
+        return actor.model_copy(update={"last_heard_s": age, "stalled": stalled})
 
     def _table(self) -> Table:
         table = Table(title=f"PDO run {self.config.run_id}: {self.config.method}, M = {self.config.population}, "

@@ -20,6 +20,7 @@ import json
 import logging
 import queue
 import threading
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable
 from typing import Generic, Protocol, TypeVar
@@ -203,6 +204,7 @@ class Latest(Generic[M]):
     def __init__(self, expected: type[M]) -> None:
         self._lock = threading.Lock()
         self._values: dict[str, M] = {}
+        self._received: dict[str, float] = {}  # monotonic time of each key's newest message
         self._expected = expected
         self._close: Callable[[], None] = lambda: None
 
@@ -214,10 +216,17 @@ class Latest(Generic[M]):
             return
         with self._lock:
             self._values[key] = message
+            self._received[key] = time.monotonic()
 
     def snapshot(self) -> dict[str, M]:
         with self._lock:
             return dict(self._values)
+
+    def ages(self) -> dict[str, float]:
+        """Seconds since each key's newest message arrived (here: no clock of the sender's is trusted)."""
+        now = time.monotonic()
+        with self._lock:
+            return {key: now - when for key, when in self._received.items()}
 
     def close(self) -> None:
         self._close()

@@ -53,7 +53,8 @@ def tensor_view(dtype: Any, shape: Any, data: Any, *, name: str = "tensor", max_
     count, size limit, finiteness. Returns a read-only little-endian view of ``data``."""
     if dtype not in ALLOWED_DTYPES:
         raise CodecError(f"{name}: dtype {dtype!r} is not allowed")
-    if not isinstance(shape, list | tuple) or not all(isinstance(d, int) and d >= 0 for d in shape):
+    # bool is an int to Python (True would be a dimension of 1); a float dimension is a malformed sender
+    if not isinstance(shape, list | tuple) or not all(type(d) is int and d >= 0 for d in shape):
         raise CodecError(f"{name}: shape must be a list of non-negative ints, got {shape!r}")
     if not isinstance(data, bytes | bytearray):
         raise CodecError(f"{name}: data must be bytes")

@@ -269,6 +269,9 @@ class ZenohConfig(StrictModel):
         60.0, gt=0, description="A worker whose run has had no live coordinator this long stops (saving its "
         "state), so no worker outlives a crashed coordinator; null: never."
     )
+    stall_after_s: float = Field(
+        300.0, gt=0, description="pdo status flags a learner whose last status is older than this as stalled "
+        "(alive, but not progressing: SIGSTOPped, hung); a learner reports after every policy iteration.")
     config_file: Path | None = Field(
         None, description="A Zenoh JSON5 config (e.g. deploy/zenoh/*.json5 for TLS); the fields above override it."
     )

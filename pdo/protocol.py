@@ -18,7 +18,16 @@ from collections.abc import Mapping
 from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
 import numpy as np
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictInt,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from . import codec
 from .keys import key_safe
@@ -59,7 +68,7 @@ class WireTensor(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     dtype: str
-    shape: list[int]
+    shape: list[StrictInt]  # no 2.0 or True for a dimension
     data: bytes = Field(strict=True)
 
     @model_validator(mode="wrap")
@@ -481,6 +490,8 @@ class ActorInfo(BaseModel):
     lockstep_steps: int = Field(0, ge=0)
     lockstep_missed: int = Field(0, ge=0)
     lockstep_wait_s: float = Field(0.0, ge=0)
+    last_heard_s: float | None = Field(None, ge=0, description="Learners: seconds since their latest status.")
+    stalled: bool = Field(False, description="Alive but silent for longer than zenoh.stall_after_s.")
 
 
 class BanditInfo(BaseModel):

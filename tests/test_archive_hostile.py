@@ -95,3 +95,14 @@ def test_one_archive_per_run_directory(tmp_path):
         ArchiveService(first.config, tmp_path, LocalBus(), lock_wait_s=0.3)
     first.close()
     ArchiveService(first.config, tmp_path, LocalBus(), lock_wait_s=0.0).close()  # free once the first is gone
+
+
+@pytest.mark.parametrize("shape", [[2.0, 3], [True, 3], [2, 1.5]])
+def test_a_tensor_shape_of_floats_or_bools_is_refused(shape):
+    data = np.zeros(6, np.float32).tobytes()
+    raw = {"type": "state_sample", "learner": 0, "env_steps": 0,
+           "obs": {"dtype": "float32", "shape": shape, "data": data}}
+    with pytest.raises(ProtocolError):
+        protocol.decode(codec.pack(raw), protocol.StateSample)
+    with pytest.raises(codec.CodecError):
+        codec.tensor_from_parts({"dtype": "float32", "shape": shape, "data": data})

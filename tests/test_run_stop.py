@@ -108,6 +108,31 @@ def test_a_join_beyond_the_next_index_or_max_population_is_refused_and_changes_n
         time.sleep(0.05)
 
 
+def test_a_learner_alive_but_silent_is_flagged_as_stalled(tmp_path, free_port):
+    """The reproduced defect: a SIGSTOPped learner showed as alive for ever."""
+    config = load_config(SMOKE, [f"zenoh.listen=[tcp/127.0.0.1:{free_port}]", "run_id=stall",
+                                 "zenoh.stall_after_s=0.6"])
+    coordinator = Coordinator(config, tmp_path, local_learners=False, local_services=False,
+                              console=Console(file=io.StringIO()))
+    try:
+        assert coordinator.join(JoinRequest(role="learner", host="elsewhere", pid=1, requested_index=0)).accepted
+        token = coordinator.bus.token(coordinator.keys.alive("learner", 0))
+        coordinator.bus.publisher(coordinator.keys.learner_status(0)).put(
+            protocol.LearnerStatus(learner=0, env_steps=64))
+        deadline = time.monotonic() + 10
+        while not [a for a in coordinator.run_status().actors if a.last_heard_s is not None and a.alive]:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        (fresh,) = coordinator.run_status().actors
+        assert fresh.last_heard_s < 0.6 and not fresh.stalled
+        time.sleep(0.8)
+        (silent,) = coordinator.run_status().actors
+        assert silent.alive and silent.stalled and silent.last_heard_s >= 0.6
+        token.close()
+    finally:
+        coordinator.close()
+
+
 def test_a_second_coordinator_on_the_same_run_directory_is_refused(coordinator, free_port):
     config = coordinator.config.model_copy(update={"zenoh": ZenohConfig(listen=[f"tcp/127.0.0.1:{free_port + 1}"])})
     with pytest.raises(RunDirLocked, match=r"another coordinator \(pid \d+\) is using"):
