@@ -81,9 +81,19 @@ class ArchiveBook:
         self._rejected: set[str] = set()  # request ids answered "not inserted" (idempotent replies)
         self._handed_out: OrderedDict[str, dict[str, np.ndarray]] = OrderedDict()
         snapshot = self.directory / SNAPSHOT_NAME
-        self.archive = load_archive(snapshot) if snapshot.exists() else make_archive(config)
+        try:
+            self.archive = load_archive(snapshot) if snapshot.exists() else make_archive(config)
+        except ValueError:
+            # starting empty would overwrite the elites at the next snapshot: refuse, keep the file
+            # (and the journal, not yet touched) as they are for a person to look at
+            log.error("archive: refusing to start, %s cannot be loaded; it is kept as it is (restore a good "
+                      "copy, or move it away to start empty)", snapshot)
+            raise
+        # recovery cuts a torn tail and sets damaged records aside before anything is appended, so
+        # that no acknowledged record lands behind bytes the reader cannot pass
+        recovery = Journal.recover(self.directory / JOURNAL_NAME)
         replayed = 0
-        for record in Journal.read(self.directory / JOURNAL_NAME):
+        for record in recovery.records:
             replayed += self._insert(record)
         if replayed:
             log.info("replayed %d journaled elites", replayed)
@@ -100,6 +110,15 @@ class ArchiveBook:
             if record["id"] not in archive:
                 _add_record(archive, record)
         return archive
+
+    def _check_bounds(self, record: dict) -> None:
+        """The run's bounds (ArchiveConfig.fitness_bounds, descriptor_bound); ValueError with the reason."""
+        low, high = self.config.fitness_bounds
+        if not low <= record["fitness"] <= high:
+            raise ValueError(f"fitness {record['fitness']!r} is outside the run's bounds [{low}, {high}]")
+        bound = self.config.descriptor_bound
+        if record["descriptor"] is not None and any(abs(v) > bound for v in record["descriptor"]):
+            raise ValueError(f"a descriptor value is outside the run's bound +-{bound}")
 
     def _insert(self, record: dict) -> bool:
         if record["id"] in self.archive:
@@ -132,6 +151,7 @@ class ArchiveBook:
                 "step": info.step, "time": info.time or time.time(),
             }
             try:
+                self._check_bounds(record)
                 parent = None if submission.parent is None else self._parent_state(submission)
                 inserted = self._insert(record)
             except ValueError as exc:  # this one is refused (the archive is unchanged); the batch goes on

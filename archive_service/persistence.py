@@ -1,8 +1,8 @@
 """Archive files: one msgpack document per archive, written atomically, loaded with migrations.
 
-Document (schema version 1)::
+Document (the content; schema versions 1 and 2)::
 
-    {"format": "pdo-archive", "schema_version": 1, "kind": "grid" | "priority",
+    {"format": "pdo-archive", "schema_version": 2, "kind": "grid" | "priority",
      "params": {...constructor arguments...},
      "counters": {"num_adds": int, "num_inserted": int},
      "elites": [{"id", "agent", "fitness", "descriptor", "origin", "learner", "step", "time",
@@ -12,12 +12,26 @@ Document (schema version 1)::
 raw little-endian bytes); ``seq`` is the insertion sequence number that breaks fitness ties.
 Nothing here unpickles: the only decoder is :func:`pdo.codec.unpack`.
 
+File layout. Version 1 files are the document itself, with no checksum. Since version 2 the
+file is a checksummed envelope (:func:`encode_document`)::
+
+    {"format": "pdo-archive", "schema_version": 2,
+     "sha256": sha256(msgpack([format, schema_version]) + body), "body": msgpack(the rest)}
+
+SHA-256 (one digest per file, cheap next to the write and its fsync) so that any alteration of
+the content, a flipped bit or an edit, is refused with :class:`ArchiveIntegrityError` instead of
+loading wrong elites. The digest covers the format and version too, so a damaged version reads as
+damage, not as "newer than this code supports"; an older reader, meeting schema_version 2, asks
+for an upgrade. :func:`load_archive` raises :class:`ArchiveFileError` (a ValueError) for every
+file it refuses and never writes; the archive book refuses to start on one (the file is kept).
+
 To change the format: bump :data:`SCHEMA_VERSION` and add ``MIGRATIONS[old] = fn`` turning an
 ``old`` document into an ``old + 1`` one, so files of every earlier version keep loading.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -30,17 +44,32 @@ if TYPE_CHECKING:
     from .base import Archive
 
 FORMAT = "pdo-archive"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: the first schema version whose files are checksummed envelopes
+SEALED_SINCE = 2
 #: conventional file name suffix.
 SUFFIX = ".pdoa"
 #: ``{from_version: migrate}``; each function maps a document of ``from_version`` to one of
 #: ``from_version + 1`` (and must set ``schema_version`` accordingly).
-MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {}
+MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {
+    # version 2 changed the file (the checksummed envelope, removed before migrating), not the content
+    1: lambda doc: {**doc, "schema_version": 2},
+}
 
 _ELITE_KEYS = frozenset(
     {"id", "agent", "fitness", "descriptor", "origin", "learner", "step", "time", "cell", "seq"}
 )
 _DOC_KEYS = frozenset({"format", "schema_version", "kind", "params", "counters", "elites"})
+_HEAD_KEYS = ("format", "schema_version")
+_ENVELOPE_KEYS = frozenset({*_HEAD_KEYS, "sha256", "body"})
+
+
+class ArchiveFileError(ValueError):
+    """An archive file :func:`load_archive` refuses; the message starts with the file's path."""
+
+
+class ArchiveIntegrityError(ArchiveFileError):
+    """The file was altered or damaged: checksum mismatch, damaged envelope, or a missing checksum."""
 _KINDS: dict[str, type[Archive]] = {}
 
 
@@ -123,6 +152,46 @@ def document_to_archive(doc: Any) -> Archive:
     return _KINDS[kind]._rebuild(params, counters, records)
 
 
+# ---------------------------------------------------------------- document <-> bytes
+
+
+def _digest(format_: Any, version: Any, body: bytes) -> bytes:
+    sha = hashlib.sha256(pack([format_, version]))
+    sha.update(body)
+    return sha.digest()
+
+
+def encode_document(doc: dict[str, Any]) -> bytes:
+    """The file bytes of ``doc``: its content packed into a checksummed envelope."""
+    head = {key: doc.get(key) for key in _HEAD_KEYS}
+    body = pack({key: value for key, value in doc.items() if key not in _HEAD_KEYS})
+    return pack({**head, "sha256": _digest(*head.values(), body), "body": body})
+
+
+def decode_document(data: bytes) -> Any:
+    """The document in file bytes of any version, its checksum verified (CodecError, ArchiveIntegrityError)."""
+    doc = unpack(data)
+    if not isinstance(doc, dict):
+        return doc  # refused by document_to_archive as foreign
+    if "sha256" in doc or "body" in doc:
+        if set(doc) != _ENVELOPE_KEYS or not isinstance(doc["body"], bytes) or not isinstance(doc["sha256"], bytes):
+            raise ArchiveIntegrityError(f"damaged envelope (keys {sorted(doc)}, expected {sorted(_ENVELOPE_KEYS)})")
+        head = [doc[key] for key in _HEAD_KEYS]
+        if _digest(*head, doc["body"]) != doc["sha256"]:
+            raise ArchiveIntegrityError(
+                "checksum mismatch: the file was altered or damaged after it was written (sha256 of its "
+                "content differs from the one it records)"
+            )
+        content = unpack(doc["body"])
+        if not isinstance(content, dict) or _ENVELOPE_KEYS & set(content):
+            raise ArchiveIntegrityError("the envelope's body is not an archive's content")
+        return {**content, **dict(zip(_HEAD_KEYS, head, strict=True))}
+    version = doc.get("schema_version")
+    if type(version) is int and SEALED_SINCE <= version <= SCHEMA_VERSION:
+        raise ArchiveIntegrityError(f"schema_version {version} files carry a checksum and this one has none")
+    return doc
+
+
 # ---------------------------------------------------------------- files
 
 
@@ -132,7 +201,7 @@ def save_archive(archive: Archive, path: str | os.PathLike[str]) -> None:
     The whole document is encoded before the file system is touched, so an unencodable
     payload (TypeError) leaves ``path`` as it was.
     """
-    atomic_write_bytes(path, pack(archive_to_document(archive)))
+    atomic_write_bytes(path, encode_document(archive_to_document(archive)))
 
 
 def _looks_like_pickle(data: bytes) -> bool:
@@ -141,23 +210,27 @@ def _looks_like_pickle(data: bytes) -> bool:
 
 
 def load_archive(path: str | os.PathLike[str]) -> Archive:
-    """Load an archive file of any kind and any supported schema version.
+    """Load an archive file of any kind and any supported schema version; nothing is written.
 
     Raises:
-        ValueError: the file is not a well-formed PDO archive (truncated, garbled, a pickle,
-            another format, a newer schema_version, inconsistent content); the message starts
-            with the path.
+        ArchiveIntegrityError: the file was altered or damaged (checksum mismatch); an
+            :class:`ArchiveFileError`.
+        ArchiveFileError: a ValueError: the file is not a well-formed PDO archive (truncated,
+            garbled, a pickle, another format, a newer schema_version, inconsistent content); the
+            message starts with the path.
         OSError: the file cannot be read (e.g. FileNotFoundError).
     """
     data = Path(path).read_bytes()
     where = os.fspath(path)
     if _looks_like_pickle(data):
-        raise ValueError(
+        raise ArchiveFileError(
             f"{where}: looks like a Python pickle; PDO archive files are msgpack and pickles are never loaded"
         )
     try:
-        return document_to_archive(unpack(data))
+        return document_to_archive(decode_document(data))
+    except ArchiveIntegrityError as exc:
+        raise ArchiveIntegrityError(f"{where}: {exc}") from None
     except CodecError as exc:
-        raise ValueError(f"{where}: not a readable PDO archive file: {exc}") from None
+        raise ArchiveFileError(f"{where}: not a readable PDO archive file (damaged or truncated?): {exc}") from None
     except (ValueError, TypeError, KeyError) as exc:  # TypeError/KeyError: odd types in a crafted file
-        raise ValueError(f"{where}: {exc}") from None
+        raise ArchiveFileError(f"{where}: {exc}") from None

@@ -26,7 +26,7 @@ from pdo.archive_service import (
     save_archive,
 )
 from pdo.archive_service import persistence as persistence_module
-from pdo.archive_service.persistence import archive_to_document
+from pdo.archive_service.persistence import archive_to_document, encode_document
 from pdo.codec import pack, unpack
 
 FIXTURE = Path(__file__).parent / "data" / "archive_v1_grid.pdoa"
@@ -324,8 +324,8 @@ def doc_of(archive: Archive) -> dict:
 def test_inconsistent_documents_are_rejected(tmp_path: Path, mutate, match: str) -> None:
     doc = doc_of(make("grid"))
     mutate(doc)
-    with pytest.raises(ValueError, match=match):
-        load_archive(write(tmp_path / "bad.pdoa", pack(doc)))
+    with pytest.raises(ValueError, match=match):  # sealed with a valid checksum: the content is what is refused
+        load_archive(write(tmp_path / "bad.pdoa", encode_document(doc)))
 
 
 @pytest.mark.parametrize("blob", [pack([1, 2, 3]), pack("pdo-archive"), b'{"format": "pdo-archive"}', b""])
@@ -338,7 +338,7 @@ def test_over_capacity_priority_file_is_rejected(tmp_path: Path) -> None:
     doc = doc_of(make("priority"))
     doc["params"]["capacity"] = 3
     with pytest.raises(ValueError, match="over capacity"):
-        load_archive(write(tmp_path / "bad.pdoa", pack(doc)))
+        load_archive(write(tmp_path / "bad.pdoa", encode_document(doc)))
 
 
 def test_missing_file_is_an_os_error(tmp_path: Path) -> None:

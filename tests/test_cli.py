@@ -82,7 +82,7 @@ def test_pdo_run_help_lists_the_config_sections(capsys):
     assert re.search(r"^  population\s+Number of reward learners M\.", sections, flags=re.MULTILINE)
     assert re.search(r"^  archive\s+MAP-Elites grid or fitness priority queue, and the QD-score offset\. kind grid:",
                      sections, flags=re.MULTILINE)
-    assert "kind priority: capacity" in sections
+    assert "capacity" in sections.split("kind priority:")[1].split("  diversity")[0]
     for option in ("--set KEY=VALUE", "--run-dir", "--mode {processes,serial}", "--no-local-learners",
                    "--no-local-workers", "--max-restarts N", "[CONFIG]"):
         assert option in text, option
