@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import shutil
 import socket
 import threading
 import time
@@ -61,6 +62,18 @@ def metrics_row(started: float, keeper: RoundKeeper, phases: int) -> dict:
             "rounds": keeper.schedule.number, "exploitations": keeper.exploitations, "diversity_phases": phases,
             "lambda": "" if keeper.lambdas is None else keeper.weight, "bandit_reward": keeper.bandit_reward,
             **(keeper.stats.model_dump() if keeper.stats else {})}
+
+
+def check_free_space(run_dir: Path, min_free_mb: float, console: Console) -> bool:
+    """Warn at the start when the run directory's disk is nearly full; True if it is."""
+    free_mb = shutil.disk_usage(run_dir).free / 2**20
+    if free_mb >= min_free_mb:
+        return False
+    message = (f"only {free_mb:.0f} MiB free for {run_dir} (logging.min_free_disk_mb: {min_free_mb:.0f}); with a "
+               "full disk the archive refuses submissions, which the learners keep on disk and retry")
+    log.warning(message)
+    console.print(f"[yellow]warning:[/] {message}")
+    return True
 
 
 def _progress(status: LearnerStatus | None) -> dict:
@@ -114,6 +127,7 @@ class Coordinator:
             raise
 
     def _open(self, config: RunConfig, run_dir: Path, max_restarts: int) -> None:
+        self.low_disk = check_free_space(run_dir, config.logging.min_free_disk_mb, self.console)
         self.config_path = save_config(config, run_dir / "config.yaml")
         self.bus = ZenohBus(open_router(config.zenoh))
         self.ports = connect(self.bus, "coordinator", self.keys, handlers={

@@ -256,6 +256,8 @@ class LoggingConfig(StrictModel):
     tensorboard: bool = Field(True, description="Write TensorBoard scalars.")
     progress: bool = Field(True, description="Show a rich progress display.")
     snapshot_interval_s: float = Field(60.0, gt=0, description="Seconds between archive snapshots.")
+    min_free_disk_mb: float = Field(1024.0, ge=0, description="The start warns when the run directory's disk "
+                                    "has less free space than this.")
 
 
 class ZenohConfig(StrictModel):

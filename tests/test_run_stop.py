@@ -22,7 +22,7 @@ from pdo.keys import RunKeys
 from pdo.process import CoordinatorWatch
 from pdo.protocol import Command, JoinRequest
 from pdo.run_lock import RunDirLocked
-from pdo.runlog import read_rows
+from pdo.runlog import RunLog, read_rows
 from pdo.transport import ZenohBus, open_client, open_router
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -131,6 +131,25 @@ def test_a_learner_alive_but_silent_is_flagged_as_stalled(tmp_path, free_port):
         token.close()
     finally:
         coordinator.close()
+
+
+def test_the_start_warns_when_the_disk_is_nearly_full(tmp_path, free_port):
+    config = load_config(SMOKE, [f"zenoh.listen=[tcp/127.0.0.1:{free_port}]", "run_id=disk",
+                                 "logging.min_free_disk_mb=1e12"])  # more than any disk here
+    output = io.StringIO()
+    coordinator = Coordinator(config, tmp_path, local_learners=False, local_services=False,
+                              console=Console(file=output, width=200))
+    coordinator.close()
+    assert coordinator.low_disk and "MiB free for" in output.getvalue()
+
+
+def test_a_log_line_that_cannot_be_written_is_counted_not_raised():
+    """The reproduced defect: with the disk full, the coordinator died writing events.csv."""
+    full = RunLog(Path("/dev/full"), ("time", "event"))
+    for number in range(3):
+        full.write({"time": number, "event": "restart"})
+    assert full.dropped == 4  # the header and three rows
+    full.close()
 
 
 def test_a_second_coordinator_on_the_same_run_directory_is_refused(coordinator, free_port):
