@@ -165,17 +165,17 @@ def _parse_legacy(data: bytes) -> _Parsed:
     return parsed
 
 
-def _log_problems(path: Path, parsed: _Parsed, fate: str) -> None:
+def _log_problems(path: Path, parsed: _Parsed, fate: str, torn_level: int) -> None:
     for offset, length, why in parsed.damaged:
         log.error("journal %s: damaged record at byte offset %d (%d bytes): %s; it is dropped and every later "
                   "good record kept; %s", path, offset, length, why, fate)
     if parsed.torn is not None and parsed.legacy:
-        log.warning("journal %s (layout version 1, no checksums): %d unreadable bytes at byte offset %d: a torn "
-                    "last record or damage; any record after them is lost to this layout; %s",
-                    path, parsed.torn[1], parsed.torn[0], fate)
+        log.log(torn_level, "journal %s (layout version 1, no checksums): %d unreadable bytes at byte offset %d: "
+                "a torn last record or damage; any record after them is lost to this layout; %s",
+                path, parsed.torn[1], parsed.torn[0], fate)
     elif parsed.torn is not None:
-        log.warning("journal %s: incomplete last record at byte offset %d (%d bytes), cut by a crash "
-                    "mid-append and never acknowledged; it is discarded", path, *parsed.torn)
+        log.log(torn_level, "journal %s: incomplete last record at byte offset %d (%d bytes), never acknowledged "
+                "(a crash mid-append, or an append in progress); it is ignored", path, *parsed.torn)
 
 
 def _quarantine(path: Path) -> Path:
@@ -242,7 +242,8 @@ class Journal:
         if not path.exists():
             return []
         parsed = _parse(path.read_bytes())
-        _log_problems(path, parsed, "the file is left as it is (read only)")
+        # a torn tail may be a live writer's append in progress: no warning for it here
+        _log_problems(path, parsed, "the file is left as it is (read only)", logging.INFO)
         return parsed.records
 
     @staticmethod
@@ -258,7 +259,7 @@ class Journal:
         report = RecoveryReport(parsed.records, parsed.damaged, torn, parsed.legacy)
         if parsed.damaged or (parsed.legacy and torn):
             report.quarantine = _quarantine(path)
-        _log_problems(path, parsed, f"the original is kept in {report.quarantine}")
+        _log_problems(path, parsed, f"the original is kept in {report.quarantine}", logging.WARNING)
         if parsed.damaged or parsed.legacy:
             kept = [data[start:end] for start, end in parsed.spans]
             if parsed.legacy:  # the spans are bare bodies: give each its version-2 header
@@ -268,7 +269,7 @@ class Journal:
         elif torn:
             # only the never-acknowledged tail goes: cut it in place, no rewrite
             with open(path, "r+b") as f:
-                pass
+                f.truncate(parsed.torn[0])
                 os.fsync(f.fileno())
         return report
 
