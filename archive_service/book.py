@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from collections import OrderedDict
@@ -77,12 +78,26 @@ class ArchiveBook:
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.rng = np.random.default_rng(seed)
-        self.num_submissions = 0
         self._rejected: set[str] = set()  # request ids answered "not inserted" (idempotent replies)
         self._handed_out: OrderedDict[str, dict[str, np.ndarray]] = OrderedDict()
+        self.journal: Journal | None = None
+        self._load_durable()
+
+    @property
+    def num_submissions(self) -> int:
+        """Valid submissions so far, inserted or not: the archive's own counter, which the snapshot
+        keeps (and the journal's replay restores up to its insertions), so a restart does not reset it."""
+        return self.archive.stats().num_adds
+
+    def _load_durable(self) -> None:
+        """The archive as the disk holds it: the snapshot, then the journal's records. At the start,
+        and again after a commit failed (a full disk), so that nothing in memory was never made durable."""
+        if self.journal is not None:
+            with contextlib.suppress(OSError):
+                self.journal.close()
         snapshot = self.directory / SNAPSHOT_NAME
         try:
-            self.archive = load_archive(snapshot) if snapshot.exists() else make_archive(config)
+            self.archive = load_archive(snapshot) if snapshot.exists() else make_archive(self.config)
         except ValueError:
             # starting empty would overwrite the elites at the next snapshot: refuse, keep the file
             # (and the journal, not yet touched) as they are for a person to look at
@@ -94,6 +109,11 @@ class ArchiveBook:
         recovery = Journal.recover(self.directory / JOURNAL_NAME)
         replayed = 0
         for record in recovery.records:
+            try:
+                self._check_bounds(record)
+            except ValueError as exc:  # journaled by an older build without the run's bounds
+                log.error("archive: journaled elite %s not replayed: %s", record.get("id"), exc)
+                continue
             replayed += self._insert(record)
         if replayed:
             log.info("replayed %d journaled elites", replayed)
@@ -133,7 +153,19 @@ class ArchiveBook:
     def submit_many(self, submissions: list[AgentSubmission]) -> list[SubmitReply | ErrorReply]:
         """Insert in memory, journal, one fsync for the whole batch (group commit), then the
         replies: a crash before the fsync leaves the batch unacknowledged, and the senders retry
-        it after the restart."""
+        it after the restart. If the journal cannot be written (a full disk), none of the batch is
+        acknowledged and the archive goes back to what the disk holds; queries are served as before."""
+        rejected_before = set(self._rejected)
+        try:
+            return self._commit(submissions)
+        except OSError as exc:
+            log.error("archive: %d submission(s) not stored, the journal cannot be written (%s); the archive "
+                      "reloads what the disk holds and keeps serving", len(submissions), exc)
+            self._rejected = rejected_before
+            self._load_durable()
+            return [ErrorReply(error=f"submission {s.request_id}: not stored: {exc}") for s in submissions]
+
+    def _commit(self, submissions: list[AgentSubmission]) -> list[SubmitReply | ErrorReply]:
         replies, journaled = [], False
         for submission in submissions:
             key = submission.request_id
@@ -157,7 +189,6 @@ class ArchiveBook:
             except ValueError as exc:  # this one is refused (the archive is unchanged); the batch goes on
                 replies.append(ErrorReply(error=f"submission {key}: {exc}"))
                 continue
-            self.num_submissions += 1
             if inserted:
                 # the state is attached once admitted: most submissions to a full archive are not,
                 # and need no arrays. Read-only views of the message's bytes, never written; a
@@ -202,7 +233,7 @@ class ArchiveBook:
             kind=self.archive.kind, num_elites=s.num_elites, num_cells=s.num_cells_or_capacity, coverage=s.coverage,
             qd_score=s.qd_score, qd_score_raw=s.qd_score_raw, qd_offset=s.qd_offset,
             max_fitness=s.max_fitness, min_fitness=s.min_fitness, mean_fitness=s.mean_fitness,
-            num_submissions=self.num_submissions, num_inserted=s.num_inserted, time=time.time(),
+            num_submissions=s.num_adds, num_inserted=s.num_inserted, time=time.time(),
         )
 
     def listing(self) -> EliteListing:

@@ -106,3 +106,33 @@ def test_a_tensor_shape_of_floats_or_bools_is_refused(shape):
         protocol.decode(codec.pack(raw), protocol.StateSample)
     with pytest.raises(codec.CodecError):
         codec.tensor_from_parts({"dtype": "float32", "shape": shape, "data": data})
+
+
+def test_a_full_disk_acknowledges_nothing_keeps_serving_and_loses_nothing_acknowledged(tmp_path):
+    """The reproduced defect: with no space left the archive exited 1 and the run died with it."""
+    service, bus, keys = _service(tmp_path)
+    assert bus.request(keys.archive_submit, _submission("before", 1.0), SubmitReply).inserted
+    journal = service.book.journal
+    real = journal._file
+    journal._file = open("/dev/full", "ab")  # noqa: SIM115 (a real device that is always full)
+    with pytest.raises(RefusedError, match="not stored"):
+        bus.request(keys.archive_submit, _submission("during", 2.0), SubmitReply)
+    real.close()
+    assert {e.id for e in service.book.archive} == {"before"}  # nothing unacknowledged is held
+    assert bus.request_json(keys.archive_stats)["num_elites"] == 1  # queries still served
+    assert service.poll() is True
+    # space again (the book reopened its journal on the real file): the retry is stored and kept
+    assert bus.request(keys.archive_submit, _submission("during", 2.0), SubmitReply).inserted
+    service.ports.close()
+    reopened = ArchiveBook(service.config.archive, tmp_path / "archive")
+    assert {e.id for e in reopened.archive} == {"before", "during"}
+
+
+def test_the_submission_count_survives_a_restart(tmp_path):
+    service, bus, keys = _service(tmp_path)
+    for number in range(3):
+        bus.request(keys.archive_submit, _submission(f"s{number}", float(number)), SubmitReply)
+    service.close()
+    again, bus, keys = _service(tmp_path)
+    assert bus.request_json(keys.archive_stats)["num_submissions"] == 3
+    again.close()
