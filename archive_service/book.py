@@ -14,6 +14,7 @@ import logging
 import time
 from collections import OrderedDict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -38,6 +39,9 @@ from .grid import GridArchive
 from .journal import Journal
 from .persistence import load_archive
 from .priority import PriorityArchive
+
+if TYPE_CHECKING:
+    from pdo.learner.schema import AgentSchema
 
 log = logging.getLogger(__name__)
 SNAPSHOT_NAME = "archive.pdoa"
@@ -73,8 +77,10 @@ def _add_record(archive: Archive, record: dict) -> bool:
 
 
 class ArchiveBook:
-    def __init__(self, config: ArchiveConfig, directory: str | Path, seed: int = 0) -> None:
-        self.config = config
+    def __init__(self, config: ArchiveConfig, directory: str | Path, seed: int = 0,
+                 schema: AgentSchema | None = None) -> None:
+        """``schema``: the run's agent layout; a submission that does not fit is refused (None: any)."""
+        self.config, self.schema = config, schema
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.rng = np.random.default_rng(seed)
@@ -184,6 +190,9 @@ class ArchiveBook:
             }
             try:
                 self._check_bounds(record)
+                if self.schema is not None:
+                    self.schema.check({n: (tuple(t.shape), t.dtype) for n, t in submission.state.items()},
+                                      part="full" if submission.parent is None else "policy")
                 parent = None if submission.parent is None else self._parent_state(submission)
                 inserted = self._insert(record)
             except ValueError as exc:  # this one is refused (the archive is unchanged); the batch goes on

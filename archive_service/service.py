@@ -10,6 +10,7 @@ from pathlib import Path
 from pdo.bus import Bus
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
+from pdo.learner.schema import AgentSchema
 from pdo.run_lock import RunLock
 from pdo.wiring import connect
 
@@ -30,7 +31,8 @@ class ArchiveService:
         # one archive per run: a quick restart waits for the old archive to drain and let go
         self.lock = RunLock(run_dir / "archive" / ".lock", "archive", wait_s=lock_wait_s)
         try:
-            self.book = ArchiveBook(config.archive, run_dir / "archive", seed=config.seed_for("archive"))
+            self.book = ArchiveBook(config.archive, run_dir / "archive", seed=config.seed_for("archive"),
+                                    schema=AgentSchema.for_run(config))
         except BaseException:
             self.lock.release()
             raise

@@ -31,6 +31,7 @@ from pdo.bus import Bus, RefusedError, TransportError
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
 from pdo.learner.evaluation import evaluate_policy
+from pdo.learner.schema import AgentSchema
 from pdo.process import run_worker, worker_arguments
 from pdo.protocol import AgentSubmission, DiversifierStatus, EliteInfo, SelectRequest
 from pdo.runlog import RunLog, read_rows
@@ -60,6 +61,7 @@ class DiversifierWorker:
         probe = gym.make(config.env.id, **config.env.kwargs)
         self.spaces = (probe.observation_space, probe.action_space)
         probe.close()
+        self.schema = AgentSchema.build(config, *self.spaces)
         self.phase = 0
         self.ledger = PhaseLedger()
         rows = read_rows(self.dir / "phases.csv")
@@ -69,7 +71,12 @@ class DiversifierWorker:
         self.stopped = False
 
     def _drain_states(self) -> None:
+        width = int(np.prod(self.spaces[0].shape))
         for message in self.ports.states.drain():
+            if message.obs.shape[1] != width:  # another run's learner, or a forged sample
+                log.warning("diversifier: skipped a state sample of width %d from learner %d (this run's: %d)",
+                            message.obs.shape[1], message.learner, width)
+                continue
             self.states.extend(message.obs.to_numpy())
 
     def _stop_requested(self) -> bool:
@@ -104,9 +111,9 @@ class DiversifierWorker:
         except TransportError as exc:
             log.info("archive not answering yet: %s", exc)
             return False
-        if len(batch.elites) < population:  # as the public code: no phase before the archive holds M
+        elites = [e for e in batch.elites if self._fits(e)]
+        if len(elites) < population:  # as the public code: no phase before the archive holds M
             return False
-        elites = batch.elites
         started = time.time()
         agents = [protocol.numpy_dict(e.state) for e in elites]
         result = diversify(self.config, agents, np.asarray(self.states), *self.spaces, self.rng)
@@ -135,6 +142,15 @@ class DiversifierWorker:
         self.phase += 1
         self.ledger.ran(owed)
         return True
+
+    def _fits(self, elite) -> bool:
+        """An elite whose policy part is not this run's layout (another run's, a forged one) is skipped."""
+        try:
+            self.schema.check_state(elite.state, part="policy")
+            return True
+        except ValueError as exc:
+            log.warning("diversifier: skipped elite %s: %s", elite.info.id, exc)
+            return False
 
     def _submit(self, submission: AgentSubmission, attempts: int = 20) -> bool:
         """Submit until acknowledged (the archive may be restarting); a stop ends the retries."""

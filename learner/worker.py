@@ -41,6 +41,7 @@ from pdo.wiring import connect
 
 from .factory import make_learner
 from .joint_term import JointTerm
+from .schema import AgentSchema
 from .state import learner_state, load_checkpoint, load_learner_state, save_checkpoint
 
 log = logging.getLogger(__name__)
@@ -70,6 +71,8 @@ class LearnerWorker:
         self.progress = RunLog(self.dir / "progress.csv", PROGRESS)  # training times, for overlap checks
         self.exploits = RunLog(self.dir / "exploits.csv", EXPLOITS)
         self.learner = make_learner(config, config.seed_for("learner", index))
+        self.schema = AgentSchema.build(config, self.learner.envs.single_observation_space,
+                                        self.learner.envs.single_action_space)
         self.fitness: float | None = None
         self.from_archive = False  # a late joiner that started from an archive sample
         self.stopped = False  # told to stop by the coordinator
@@ -168,7 +171,9 @@ class LearnerWorker:
                 detail = f"{elite_id} gone ({exc}); took another sample"
                 reply = self.ports.ask("select", SelectRequest(mode="sample", k=1), timeout=30.0)
             elite = reply.elites[0]
-            load_learner_state(self.learner, protocol.numpy_dict(elite.state), exploit=True)
+            state = protocol.numpy_dict(elite.state)
+            self.schema.check_state(state)  # another run's agent, or a forged one: refused, nothing changed
+            load_learner_state(self.learner, state, exploit=True)
             loaded, self.fitness = elite.info.id, elite.info.fitness
             self.exploits.write({"time": f"{time.time():.3f}", "env_steps": self.learner.env_steps, "elite": loaded})
             log.info("learner %d exploited elite %s", self.index, loaded)

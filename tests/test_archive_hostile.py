@@ -1,6 +1,8 @@
 """Valid-looking but hostile input to the archive (issue 12): absurd fitness, keys that are not
 keys, a snapshot that cannot be written. Each is refused or survived; none ends the service."""
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -12,13 +14,20 @@ from pdo.archive_service.stats import compute_stats
 from pdo.bus import LocalBus, RefusedError
 from pdo.config import PriorityArchiveConfig, RunConfig
 from pdo.keys import RunKeys
+from pdo.learner.schema import AgentSchema
 from pdo.protocol import AgentSubmission, EliteInfo, ProtocolError, SubmitReply
 from pdo.run_lock import RunDirLocked
 
 
+@functools.cache
+def _agent() -> dict:
+    """A state of the runs' layout here (the default env), as the archive requires."""
+    return protocol.tensor_dict(AgentSchema.for_run(RunConfig()).example())
+
+
 def _submission(name: str, fitness: float, descriptor=None) -> AgentSubmission:
     info = EliteInfo(id=name, fitness=fitness, descriptor=descriptor)
-    return AgentSubmission(request_id=name, info=info, state=protocol.tensor_dict({"w": np.ones(3, np.float32)}))
+    return AgentSubmission(request_id=name, info=info, state=_agent())
 
 
 def _service(tmp_path, **archive) -> tuple[ArchiveService, LocalBus, RunKeys]:

@@ -1,22 +1,29 @@
 """The archive service's Zenoh shell in this process: real sessions on 127.0.0.1, the real loop."""
 
+import functools
 import threading
 import time
 
-import numpy as np
 import pytest
 
 from pdo import protocol
 from pdo.archive_service.service import serve_archive
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
+from pdo.learner.schema import AgentSchema
 from pdo.protocol import AgentSubmission, EliteInfo, SubmitReply
 from pdo.transport import RefusedError, TransportError, ZenohBus, open_client, open_router, request, request_json
 
 
+@functools.cache
+def _agent() -> dict:
+    """A state of the fixture's run layout (its default env), as the archive now requires."""
+    return protocol.tensor_dict(AgentSchema.for_run(RunConfig()).example())
+
+
 def _submission(name: str, fitness: float, descriptor=None) -> AgentSubmission:
     info = EliteInfo(id=name, fitness=fitness, descriptor=descriptor)
-    return AgentSubmission(request_id=name, info=info, state=protocol.tensor_dict({"w": np.ones(3, np.float32)}))
+    return AgentSubmission(request_id=name, info=info, state=_agent())
 
 
 @pytest.fixture

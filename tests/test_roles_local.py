@@ -8,6 +8,7 @@ import threading
 
 import numpy as np
 import pytest
+import torch
 
 from pdo import protocol
 from pdo.archive_service.service import ArchiveService
@@ -16,6 +17,7 @@ from pdo.config import RunConfig
 from pdo.coordinator.round_keeper import RoundKeeper
 from pdo.diversifier.worker import DiversifierWorker
 from pdo.keys import RunKeys
+from pdo.learner.schema import AgentSchema
 from pdo.learner.worker import LearnerWorker
 from pdo.protocol import (
     AgentSubmission,
@@ -54,7 +56,8 @@ def system(tmp_path):
 
 def _submission(name: str, fitness: float) -> AgentSubmission:
     info = EliteInfo(id=name, fitness=fitness)
-    return AgentSubmission(request_id=name, info=info, state=protocol.tensor_dict({"w": np.ones(2, np.float32)}))
+    state = protocol.tensor_dict(AgentSchema.for_run(CONFIG).example())  # the run's layout, all zeros
+    return AgentSubmission(request_id=name, info=info, state=state)
 
 
 def test_the_archive_role_serves_refuses_and_stops_on_command(system):
@@ -208,3 +211,48 @@ def test_a_role_must_answer_exactly_the_queries_it_is_wired_to_serve():
         ports.round  # noqa: B018
     ports.states.put(StateSample(learner=0, env_steps=0, obs=protocol.WireTensor.from_array(np.zeros((1, 3),
                                                                                                   np.float32))))
+
+
+def _foreign(name: str, fitness: float) -> AgentSubmission:
+    """A well-formed agent of another run: one hidden layer of 64, not this run's 8."""
+    other = CONFIG.model_copy(update={"learner": CONFIG.learner.model_copy(update={
+        "ppo": CONFIG.learner.ppo.model_copy(update={"hidden_sizes": [64]})})})
+    state = protocol.tensor_dict(AgentSchema.for_run(other).example())
+    return AgentSubmission(request_id=name, info=EliteInfo(id=name, fitness=fitness), state=state)
+
+
+def test_agents_of_another_layout_are_refused_and_skipped_where_they_got_in(system):
+    """The reproduced defect: foreign agents outranked the real ones, and every diversifier restart
+    then failed in load_state_dict; a state sample of another width crashed it too."""
+    bus, archive, run_dir = system
+    with pytest.raises(RefusedError, match=r"policy.*this run's agents hold float32"):
+        bus.request(KEYS.archive_submit, _foreign("foreign", 100.0), SubmitReply)
+    huge = _submission("huge", 100.0).model_copy(update={"state": {
+        **_submission("huge", 100.0).state, "extra": protocol.WireTensor.from_array(np.zeros(1 << 18, np.float32))}})
+    with pytest.raises(RefusedError, match="'extra' is not part of this run's agents"):
+        bus.request(KEYS.archive_submit, huge, SubmitReply)
+    assert len(archive.book.archive) == 0
+    # foreign agents already inside (an older build let them in): the roles skip them
+    archive.book.schema = None
+    for name in ("f1", "f2"):
+        assert bus.request(KEYS.archive_submit, _foreign(name, 100.0), SubmitReply).inserted
+    learners = [LearnerWorker(CONFIG, i, run_dir, bus, deterministic_ids=True) for i in range(2)]
+    diversifier = DiversifierWorker(CONFIG, run_dir, bus, threading.Event(), deterministic_ids=True)
+    try:
+        for learner in learners:
+            learner.begin()
+            learner.train_to_next_evaluation()
+        bus.publisher(KEYS.learner_states(0)).put(protocol.StateSample(
+            learner=0, env_steps=0, obs=protocol.WireTensor.from_array(np.zeros((4, 7), np.float32))))
+        bus.publisher(KEYS.coordinator_round).put(RoundStatus(round=2, env_steps=64, started=True, phases_due=1,
+                                                              last_phase_round=2))
+        assert not diversifier.step()  # the top 2 are foreign: skipped, fewer than M fit, no phase, no crash
+        assert len(diversifier.states) == 32  # the 7-wide sample was skipped
+        before = {k: v.clone() for k, v in learners[0].learner.policy.state_dict().items()}
+        learners[0]._exploit("f1", 3)
+        after = learners[0].learner.policy.state_dict()
+        assert all(torch.equal(before[k], after[k]) for k in before)  # refused, nothing changed
+    finally:
+        diversifier.close()
+        for learner in learners:
+            learner.close()

@@ -1,0 +1,127 @@
+"""The run's agent schema: every tensor name, shape and dtype a learner state of this run may hold.
+
+Built from the run's config and its spaces by making the learner's networks and statistics (no
+env is stepped). The archive checks each submission against it and refuses the rest with a
+reason; the diversifier and the learners check what they load, so an agent of another run, or
+a forged one, is skipped instead of crashing ``load_state_dict`` for the rest of the run.
+
+Layout (``learner/state.py``): exact names for ``policy.*``, ``value.*``, ``obs_norm.*``,
+``reward_norm.*``, ``counters.*`` and ``rng.numpy``; optimiser slots ``<optim>.<i>.<key>`` for
+each parameter ``i`` (Adam's ``exp_avg`` / ``exp_avg_sq`` of that parameter's shape and its
+``step``), optional (Adam has none before its first step); ``<optim>.lr`` (one parameter group);
+``rng.torch`` (bytes, optional: exploitation does not take it).
+A diversified agent's submission (``part="policy"``) holds exactly the ``policy.*`` and
+``obs_norm.*`` tensors.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from pdo.config import RunConfig
+from pdo.nets import ValueNet
+
+from .normalization import ObservationNormalizer, RewardScaler
+from .ppo import build_policy
+
+POLICY_PREFIXES = ("policy.", "obs_norm.")
+ADAM_SLOTS = ("exp_avg", "exp_avg_sq", "step")
+RNG_TORCH_MAX = 1 << 16  # bytes of torch's CPU generator state (5056 today)
+
+
+@dataclass(frozen=True)
+class AgentSchema:
+    exact: dict[str, tuple[tuple[int, ...], str]]  # name -> (shape, dtype)
+    parameters: tuple[tuple[int, ...], ...]  # the optimisers' parameter shapes, by index
+    optimizers: tuple[str, ...]  # optim (and aux_optim for PPG)
+
+    @classmethod
+    def build(cls, config: RunConfig, obs_space: gym.Space, action_space: gym.Space) -> AgentSchema:
+        ppo = config.learner.ppo
+        policy = build_policy(config, obs_space, action_space, aux_value=config.learner.algo == "ppg")
+        value = ValueNet(int(np.prod(obs_space.shape)), ppo.hidden_sizes, ppo.activation)
+        exact: dict[str, tuple[tuple[int, ...], str]] = {}
+        for prefix, module in (("policy", policy), ("value", value)):
+            for name, tensor in module.state_dict().items():
+                exact[f"{prefix}.{name}"] = (tuple(tensor.shape), str(tensor.dtype).removeprefix("torch."))
+        normalizers = (("obs_norm", ObservationNormalizer(obs_space.shape, ppo.obs_clip, True).stats),
+                       ("reward_norm", RewardScaler(config.env.num_envs, ppo.gamma, ppo.reward_clip, True).stats))
+        for prefix, stats in normalizers:
+            for key, array in stats.state_dict().items():
+                exact[f"{prefix}.{key}"] = (np.shape(array), "float64")
+        exact["reward_norm.returns"] = ((config.env.num_envs,), "float64")
+        exact["counters.env_steps"] = exact["counters.iteration"] = ((), "int64")
+        exact["rng.numpy"] = ((37,), "uint8")
+        parameters = tuple(tuple(p.shape) for p in [*policy.parameters(), *value.parameters()])
+        optimizers = ("optim", "aux_optim") if config.learner.algo == "ppg" else ("optim",)
+        for optimizer in optimizers:  # one parameter group each
+            exact[f"{optimizer}.lr"] = ((1,), "float64")
+        return cls(exact, parameters, optimizers)
+
+    def example(self, part: str = "full") -> dict[str, np.ndarray]:
+        """A state of this layout, all zeros (the optimisers before their first step): for tests and tools."""
+        state = {name: np.zeros(shape, dtype) for name, (shape, dtype) in self.exact.items()
+                 if part == "full" or name.startswith(POLICY_PREFIXES)}
+        if part == "full":
+            state["rng.torch"] = np.zeros(16, np.uint8)
+        return state
+
+    @classmethod
+    def for_run(cls, config: RunConfig) -> AgentSchema:
+        env = gym.make(config.env.id, **config.env.kwargs)
+        try:
+            return cls.build(config, env.observation_space, env.action_space)
+        finally:
+            env.close()
+
+    def check(self, shapes: Mapping[str, tuple[tuple[int, ...], str]], part: str = "full") -> None:
+        """``shapes``: name -> (shape, dtype) of a state. ValueError naming the first misfit."""
+        if part == "policy":
+            wanted = {k: v for k, v in self.exact.items() if k.startswith(POLICY_PREFIXES)}
+            if set(shapes) != set(wanted):
+                raise ValueError(_names_differ(set(shapes), set(wanted)))
+        elif part == "full":
+            missing = set(self.exact) - set(shapes)
+            if missing:
+                raise ValueError(f"the agent lacks {sorted(missing)[:5]} (this run's agents hold them)")
+            wanted = self.exact
+        else:
+            raise ValueError(f"part must be 'full' or 'policy', got {part!r}")
+        for name, (shape, dtype) in shapes.items():
+            expected = wanted.get(name) or (self._optional(name) if part == "full" else None)
+            if expected is None:
+                raise ValueError(f"tensor {name!r} is not part of this run's agents")
+            want_shape, want_dtype = expected
+            if dtype != want_dtype or (want_shape is not None and tuple(shape) != want_shape):
+                raise ValueError(f"tensor {name!r} is {dtype} {list(shape)}; this run's agents hold "
+                                 f"{want_dtype} {list(want_shape) if want_shape is not None else '(any length)'}")
+
+    def _optional(self, name: str) -> tuple[tuple[int, ...] | None, str] | None:
+        """Optimiser slots, learning rates and the torch generator: their shape from the name."""
+        if name == "rng.torch":
+            return None, "uint8"  # its length is checked by check_state
+        optimizer, _, rest = name.partition(".")
+        if optimizer not in self.optimizers:
+            return None
+        index, _, slot = rest.partition(".")
+        if not index.isdigit() or int(index) >= len(self.parameters) or slot not in ADAM_SLOTS:
+            return None
+        return ((), "float32") if slot == "step" else (self.parameters[int(index)], "float32")
+
+    def check_state(self, state: Mapping[str, Any], part: str = "full") -> None:
+        """The same check on a ``{name: ndarray or WireTensor}`` state."""
+        shapes = {name: (tuple(value.shape), str(value.dtype)) for name, value in state.items()}
+        self.check(shapes, part)
+        torch_rng = shapes.get("rng.torch")
+        if torch_rng is not None and (len(torch_rng[0]) != 1 or torch_rng[0][0] > RNG_TORCH_MAX):
+            raise ValueError(f"tensor 'rng.torch' must be at most {RNG_TORCH_MAX} bytes")
+
+
+def _names_differ(given: set[str], wanted: set[str]) -> str:
+    extra, missing = sorted(given - wanted)[:5], sorted(wanted - given)[:5]
+    return f"the agent's tensors do not match this run's: unexpected {extra}, missing {missing}"
