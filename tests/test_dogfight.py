@@ -293,3 +293,22 @@ def test_ppo_learner_trains_and_evaluates_on_the_dogfight():
     assert np.isfinite(list(stats.values())).all()
     assert evaluation.descriptor.shape == (2,) and (np.abs(evaluation.descriptor) <= 1).all()
     assert evaluation.fitness == float(int(evaluation.fitness))  # the eval reward: whole lock steps
+
+
+def test_the_energy_terms_of_the_potential_by_hand():
+    """Red 600 m above the floor (margin 2000 m) at 90 m/s (margin 120 m/s): the floor term is
+    -w_floor * (1 - 600/2000) = -0.7 w_floor and the stall term -w_stall * (1 - 90/120) = -0.25 w_stall."""
+    options = {"red": _ic(alt=1600.0, speed=90.0), "blue": _ic(north=3000.0, heading=90.0)}
+    plain = DogfightEnv()
+    plain.reset(seed=0, options=options)
+    energy = DogfightEnv(w_floor=2.0, w_stall=4.0)
+    energy.reset(seed=0, options=options)
+    e = energy.engagement
+    assert e.own.altitude == pytest.approx(1600.0, abs=1.0) and e.own.speed == pytest.approx(90.0, abs=0.5)
+    low, slow = 1 - (e.own.altitude - 1000.0) / 2000.0, 1 - e.own.speed / 120.0
+    assert energy._phi(e) - plain._phi(plain.engagement) == pytest.approx(-2.0 * low - 4.0 * slow, abs=1e-9)
+    high = DogfightEnv(w_floor=2.0, w_stall=4.0)
+    high.reset(seed=0, options={"red": _ic(alt=5000.0, speed=250.0), "blue": _ic(north=3000.0, heading=90.0)})
+    baseline = DogfightEnv()
+    baseline.reset(seed=0, options={"red": _ic(alt=5000.0, speed=250.0), "blue": _ic(north=3000.0, heading=90.0)})
+    assert high._phi(high.engagement) == pytest.approx(baseline._phi(baseline.engagement), abs=1e-12)  # none up high

@@ -67,7 +67,9 @@ class DogfightEnv(gym.Env):
     ``reward_mode="shaped"`` adds potential-based shaping
     ``gamma * Phi(s') - Phi(s)`` (``Phi(terminal) = 0``), which leaves the optimal policy
     unchanged: ``Phi = w_track (1 - ATA_red / pi) + w_tail (1 - AA_blue / pi)
-    - w_threat (1 - ATA_blue / pi) + w_range exp(-max(0, range - lock_range) / range_scale)``.
+    - w_threat (1 - ATA_blue / pi) + w_range exp(-max(0, range - lock_range) / range_scale)
+    - w_floor max(0, 1 - (altitude_red - floor) / floor_margin) - w_stall max(0, 1 - speed_red / stall_margin)``
+    (the last two, 0 by default, make red's energy visible before it sinks into the floor).
     ``info["reward_eval"] + info["reward_shaping"] == reward`` always.
 
     ## Starting state
@@ -93,7 +95,8 @@ class DogfightEnv(gym.Env):
     Every number above is a constructor argument: ``decimation``, ``sim_hz``, ``max_steps``,
     ``lock_cone_deg``, ``lock_range_m``, ``lock_limit``, ``lock_counting``, ``floor_m``,
     ``ceiling_m``, ``half_width_m``, the start ranges, ``reward_mode``, ``lock_reward``,
-    ``out_of_bounds_penalty``, the shaping weights ``w_*``, ``range_scale_m`` and
+    ``out_of_bounds_penalty``, the shaping weights ``w_*``, ``range_scale_m``, ``floor_margin_m``,
+    ``stall_margin_mps`` and
     ``shaping_gamma``, ``opponent`` (a callable from blue's observation to blue's action, for
     self-play; default the expert), ``expert`` (its ExpertParams), ``origin`` (geodetic
     latitude and longitude of the arena centre), ``fuel_fraction`` (of the F-16's internal
@@ -132,6 +135,10 @@ class DogfightEnv(gym.Env):
         w_threat: float = 1.0,
         w_range: float = 1.0,
         range_scale_m: float = 3000.0,
+        w_floor: float = 0.0,
+        floor_margin_m: float = 2000.0,
+        w_stall: float = 0.0,
+        stall_margin_mps: float = 120.0,
         opponent: Opponent | None = None,
         expert: ExpertParams | dict | None = None,
         origin: tuple[float, float] = (0.0, 0.0),
@@ -156,6 +163,7 @@ class DogfightEnv(gym.Env):
         self.shaping_gamma = shaping_gamma
         self.weights = (w_track, w_tail, w_threat, w_range)
         self.range_scale_m = range_scale_m
+        self.energy_weights = (w_floor, floor_margin_m, w_stall, stall_margin_mps)
         # a dict from a config file, e.g. {rule: literal}
         self.opponent = opponent
         self.expert = expert if isinstance(expert, ExpertParams) else ExpertParams(**(expert or {}))
@@ -221,8 +229,12 @@ class DogfightEnv(gym.Env):
         """Red's shaping potential: pointing at blue, sitting on its tail, out of its cone, in range."""
         w_track, w_tail, w_threat, w_range = self.weights
         excess = max(0.0, e.range_m - self.lock_range_m)
+        w_floor, floor_margin, w_stall, stall_margin = self.energy_weights
+        low = max(0.0, 1 - (e.own.altitude - self.arena.floor_m) / floor_margin)
+        slow = max(0.0, 1 - e.own.speed / stall_margin)
         return (w_track * (1 - e.ata / math.pi) + w_tail * (1 - e.aspect / math.pi)
-                - w_threat * (1 - e.threat_ata / math.pi) + w_range * math.exp(-excess / self.range_scale_m))
+                - w_threat * (1 - e.threat_ata / math.pi) + w_range * math.exp(-excess / self.range_scale_m)
+                - w_floor * low - w_stall * slow)
 
     def step(self, action):
         if self._red is None:
