@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
+import threading
 import time
 from collections import OrderedDict
 from pathlib import Path
@@ -20,6 +22,7 @@ import numpy as np
 
 from pdo import protocol
 from pdo.config import ArchiveConfig, GridArchiveConfig
+from pdo.files import atomic_write_bytes
 from pdo.protocol import POLICY_PARTS as _POLICY_PARTS
 from pdo.protocol import (
     AgentSubmission,
@@ -37,7 +40,7 @@ from .base import Archive
 from .elite import Elite
 from .grid import GridArchive
 from .journal import Journal
-from .persistence import load_archive
+from .persistence import document_from_export, encode_document, load_archive
 from .priority import PriorityArchive
 
 if TYPE_CHECKING:
@@ -46,6 +49,8 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 SNAPSHOT_NAME = "archive.pdoa"
 JOURNAL_NAME = "archive.journal"
+#: the journal of the records a background snapshot is writing; deleted once the snapshot is on disk
+PREVIOUS_JOURNAL_NAME = "archive.journal.prev"
 #: full states of elites lately handed out in part (to the diversifier), kept so that a diversified
 #: agent can be completed from its parent even when the parent was evicted during the phase
 HANDED_OUT_STATES = 64
@@ -87,6 +92,8 @@ class ArchiveBook:
         self._rejected: set[str] = set()  # request ids answered "not inserted" (idempotent replies)
         self._handed_out: OrderedDict[str, dict[str, np.ndarray]] = OrderedDict()
         self.journal: Journal | None = None
+        self._snapshotter: threading.Thread | None = None
+        self._snapshot_failed = False
         self._load_durable()
 
     @property
@@ -111,10 +118,13 @@ class ArchiveBook:
                       "copy, or move it away to start empty)", snapshot)
             raise
         # recovery cuts a torn tail and sets damaged records aside before anything is appended, so
-        # that no acknowledged record lands behind bytes the reader cannot pass
-        recovery = Journal.recover(self.directory / JOURNAL_NAME)
+        # that no acknowledged record lands behind bytes the reader cannot pass; a previous journal
+        # is one whose background snapshot never reached the disk
+        previous = self.directory / PREVIOUS_JOURNAL_NAME
+        records = [*(Journal.recover(previous).records if previous.exists() else []),
+                   *Journal.recover(self.directory / JOURNAL_NAME).records]
         replayed = 0
-        for record in recovery.records:
+        for record in records:
             try:
                 self._check_bounds(record)
             except ValueError as exc:  # journaled by an older build without the run's bounds
@@ -125,6 +135,8 @@ class ArchiveBook:
             log.info("replayed %d journaled elites", replayed)
         self.journal = Journal(self.directory / JOURNAL_NAME)
         self.dirty = replayed > 0
+        if previous.exists():
+            self.snapshot()  # everything replayed is in memory: one durable file again, then one journal
 
     @staticmethod
     def read(config: ArchiveConfig, directory: str | Path) -> Archive:
@@ -132,9 +144,10 @@ class ArchiveBook:
         directory = Path(directory)
         snapshot = directory / SNAPSHOT_NAME
         archive = load_archive(snapshot) if snapshot.exists() else make_archive(config)
-        for record in Journal.read(directory / JOURNAL_NAME):
-            if record["id"] not in archive:
-                _add_record(archive, record)
+        for name in (PREVIOUS_JOURNAL_NAME, JOURNAL_NAME):
+            for record in Journal.read(directory / name):
+                if record["id"] not in archive:
+                    _add_record(archive, record)
         return archive
 
     def _check_bounds(self, record: dict) -> None:
@@ -281,12 +294,54 @@ class ArchiveBook:
     # ------------------------------------------------------------------ persistence
 
     def snapshot(self) -> Path:
-        """Atomic snapshot of the whole archive, then the journal it makes redundant is emptied."""
+        """Atomic snapshot of the whole archive, then the journal(s) it makes redundant are emptied.
+        On the calling thread: at the start, at the end, and when a background snapshot failed."""
+        self.wait_for_snapshot()
         path = self.directory / SNAPSHOT_NAME
         self.archive.save(path)
         self.journal.truncate()
+        (self.directory / PREVIOUS_JOURNAL_NAME).unlink(missing_ok=True)
         self.dirty = False
         return path
+
+    def snapshot_in_background(self) -> bool:
+        """Start a snapshot that does not hold up the serving thread; False if one is still running.
+
+        Here (the serving thread): a shallow copy of the archive's contents, and the journal moves
+        aside as the previous journal while new records go to a fresh one. The writer thread encodes
+        and writes the snapshot, then deletes the previous journal. A crash in between loses
+        nothing: the start replays the previous journal, then the current one."""
+        if self._snapshotter is not None and self._snapshotter.is_alive():
+            return False
+        if self._snapshot_failed or (self.directory / PREVIOUS_JOURNAL_NAME).exists():
+            self._snapshot_failed = False
+            self.snapshot()  # the last background one did not finish: one full snapshot here
+            return True
+        self._snapshotter = threading.Thread(target=self._write_snapshot, args=(self._rotate(),),
+                                             name="archive-snapshot", daemon=True)
+        self._snapshotter.start()
+        return True
+
+    def _rotate(self) -> tuple:
+        """The archive's contents as of now, and the journal of their records moved aside."""
+        export = (self.archive.kind, *self.archive._export())
+        self.journal.close()
+        os.replace(self.directory / JOURNAL_NAME, self.directory / PREVIOUS_JOURNAL_NAME)
+        self.journal = Journal(self.directory / JOURNAL_NAME)
+        self.dirty = False
+        return export
+
+    def _write_snapshot(self, export: tuple) -> None:
+        try:
+            atomic_write_bytes(self.directory / SNAPSHOT_NAME, encode_document(document_from_export(*export)))
+            (self.directory / PREVIOUS_JOURNAL_NAME).unlink(missing_ok=True)
+        except Exception:  # a full disk: the previous journal stays, the next snapshot is a full one
+            log.exception("archive: background snapshot failed; its records stay in %s", PREVIOUS_JOURNAL_NAME)
+            self._snapshot_failed = True
+
+    def wait_for_snapshot(self, timeout: float | None = None) -> None:
+        if self._snapshotter is not None:
+            self._snapshotter.join(timeout)
 
     def close(self) -> None:
         self.snapshot()

@@ -83,7 +83,13 @@ def register_kind(kind: str, cls: type[Archive]) -> None:
 
 def archive_to_document(archive: Archive) -> dict[str, Any]:
     """The msgpack-ready document of ``archive`` (TypeError for a payload the codec lacks)."""
-    params, counters, entries = archive._export()
+    return document_from_export(archive.kind, *archive._export())
+
+
+def document_from_export(kind: str, params: dict[str, Any], counters: dict[str, int],
+                         entries: list[tuple[Any, int]]) -> dict[str, Any]:
+    """The document of an archive's ``_export()``: taken on the serving thread (a shallow copy, cheap),
+    encoded on another (elites and their payloads are never mutated once admitted)."""
     elites = [
         {
             "id": e.id,
@@ -102,7 +108,7 @@ def archive_to_document(archive: Archive) -> dict[str, Any]:
     return {
         "format": FORMAT,
         "schema_version": SCHEMA_VERSION,
-        "kind": archive.kind,
+        "kind": kind,
         "params": params,
         "counters": counters,
         "elites": elites,

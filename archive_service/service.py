@@ -57,7 +57,7 @@ class ArchiveService:
         if self.book.dirty and now - self._last_snapshot >= self.config.logging.snapshot_interval_s:
             self._last_snapshot = now
             try:
-                self.book.snapshot()
+                self.book.snapshot_in_background()  # queries go on being answered meanwhile
             except Exception:
                 log.exception("archive: snapshot failed; the journal still holds every acknowledged elite")
         if now - self._last_stats >= 1.0:
