@@ -36,7 +36,7 @@ from pathlib import Path
 import yaml
 import zenoh
 
-from pdo import __version__, protocol
+from pdo import __version__, access, protocol
 from pdo.cli_args import add_config_arguments, commented_yaml, config_from_args, config_sections
 from pdo.config import ZenohConfig
 from pdo.config_loader import ConfigError
@@ -54,8 +54,18 @@ FORMATTER = argparse.RawDescriptionHelpFormatter
 # ---------------------------------------------------------------------- clients of a running run
 
 
-def _session(connect: list[str], zenoh_config: Path | None = None) -> zenoh.Session:
-    return open_client(ZenohConfig(connect=connect, config_file=zenoh_config), connect)
+def _session(connect: list[str], zenoh_config: Path | None = None, credentials: Path | None = None) -> zenoh.Session:
+    """A client of the router; with a run's credentials file, logged in as its read-only viewer."""
+    login = access.load_login(credentials, "viewer") if credentials is not None else None
+    return open_client(ZenohConfig(connect=connect, config_file=zenoh_config), connect, login)
+
+
+def _credentials(args: argparse.Namespace) -> Path | None:
+    """--credentials, else the run directory's own file (none where the run has no generated ACL)."""
+    if args.credentials is not None or args.run_dir is None:
+        return args.credentials
+    path = args.run_dir / access.CREDENTIALS
+    return path if path.exists() else None
 
 
 def discover_run(session: zenoh.Session, timeout: float = 5.0) -> str:
@@ -75,10 +85,15 @@ def _add_connection_arguments(parser: argparse.ArgumentParser) -> None:
                         help="router endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
     parser.add_argument("--run-id", help="the run to read (default: the first run that answers on the router)")
     parser.add_argument("--zenoh-config", type=Path, metavar="FILE", help="a Zenoh JSON5 file (TLS)")
+    parser.add_argument("--run-dir", type=Path, metavar="DIR",
+                        help="the run's directory: log in as its viewer (DIR/access/credentials.json), as a run "
+                        "with the generated access control requires")
+    parser.add_argument("--credentials", type=Path, metavar="FILE",
+                        help="a run's access/credentials.json, copied from its run directory (viewer login)")
 
 
 def status(args: argparse.Namespace) -> int:
-    session = _session(args.connect, args.zenoh_config)
+    session = _session(args.connect, args.zenoh_config, _credentials(args))
     try:
         keys = _keys(session, args.run_id)
         data = request_json(session, keys.coordinator_status)
@@ -119,7 +134,7 @@ def _print_method_state(data: dict) -> None:
 
 
 def archive(args: argparse.Namespace) -> int:
-    session = _session(args.connect, args.zenoh_config)
+    session = _session(args.connect, args.zenoh_config, _credentials(args))
     try:
         keys = _keys(session, args.run_id)
         if args.what in ("stats", "elites"):
@@ -211,7 +226,7 @@ def _add_worker(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--index", type=int, help="ask for this learner index")
     parser.add_argument("--run-dir", type=Path, help="local folder for checkpoints (default runs/<run>-<host>-...)")
     parser.add_argument("--zenoh-config", type=Path, metavar="FILE",
-                        help="this host's Zenoh JSON5 (TLS): deploy/zenoh/worker.json5")
+                        help="this host's Zenoh JSON5 (TLS, its role's certificate): deploy/zenoh/<role>.json5")
     parser.add_argument("--wait", type=float, default=60.0, metavar="SECONDS",
                         help="how long to wait for the router and the coordinator to come up (default: 60)")
     parser.set_defaults(func=worker_command)

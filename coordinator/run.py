@@ -26,6 +26,7 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
+from pdo import access
 from pdo.bus import TransportError
 from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.config_loader import save_config
@@ -129,7 +130,10 @@ class Coordinator:
     def _open(self, config: RunConfig, run_dir: Path, max_restarts: int) -> None:
         self.low_disk = check_free_space(run_dir, config.logging.min_free_disk_mb, self.console)
         self.config_path = save_config(config, run_dir / "config.yaml")
-        self.bus = ZenohBus(open_router(config.zenoh))
+        # per-run identities and the ACL the router enforces (pdo.access); workers started here log in
+        # from run_dir/access/, which they cannot do from other hosts
+        remote_workers = not (self.local_learners and self.local_services)
+        self.bus = ZenohBus(open_router(config.zenoh, access.prepare(config, run_dir, remote_workers)))
         self.ports = connect(self.bus, "coordinator", self.keys, handlers={
             "status": lambda _request, _key: self.run_status(), "join": lambda request, _key: self.join(request)})
         self.remote: dict[tuple[str, int], ActorInfo] = {}

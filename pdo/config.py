@@ -277,6 +277,13 @@ class ZenohConfig(StrictModel):
     config_file: Path | None = Field(
         None, description="A Zenoh JSON5 config (e.g. deploy/zenoh/*.json5 for TLS); the fields above override it."
     )
+    access_control: bool = Field(
+        True, description="The router lets each role use only its own keys (an ACL derived from the wiring, "
+        "docs/security.md). Without config_file the coordinator writes per-run credentials to "
+        "RUN_DIR/access/ (0600) for its workers and `pdo status --run-dir`; with one, roles are told apart by "
+        "their TLS certificates' common names (deploy/make-certs.sh). Off: any client of the router may do "
+        "anything (e.g. your own config_file's ACL, or workers joining from other hosts over plain TCP)."
+    )
 
     @field_validator("listen", "connect")
     @classmethod

@@ -10,6 +10,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from . import access
 from .bus import Bus
 from .config import RunConfig
 from .config_loader import load_config
@@ -75,13 +76,16 @@ def run_worker(args: argparse.Namespace, role: str, index: int,
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())
-    bus = ZenohBus(open_client(config.zenoh, args.connect))
+    run_dir = args.run_dir or args.config.parent
+    # the coordinator's per-run credentials, where it wrote them (pdo.access); none: certificates or no ACL
+    credentials = access.login(run_dir, role, index) if config.zenoh.access_control else None
+    bus = ZenohBus(open_client(config.zenoh, args.connect, credentials))
     keys = RunKeys(config.run_id)
     token = bus.token(keys.alive(role, index))
     timeout = config.zenoh.coordinator_timeout_s
     watch = CoordinatorWatch(bus, keys, stop, timeout) if timeout else None
     try:
-        body(config, args.run_dir or args.config.parent, bus, stop)
+        body(config, run_dir, bus, stop)
     finally:
         if watch is not None:
             watch.close()

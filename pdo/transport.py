@@ -4,13 +4,17 @@ All payloads are :mod:`pdo.protocol` messages (msgpack) or their JSON form; noth
 the wire. Facts (zenoh-python 1.10): a session in ``mode: router`` routes between clients, so
 no zenohd is needed; multicast scouting is off and endpoints are explicit; large payloads go
 with ``CongestionControl.BLOCK``; a ``Query`` must be dropped (``with query:``) or the caller
-waits for its timeout; every session must be closed or interpreter exit can hang.
+waits for its timeout; every session must be closed or interpreter exit can hang. A run's
+access control (pdo.access) reaches Zenoh here: the router loads its ACL and usrpwd dictionary,
+clients log in with their role's user and password.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+from dataclasses import dataclass
+from pathlib import Path
 from typing import TypeVar
 
 import zenoh
@@ -24,10 +28,21 @@ from .protocol import Message
 
 log = logging.getLogger(__name__)
 M = TypeVar("M", bound=Message)
+Login = tuple[str, str]  # a client's usrpwd user and password
+
+
+@dataclass(frozen=True)
+class RouterAccess:
+    """What a router enforces: an ``access_control`` section and, for per-run users, the usrpwd
+    dictionary file (``user:password`` lines); without one the clients' certificates identify them."""
+
+    acl: dict
+    dictionary_file: Path | None = None
 
 
 def session_config(mode: str, zconfig: ZenohConfig, listen: list[str] | None = None,
-                   connect: list[str] | None = None) -> zenoh.Config:
+                   connect: list[str] | None = None, access: RouterAccess | None = None,
+                   login: Login | None = None) -> zenoh.Config:
     config = zenoh.Config.from_file(str(zconfig.config_file)) if zconfig.config_file else zenoh.Config()
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("scouting/multicast/enabled", json.dumps(zconfig.multicast_scouting))
@@ -36,17 +51,26 @@ def session_config(mode: str, zconfig: ZenohConfig, listen: list[str] | None = N
         config.insert_json5("listen/endpoints", json.dumps(listen))
     if connect:
         config.insert_json5("connect/endpoints", json.dumps(connect))
+    if access is not None:  # replaces any access_control of the user's file
+        config.insert_json5("access_control", json.dumps(access.acl))
+        if access.dictionary_file is not None:
+            config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(access.dictionary_file)))
+    if login is not None:
+        config.insert_json5("transport/auth/usrpwd/user", json.dumps(login[0]))
+        config.insert_json5("transport/auth/usrpwd/password", json.dumps(login[1]))
     return config
 
 
-def open_router(zconfig: ZenohConfig) -> zenoh.Session:
-    """The coordinator's session: it *is* the router other processes connect to."""
-    return zenoh.open(session_config("router", zconfig, listen=zconfig.listen))
+def open_router(zconfig: ZenohConfig, access: RouterAccess | None = None) -> zenoh.Session:
+    """The coordinator's session: it *is* the router other processes connect to (enforcing ``access``)."""
+    return zenoh.open(session_config("router", zconfig, listen=zconfig.listen, access=access))
 
 
-def open_client(zconfig: ZenohConfig, connect: list[str] | None = None) -> zenoh.Session:
-    """A worker's session: a client of the router(s) in ``connect`` (default: the listen endpoints)."""
-    return zenoh.open(session_config("client", zconfig, connect=connect or zconfig.connect or zconfig.listen))
+def open_client(zconfig: ZenohConfig, connect: list[str] | None = None, login: Login | None = None) -> zenoh.Session:
+    """A worker's session: a client of the router(s) in ``connect`` (default: the listen endpoints),
+    logged in as ``login`` where the run has per-run credentials."""
+    return zenoh.open(session_config("client", zconfig, connect=connect or zconfig.connect or zconfig.listen,
+                                     login=login))
 
 
 def _replies(session: zenoh.Session, key: str, payload: bytes | None, timeout: float):

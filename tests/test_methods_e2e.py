@@ -84,7 +84,7 @@ def test_a_dvd_learner_killed_mid_run_rejoins_the_lockstep(tmp_path, free_port):
     run_id = f"dvd-kill-{free_port}"
     command = [sys.executable, "-m", "pdo.coordinator.cli", "run", str(SMOKE / "dvd-pendulum.yaml"),
                "--run-dir", str(run), f"--set=zenoh.listen=[tcp/127.0.0.1:{free_port}]", f"--set=run_id={run_id}",
-               "--set=budget.env_steps_per_learner=1024"]
+               "--set=budget.env_steps_per_learner=1024", "--set=zenoh.access_control=false"]
     coordinator = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     session = _client(free_port)
     keys = RunKeys(run_id)

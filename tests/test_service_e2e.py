@@ -147,8 +147,11 @@ def test_status_join_kill_and_restart_lose_nothing(tmp_path, free_port):
     port = free_port
     run = tmp_path / "run"
     # a budget no learner reaches: the test ends the run with SIGTERM (the wall-clock limit is a backstop)
+    # a worker from another terminal joins over plain TCP, which has no credentials: access control off
+    # (tests/test_access_control.py runs a whole run with it on)
     coordinator = _coordinator(run, port, "budget.env_steps_per_learner=10000000", "budget.wall_time_s=400",
-                               "exploitation.interval_steps=100000000", "learner.eval_interval=4")
+                               "exploitation.interval_steps=100000000", "learner.eval_interval=4",
+                               "zenoh.access_control=false")
     session = None
     try:
         # the commands a user types, then the same queries from this process

@@ -1,0 +1,231 @@
+"""Who may do what on a run's router: one identity per role and a Zenoh ACL derived from the wiring.
+
+The coordinator's router enforces :func:`access_control` (Zenoh 1.x ``access_control``, default
+deny). Every permission comes from a port in :data:`pdo.wiring.WIRING`, so the rules cannot drift
+from what the roles declare; the few exchanges outside the wiring (liveliness, ``pdo worker``'s
+join, run discovery) are listed here. Identities: per-run user names (``learner-0`` ...
+``learner-<max_population - 1>``, ``diversifier``, ``archive``, ``coordinator``, ``viewer``) whose
+passwords the coordinator writes into the run directory, and certificate common names
+(``pdo-learner`` ...; ``deploy/make-certs.sh``) for multi-host TLS runs, where a learner's
+certificate names its role, not its index. docs/security.md says what this does and does not cover.
+
+Zenoh 1.10 facts this relies on, each checked on 127.0.0.1 (tests/test_access_control.py):
+
+* a rule matches a message only if one of its key expressions *includes* the message's key (a
+  subscription on ``learner/*/status`` needs a rule on ``learner/*/status`` or wider);
+* only the router's links to clients are checked, never its own session (the coordinator);
+* publishing: ingress ``put`` from the publisher, and egress ``declare_subscriber`` towards it
+  for each matching subscription (a declared publisher sends nothing to a subscriber it was
+  never told of); subscribing: ingress ``declare_subscriber`` and egress ``put``;
+* a query: ingress ``query`` and egress ``reply`` for the caller; ingress ``declare_queryable``,
+  egress ``query`` and ingress ``reply`` for the responder. Reply errors are ``reply`` messages
+  too; a denied query ends at once without a reply;
+* liveliness: ingress ``liveliness_token`` from the holder; ingress
+  ``declare_liveliness_subscriber`` and egress ``liveliness_token`` towards a watcher;
+* a router with a usrpwd ``dictionary_file`` refuses clients without (or with wrong)
+  credentials, and a router without one refuses a client that offers them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import itertools
+import json
+import logging
+import os
+import secrets
+import shutil
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import zenoh
+
+from .config import BANDIT_METHODS, RunConfig
+from .files import atomic_write_bytes
+from .keys import ANY_RUN_STATUS, RunKeys
+from .transport import Login, RouterAccess
+from .wiring import WIRING, Port
+
+log = logging.getLogger(__name__)
+ROLES = ("learner", "diversifier", "archive", "coordinator", "viewer")
+ACCESS_DIR = "access"
+CREDENTIALS = f"{ACCESS_DIR}/credentials.json"  # run id and every identity's password (0600)
+DICTIONARY = f"{ACCESS_DIR}/usrpwd.txt"  # the router's usrpwd dictionary_file (0600)
+ACL_FILE = f"{ACCESS_DIR}/acl.json"  # what the router enforces, for reading
+ANY = "*"  # the learner index of a certificate's identity: any learner
+#: the queries a viewer may send: these ports, asked instead of served
+VIEWER_READS = (("archive", "stats"), ("archive", "elites"), ("archive", "elite"), ("coordinator", "status"))
+#: liveliness tokens each role watches (pdo/process.py: the coordinator; learner/worker.py: the archive)
+WATCHES = {"learner": ("archive", "coordinator"), "diversifier": ("coordinator",), "archive": ("coordinator",)}
+_WILD = "ACLANY"  # a key chunk handed to the wiring's key functions, then made a '*'
+_SUBSCRIBE = ("inbox", "latest")
+_SERVE = ("serve", "serve_json", "serve_batched")
+
+
+@dataclass(frozen=True, order=True)
+class Grant:
+    flow: str  # ingress: from the identity to the router; egress: from the router towards it
+    message: str  # a Zenoh ACL message kind
+    key: str
+
+
+@dataclass(frozen=True)
+class Identity:
+    role: str
+    index: int | str = 0  # ANY: a certificate's learner, whatever its index
+
+    @property
+    def user(self) -> str:
+        return f"learner-{self.index}" if self.role == "learner" else self.role
+
+
+def user_name(role: str, index: int = 0) -> str:
+    return Identity(role, index).user
+
+
+def _wild(key: str) -> str:
+    return "/".join("*" if chunk == _WILD else chunk for chunk in key.split("/"))
+
+
+def _pattern(port: Port, keys: RunKeys, index: int | str) -> str:
+    """The key expression of ``port`` for learner ``index``; ANY, a per-learner port's index and extra
+    key arguments (an elite id) become ``*``."""
+    named = [name for name, p in inspect.signature(port.key).parameters.items()
+             if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)][2:]
+    index = _WILD if index == ANY or port.per_learner else index
+    return _wild(port.key(keys, index, **dict.fromkeys(named, _WILD)))
+
+
+def _ports(role: str, config: RunConfig) -> tuple[Port, ...]:
+    lockstep = config.method in BANDIT_METHODS
+    if role == "viewer":
+        served = {(r, p.name): p for r in WIRING for p in WIRING[r] if p.kind in _SERVE}
+        return tuple(dataclasses.replace(served[read], kind="ask") for read in VIEWER_READS)
+    extra = {"learner": "lockstep_member", "coordinator": "lockstep_hub"}.get(role) if lockstep else None
+    return WIRING[role] + (WIRING[extra] if extra else ())
+
+
+def _subscriptions(config: RunConfig, keys: RunKeys) -> list[str]:
+    """Every subscription any role declares, over all learner indices."""
+    return sorted({_pattern(p, keys, ANY) for role in ("learner", "diversifier", "archive", "coordinator")
+                   for p in _ports(role, config) if p.kind in _SUBSCRIBE})
+
+
+def _port_grants(kind: str, key: str, subscriptions: Iterable[str]) -> list[Grant]:
+    if kind == "publish":
+        expr = zenoh.KeyExpr(key)
+        return [Grant("ingress", "put", key), *(Grant("egress", "declare_subscriber", s) for s in subscriptions
+                                                if zenoh.KeyExpr(s).intersects(expr))]
+    if kind in _SUBSCRIBE:
+        return [Grant("ingress", "declare_subscriber", key), Grant("egress", "put", key)]
+    if kind in _SERVE:
+        return [Grant("ingress", "declare_queryable", key), Grant("egress", "query", key),
+                Grant("ingress", "reply", key)]
+    if kind == "ask":
+        return [Grant("ingress", "query", key), Grant("egress", "reply", key)]
+    raise ValueError(f"unknown port kind {kind!r}")
+
+
+def _watch(key: str) -> list[Grant]:
+    return [Grant("ingress", "declare_liveliness_subscriber", key), Grant("ingress", "liveliness_query", key),
+            Grant("egress", "liveliness_token", key)]
+
+
+def grants(config: RunConfig, identity: Identity, joins: bool = False) -> set[Grant]:
+    """Everything ``identity`` may do on the run's router. ``joins``: it may also find the run and ask
+    the coordinator for an index (``pdo worker``, for certificate identities)."""
+    keys, role, index = RunKeys(config.run_id), identity.role, identity.index
+    subscriptions = _subscriptions(config, keys)
+    out = {g for port in _ports(role, config)
+           for g in _port_grants(port.kind, _pattern(port, keys, index), subscriptions)}
+    if role != "viewer":
+        out.add(Grant("ingress", "liveliness_token", _wild(keys.alive(role, _WILD if index == ANY else index))))
+        watched = [keys.alive_all] if role == "coordinator" else [keys.alive(r) for r in WATCHES[role]]
+        out.update(g for key in watched for g in _watch(key))
+    if role == "viewer" or joins:  # ANY_RUN_STATUS is asked with a wildcard and answered on the run's key
+        out.update({Grant("ingress", "query", ANY_RUN_STATUS), Grant("egress", "reply", keys.coordinator_status)})
+    if joins:
+        out.update(_port_grants("ask", keys.coordinator_join, ()))
+    return out
+
+
+def user_identities(config: RunConfig) -> list[Identity]:
+    return [*(Identity("learner", i) for i in range(config.max_population)),
+            *(Identity(role) for role in ROLES if role != "learner")]
+
+
+def _subjects(config: RunConfig) -> list[tuple[dict, set[Grant]]]:
+    """(subject, grants): every per-run user, then every role's certificate common name."""
+    users = [({"id": f"user {i.user}", "usernames": [i.user]}, grants(config, i)) for i in user_identities(config)]
+    certs = [({"id": f"cert pdo-{role}", "cert_common_names": [f"pdo-{role}"]},
+              grants(config, Identity(role, ANY if role == "learner" else 0), joins=role in WATCHES))
+             for role in ROLES]  # the workers (WATCHES' roles) may join with `pdo worker`
+    return users + certs
+
+
+def access_control(config: RunConfig) -> dict:
+    """The router's ``access_control`` section for this run: deny, except each identity's grants."""
+    rules, subjects, policies = [], [], []
+    for subject, granted in _subjects(config):
+        ids = []
+        for (flow, message), group in itertools.groupby(sorted(granted), key=lambda g: (g.flow, g.message)):
+            ids.append(f"{subject['id']}: {flow} {message}")
+            rules.append({"id": ids[-1], "permission": "allow", "flows": [flow], "messages": [message],
+                          "key_exprs": sorted({g.key for g in group})})
+        subjects.append(subject)
+        policies.append({"rules": ids, "subjects": [subject["id"]]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
+
+
+def credentials(config: RunConfig, secret: Callable[[], str] = lambda: secrets.token_hex(16)) -> dict:
+    """A fresh password for every per-run user (hex: no ':' or newline, which the dictionary file separates)."""
+    return {"run_id": config.run_id, "users": {i.user: secret() for i in user_identities(config)}}
+
+
+def _write_private(path: Path, text: str) -> None:
+    # created 0600 first: atomic_write_bytes keeps the mode of the file it replaces
+    os.close(os.open(path, os.O_WRONLY | os.O_CREAT, 0o600))
+    os.chmod(path, 0o600)
+    atomic_write_bytes(path, text.encode())
+
+
+def prepare(config: RunConfig, run_dir: Path, remote_workers: bool = False) -> RouterAccess | None:
+    """Write the run's access files (fresh passwords each start) and return what its router loads;
+    None when the run has no generated ACL. An earlier start's files always go: its workers must
+    not get back in, and a router without a dictionary refuses clients that offer credentials."""
+    directory = run_dir / ACCESS_DIR
+    shutil.rmtree(directory, ignore_errors=True)
+    mode = "off" if not config.zenoh.access_control else "certs" if config.zenoh.config_file else (
+        "off" if remote_workers else "users")
+    if mode == "off":
+        if config.zenoh.access_control:
+            log.warning("workers from other hosts over plain TCP cannot get this run's credentials: no access control "
+                        "(use TLS with per-role certificates, deploy/README.md)")
+        return None
+    directory.mkdir(mode=0o700)
+    os.chmod(directory, 0o700)  # whatever the umask
+    acl = access_control(config)
+    _write_private(run_dir / ACL_FILE, json.dumps(acl, indent=1))
+    if mode == "certs":  # the user's Zenoh file authenticates (mutual TLS): subjects by common name
+        return RouterAccess(acl)
+    issued = credentials(config)
+    _write_private(run_dir / DICTIONARY, "".join(f"{user}:{pw}\n" for user, pw in issued["users"].items()))
+    _write_private(run_dir / CREDENTIALS, json.dumps(issued, indent=1))
+    return RouterAccess(acl, (run_dir / DICTIONARY).resolve())
+
+
+def load_login(path: Path, role: str, index: int = 0) -> Login:
+    """``role``'s user and password from a credentials file."""
+    users = json.loads(Path(path).read_text())["users"]
+    user = user_name(role, index)
+    if user not in users:
+        raise ValueError(f"{path} has no credentials for {user}")
+    return user, users[user]
+
+
+def login(run_dir: Path, role: str, index: int = 0) -> Login | None:
+    """A worker's credentials from its run directory; None when the run has none (no generated ACL)."""
+    path = Path(run_dir) / CREDENTIALS
+    return load_login(path, role, index) if path.exists() else None
