@@ -346,8 +346,8 @@ class _LocalPublisher:
 class LocalBus(Bus):
     """The in-process bus: same semantics as Zenoh, no sockets, no threads of its own.
 
-    An inbox holds at most ``capacity`` messages and drops the oldest when full (Zenoh's FIFO
-    channel would block the publisher instead, which one thread cannot afford)."""
+    An inbox holds at most ``capacity`` messages and drops the oldest when full, as the Zenoh
+    bus's ring channels do (a flood must never block whoever delivers)."""
 
     def __init__(self) -> None:
         self._lock = threading.RLock()

@@ -134,7 +134,9 @@ class ZenohBus(Bus):
         return _ZenohPublisher(self.session, key)
 
     def inbox(self, key: str, expected: type[M], capacity: int = 64) -> Inbox[M]:
-        subscriber = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
+        # a ring drops the oldest when full: a flood must not block the session's receiving thread (a
+        # FIFO channel blocks it, and with it every query and liveliness change of this process)
+        subscriber = self.session.declare_subscriber(key, zenoh.handlers.RingChannel(capacity))
 
         def receive():
             sample = subscriber.try_recv()

@@ -179,3 +179,33 @@ def test_the_coordinator_and_the_lockstep_hub_survive_every_hostile_input(tmp_pa
         coordinator.close()
     print(f"coordinator and hub: {COUNTS['coordinator']} hostile inputs x {len(served)} queryables + "
           f"{len(heard)} subscribers")
+
+
+def test_a_learner_and_the_diversifier_survive_every_hostile_input(tmp_path, router):
+    from pdo.diversifier.worker import DiversifierWorker
+    from pdo.learner.worker import LearnerWorker
+
+    # PDO's workers (a DvD learner would wait out its lockstep timeout at every step with no hub here)
+    config = load_config("configs/smoke/pdo-pendulum.yaml", ["run_id=fuzz-workers"]).model_copy(
+        update={"zenoh": router})
+    keys = RunKeys(config.run_id)
+    sessions = [open_client(router) for _ in range(3)]
+    learner = LearnerWorker(config, 0, tmp_path, ZenohBus(sessions[0], owns_session=False))
+    diversifier = DiversifierWorker(config, tmp_path, ZenohBus(sessions[1], owns_session=False), threading.Event())
+    heard = sorted({*_keys("learner", keys)[1], *_keys("diversifier", keys)[1]})
+    try:
+        @settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
+        @given(payload=hostile())
+        def attack(payload):
+            _attack(sessions[2], [], heard, payload, "workers")
+
+        attack()
+        time.sleep(0.5)
+        learner.iterate()  # commands and lockstep messages that decode are obeyed or skipped; none raises
+        diversifier.step()
+    finally:
+        learner.close()
+        diversifier.close()
+        for session in sessions:
+            session.close()
+    print(f"learner and diversifier: {COUNTS['workers']} hostile inputs x {len(heard)} subscribers")
