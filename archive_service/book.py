@@ -40,7 +40,7 @@ from .base import Archive
 from .elite import Elite
 from .grid import GridArchive
 from .journal import Journal
-from .persistence import document_from_export, encode_document, load_archive
+from .persistence import IncrementalEncoder, load_archive
 from .priority import PriorityArchive
 
 if TYPE_CHECKING:
@@ -93,6 +93,7 @@ class ArchiveBook:
         self._handed_out: OrderedDict[str, dict[str, np.ndarray]] = OrderedDict()
         self.journal: Journal | None = None
         self._snapshotter: threading.Thread | None = None
+        self._encoder = IncrementalEncoder()  # the writer thread's: each elite encoded once
         self._snapshot_failed = False
         self._load_durable()
 
@@ -333,7 +334,7 @@ class ArchiveBook:
 
     def _write_snapshot(self, export: tuple) -> None:
         try:
-            atomic_write_bytes(self.directory / SNAPSHOT_NAME, encode_document(document_from_export(*export)))
+            atomic_write_bytes(self.directory / SNAPSHOT_NAME, self._encoder.encode(*export))
             (self.directory / PREVIOUS_JOURNAL_NAME).unlink(missing_ok=True)
         except Exception:  # a full disk: the previous journal stays, the next snapshot is a full one
             log.exception("archive: background snapshot failed; its records stay in %s", PREVIOUS_JOURNAL_NAME)

@@ -90,21 +90,7 @@ def document_from_export(kind: str, params: dict[str, Any], counters: dict[str, 
                          entries: list[tuple[Any, int]]) -> dict[str, Any]:
     """The document of an archive's ``_export()``: taken on the serving thread (a shallow copy, cheap),
     encoded on another (elites and their payloads are never mutated once admitted)."""
-    elites = [
-        {
-            "id": e.id,
-            "agent": encode_value(e.agent),
-            "fitness": e.fitness,
-            "descriptor": None if e.descriptor is None else list(e.descriptor),
-            "origin": e.origin,
-            "learner": e.learner,
-            "step": e.step,
-            "time": e.time,
-            "cell": e.cell,
-            "seq": seq,
-        }
-        for e, seq in entries
-    ]
+    elites = [_elite_record(e, seq) for e, seq in entries]
     return {
         "format": FORMAT,
         "schema_version": SCHEMA_VERSION,
@@ -113,6 +99,47 @@ def document_from_export(kind: str, params: dict[str, Any], counters: dict[str, 
         "counters": counters,
         "elites": elites,
     }
+
+
+def _elite_record(e: Any, seq: int) -> dict[str, Any]:
+    return {
+        "id": e.id,
+        "agent": encode_value(e.agent),
+        "fitness": e.fitness,
+        "descriptor": None if e.descriptor is None else list(e.descriptor),
+        "origin": e.origin,
+        "learner": e.learner,
+        "step": e.step,
+        "time": e.time,
+        "cell": e.cell,
+        "seq": seq,
+    }
+
+
+def _array_header(n: int) -> bytes:
+    if n < 16:
+        return bytes([0x90 | n])
+    return b"\xdc" + n.to_bytes(2, "big") if n < 1 << 16 else b"\xdd" + n.to_bytes(4, "big")
+
+
+class IncrementalEncoder:
+    """Snapshot bytes, identical to ``encode_document(document_from_export(...))``, that encode each
+    elite once: msgpack is compositional (a list is its header and its items' bytes), so the elites
+    packed for an earlier snapshot are reused and only new ones are encoded. An elite never changes
+    once admitted, and its id names it for good. Used by one thread at a time."""
+
+    def __init__(self) -> None:
+        self._packed: dict[str, bytes] = {}
+
+    def encode(self, kind: str, params: dict[str, Any], counters: dict[str, int],
+               entries: list[tuple[Any, int]]) -> bytes:
+        packed = {e.id: self._packed.get(e.id) or pack(_elite_record(e, seq)) for e, seq in entries}
+        self._packed = packed  # the evicted ones go
+        head = {"format": FORMAT, "schema_version": SCHEMA_VERSION}
+        content = {"kind": kind, "params": params, "counters": counters}
+        body = b"".join([bytes([0x80 | (len(content) + 1)]), *(pack(k) + pack(v) for k, v in content.items()),
+                         pack("elites"), _array_header(len(packed)), *packed.values()])
+        return pack({**head, "sha256": _digest(*head.values(), body), "body": body})
 
 
 def migrate(doc: dict[str, Any]) -> dict[str, Any]:

@@ -170,3 +170,14 @@ def test_a_background_snapshot_keeps_every_record_whatever_the_moment_of_a_crash
     service.ports.close()
     after = ArchiveBook(book.config, tmp_path / "archive")
     assert {e.id for e in after.archive} == {"a", "b", "during"}
+
+
+def test_the_incremental_snapshot_is_byte_identical_to_a_full_one():
+    from pdo.archive_service.persistence import IncrementalEncoder, document_from_export, encode_document
+
+    archive, encoder = PriorityArchive(3), IncrementalEncoder()
+    for number in range(5):  # the capacity of 3 evicts on merit as it goes
+        archive.add({"state": {"w": np.full(2, number, np.float32)}}, float(number % 4), elite_id=f"e{number}")
+        export = (archive.kind, *archive._export())
+        assert encoder.encode(*export) == encode_document(document_from_export(*export)), number
+    assert set(encoder._packed) == {e.id for e in archive}  # the evicted ones are dropped from the cache
