@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import threading
 import time
 from collections import OrderedDict
 from pathlib import Path
@@ -92,9 +91,8 @@ class ArchiveBook:
         self._rejected: set[str] = set()  # request ids answered "not inserted" (idempotent replies)
         self._handed_out: OrderedDict[str, dict[str, np.ndarray]] = OrderedDict()
         self.journal: Journal | None = None
-        self._snapshotter: threading.Thread | None = None
-        self._encoder = IncrementalEncoder()  # the writer thread's: each elite encoded once
-        self._snapshot_failed = False
+        self._encoder = IncrementalEncoder()  # the snapshot writer's: each elite encoded once
+        self.snapshot_failed = False
         self._load_durable()
 
     @property
@@ -296,8 +294,7 @@ class ArchiveBook:
 
     def snapshot(self) -> Path:
         """Atomic snapshot of the whole archive, then the journal(s) it makes redundant are emptied.
-        On the calling thread: at the start, at the end, and when a background snapshot failed."""
-        self.wait_for_snapshot()
+        On the calling thread: at the start, at the end, and after a background snapshot failed."""
         path = self.directory / SNAPSHOT_NAME
         self.archive.save(path)
         self.journal.truncate()
@@ -305,26 +302,16 @@ class ArchiveBook:
         self.dirty = False
         return path
 
-    def snapshot_in_background(self) -> bool:
-        """Start a snapshot that does not hold up the serving thread; False if one is still running.
-
-        Here (the serving thread): a shallow copy of the archive's contents, and the journal moves
-        aside as the previous journal while new records go to a fresh one. The writer thread encodes
-        and writes the snapshot, then deletes the previous journal. A crash in between loses
+    def begin_snapshot(self) -> tuple | None:
+        """The serving thread's part of a snapshot that does not hold it up: a shallow copy of the
+        archive's contents, and the journal moved aside as the previous journal while new records go
+        to a fresh one. Hand the result to :meth:`write_snapshot` on another thread. None: the last
+        one did not finish, so a full snapshot was taken here instead. A crash in between loses
         nothing: the start replays the previous journal, then the current one."""
-        if self._snapshotter is not None and self._snapshotter.is_alive():
-            return False
-        if self._snapshot_failed or (self.directory / PREVIOUS_JOURNAL_NAME).exists():
-            self._snapshot_failed = False
-            self.snapshot()  # the last background one did not finish: one full snapshot here
-            return True
-        self._snapshotter = threading.Thread(target=self._write_snapshot, args=(self._rotate(),),
-                                             name="archive-snapshot", daemon=True)
-        self._snapshotter.start()
-        return True
-
-    def _rotate(self) -> tuple:
-        """The archive's contents as of now, and the journal of their records moved aside."""
+        if self.snapshot_failed or (self.directory / PREVIOUS_JOURNAL_NAME).exists():
+            self.snapshot_failed = False
+            self.snapshot()
+            return None
         export = (self.archive.kind, *self.archive._export())
         self.journal.close()
         os.replace(self.directory / JOURNAL_NAME, self.directory / PREVIOUS_JOURNAL_NAME)
@@ -332,17 +319,16 @@ class ArchiveBook:
         self.dirty = False
         return export
 
-    def _write_snapshot(self, export: tuple) -> None:
+    def write_snapshot(self, export: tuple) -> None:
+        """Encode (each elite once) and write what :meth:`begin_snapshot` took, then drop the previous
+        journal. Never raises: on failure (a full disk) the previous journal stays and the next
+        snapshot is a full one."""
         try:
             atomic_write_bytes(self.directory / SNAPSHOT_NAME, self._encoder.encode(*export))
             (self.directory / PREVIOUS_JOURNAL_NAME).unlink(missing_ok=True)
-        except Exception:  # a full disk: the previous journal stays, the next snapshot is a full one
-            log.exception("archive: background snapshot failed; its records stay in %s", PREVIOUS_JOURNAL_NAME)
-            self._snapshot_failed = True
-
-    def wait_for_snapshot(self, timeout: float | None = None) -> None:
-        if self._snapshotter is not None:
-            self._snapshotter.join(timeout)
+        except Exception:
+            log.exception("archive: snapshot failed; its records stay in %s", PREVIOUS_JOURNAL_NAME)
+            self.snapshot_failed = True
 
     def close(self) -> None:
         self.snapshot()

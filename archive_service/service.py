@@ -7,6 +7,7 @@ import threading
 import time
 from pathlib import Path
 
+from pdo import protocol
 from pdo.bus import Bus
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
@@ -37,14 +38,30 @@ class ArchiveService:
             self.lock.release()
             raise
         book = self.book
+        self._stats_json = protocol.to_json(book.stats()).encode()  # before the port that reads it exists
         self.ports = connect(bus, "archive", RunKeys(config.run_id), handlers={
-            "submit": book.submit_many,
-            "stats": lambda _request, _key: book.stats(),
+            "submit": self._submit,
+            "stats": lambda: self._stats_json,  # answered on the transport's thread, never queued
             "elites": lambda _request, _key: book.listing(),
             "elite": lambda _request, key: book.elite(key.rsplit("/", 1)[1]),
             "select": lambda request, _key: book.select(request),
         })
         self._last_snapshot = self._last_stats = time.monotonic()
+        self._snapshotter: threading.Thread | None = None
+
+    def _submit(self, submissions: list) -> list:
+        """A batch, then the stats it changed, before its replies go out: a sender that asks for the
+        stats after its acknowledgement sees its own submission."""
+        replies = self.book.submit_many(submissions)
+        try:
+            self._refresh_stats()
+        except Exception:
+            log.exception("archive: the stats could not be computed")
+        return replies
+
+    def _refresh_stats(self) -> None:
+        """The stats reply as JSON bytes, swapped in whole (the transport's thread reads it)."""
+        self._stats_json = protocol.to_json(self.book.stats()).encode()
 
     def poll(self, timeout: float = 0.0) -> bool:
         """Answer what is queued (waiting up to ``timeout``), then housekeeping; False once told to stop."""
@@ -57,7 +74,7 @@ class ArchiveService:
         if self.book.dirty and now - self._last_snapshot >= self.config.logging.snapshot_interval_s:
             self._last_snapshot = now
             try:
-                self.book.snapshot_in_background()  # queries go on being answered meanwhile
+                self.snapshot_in_background()
             except Exception:
                 log.exception("archive: snapshot failed; the journal still holds every acknowledged elite")
         if now - self._last_stats >= 1.0:
@@ -68,9 +85,26 @@ class ArchiveService:
                 log.exception("archive: the stats could not be published")
         return True
 
+    def snapshot_in_background(self) -> bool:
+        """A snapshot written by a thread of its own while queries go on being answered; False while
+        the previous one is still being written."""
+        if self._snapshotter is not None and self._snapshotter.is_alive():
+            return False
+        export = self.book.begin_snapshot()
+        if export is not None:
+            self._snapshotter = threading.Thread(target=self.book.write_snapshot, args=(export,),
+                                                 name="archive-snapshot", daemon=True)
+            self._snapshotter.start()
+        return True
+
+    def wait_for_snapshot(self) -> None:
+        if self._snapshotter is not None:
+            self._snapshotter.join()
+
     def close(self) -> None:
         """Answer what is already queued, snapshot, and leave."""
         self.ports.server.poll()
+        self.wait_for_snapshot()
         try:
             self.book.close()
         finally:

@@ -61,7 +61,7 @@ VIEWER_READS = (("archive", "stats"), ("archive", "elites"), ("archive", "elite"
 WATCHES = {"learner": ("archive", "coordinator"), "diversifier": ("coordinator",), "archive": ("coordinator",)}
 _WILD = "ACLANY"  # a key chunk handed to the wiring's key functions, then made a '*'
 _SUBSCRIBE = ("inbox", "latest")
-_SERVE = ("serve", "serve_json", "serve_batched")
+_SERVE = ("serve", "serve_json", "serve_batched", "serve_now")
 
 
 @dataclass(frozen=True, order=True)

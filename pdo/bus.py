@@ -123,6 +123,17 @@ class QueryServer:
         self._declare(key, ("single", len(self._entries)))
         self._entries.append((key, handler, json_replies))
 
+    def add_now(self, key: str, current: Callable[[], bytes]) -> None:
+        """A queryable answered at once on the transport's thread with ``current()``: bytes the role
+        keeps up to date (a reference swap, no lock), so the answer never waits behind other work."""
+        def answer(query: IncomingQuery) -> None:
+            try:
+                query.reply(key, current())
+            finally:
+                query.finish()
+
+        self._queryables.append(self._declare_on(key, answer))
+
     def add_batched(self, key: str, decode: Callable[[bytes | None], Message],
                     handle: Callable[[list[Message]], list[Message]]) -> None:
         self._declare(key, ("batch", len(self._batched)))

@@ -10,6 +10,8 @@ Port kinds:
   per learner index on first use (the coordinator's commands);
 * ``inbox``: a FIFO of ``message`` from ``key`` (commands, state samples, exploit reports);
 * ``latest``: the newest ``message`` per concrete key (statuses);
+* ``serve_now``: a queryable answered on the transport's thread with bytes the role keeps current
+  (the archive's stats: never behind a batch of submissions);
 * ``serve`` / ``serve_json`` / ``serve_batched``: a queryable answering ``message`` (the
   request; None: no payload) with ``reply``; the handler comes from the role;
 * ``ask``: a query the role sends to someone else's queryable (``Ports.ask``).
@@ -47,7 +49,7 @@ from .protocol import (
     SubmitReply,
 )
 
-Kind = Literal["publish", "inbox", "latest", "serve", "serve_json", "serve_batched", "ask"]
+Kind = Literal["publish", "inbox", "latest", "serve", "serve_json", "serve_batched", "serve_now", "ask"]
 KeyFn = Callable[..., str]
 
 
@@ -93,7 +95,7 @@ WIRING: dict[str, tuple[Port, ...]] = {
     ),
     "archive": (
         Port("submit", "serve_batched", _run(lambda k: k.archive_submit), AgentSubmission, SubmitReply),
-        Port("stats", "serve_json", _run(lambda k: k.archive_stats), None, ArchiveStatsReply),
+        Port("stats", "serve_now", _run(lambda k: k.archive_stats), None, ArchiveStatsReply),
         Port("elites", "serve_json", _run(lambda k: k.archive_elites), None, EliteListing),
         Port("elite", "serve", _run(lambda k: k.archive_elite_any), None, EliteBatchReply),
         Port("select", "serve", _run(lambda k: k.archive_select), SelectRequest, EliteBatchReply),
@@ -130,7 +132,7 @@ WIRING: dict[str, tuple[Port, ...]] = {
     ),
 }
 
-_SERVE = ("serve", "serve_json", "serve_batched")
+_SERVE = ("serve", "serve_json", "serve_batched", "serve_now")
 
 
 class _PerLearner:
@@ -215,7 +217,9 @@ def _decoder(port: Port) -> Callable[[bytes | None], Message | None]:
 
 def _serve(server: QueryServer, port: Port, key: str, handler: Callable) -> None:
     decode = _decoder(port)
-    if port.kind == "serve_batched":
+    if port.kind == "serve_now":
+        server.add_now(key, handler)
+    elif port.kind == "serve_batched":
         server.add_batched(key, decode, handler)
     else:
         server.add(key, lambda payload, asked: handler(decode(payload), asked), json_replies=port.kind == "serve_json")

@@ -91,8 +91,8 @@ def test_a_snapshot_that_cannot_be_written_does_not_end_the_service(tmp_path):
     assert bus.request(keys.archive_submit, _submission("kept", 3.0), SubmitReply).inserted
     service._last_snapshot = -1e9
     assert service.poll() is True  # the snapshot starts in the background; the loop goes on
-    service.book.wait_for_snapshot()
-    assert service.book._snapshot_failed and (tmp_path / "archive" / "archive.journal.prev").exists()
+    service.wait_for_snapshot()
+    assert service.book.snapshot_failed and (tmp_path / "archive" / "archive.journal.prev").exists()
     assert bus.request(keys.archive_submit, _submission("also-kept", 4.0), SubmitReply).inserted
     service.ports.close()
     (tmp_path / "archive" / "archive.pdoa").rmdir()
@@ -157,16 +157,16 @@ def test_a_background_snapshot_keeps_every_record_whatever_the_moment_of_a_crash
     for name in ("a", "b"):
         bus.request(keys.archive_submit, _submission(name, 1.0), SubmitReply)
     book = service.book
-    export = book._rotate()  # the serving thread's part of snapshot_in_background; the writer not yet run
+    export = book.begin_snapshot()  # the serving thread's part; the writer has not run
     assert bus.request(keys.archive_submit, _submission("during", 2.0), SubmitReply).inserted
     # a crash before the snapshot reaches the disk: a start on a copy of the files as they are
     shutil.copytree(tmp_path / "archive", tmp_path / "crashed", ignore=shutil.ignore_patterns(".lock"))
     assert not (tmp_path / "crashed" / "archive.pdoa").exists()
     assert {e.id for e in ArchiveBook(book.config, tmp_path / "crashed").archive} == {"a", "b", "during"}
-    book._write_snapshot(export)  # the writer's part
+    book.write_snapshot(export)  # the writer's part
     assert not (tmp_path / "archive" / "archive.journal.prev").exists()  # the snapshot holds a and b now
-    assert book.snapshot_in_background()
-    book.wait_for_snapshot()
+    assert service.snapshot_in_background()
+    service.wait_for_snapshot()
     service.ports.close()
     after = ArchiveBook(book.config, tmp_path / "archive")
     assert {e.id for e in after.archive} == {"a", "b", "during"}
