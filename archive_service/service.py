@@ -27,10 +27,12 @@ class ArchiveService:
     serial runner calls it between the other roles' steps (and the in-process bus answers a
     query asked on the same thread at once)."""
 
-    def __init__(self, config: RunConfig, run_dir: Path, bus: Bus, lock_wait_s: float = 30.0) -> None:
+    def __init__(self, config: RunConfig, run_dir: Path, bus: Bus, lock_wait_s: float | None = None) -> None:
         self.config, self.run_dir = config, run_dir
-        # one archive per run: a quick restart waits for the old archive to drain and let go
-        self.lock = RunLock(run_dir / "archive" / ".lock", "archive", wait_s=lock_wait_s)
+        # one archive per run: a quick restart waits for the old archive to drain and let go (it stops
+        # zenoh.coordinator_timeout_s after its coordinator died)
+        wait = (config.zenoh.coordinator_timeout_s or 0.0) + 30.0 if lock_wait_s is None else lock_wait_s
+        self.lock = RunLock(run_dir / "archive" / ".lock", "archive", wait_s=wait)
         try:
             self.book = ArchiveBook(config.archive, run_dir / "archive", seed=config.seed_for("archive"),
                                     schema=AgentSchema.for_run(config))

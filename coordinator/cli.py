@@ -287,13 +287,24 @@ def _add_run(parser: argparse.ArgumentParser) -> None:
                         help="every role (archive, learners, diversifier) joins with pdo worker from other hosts")
     parser.add_argument("--max-restarts", type=int, default=3, metavar="N",
                         help="restarts of a crashed local worker (default: 3)")
+    parser.add_argument("--resume", type=Path, metavar="RUN_DIR",
+                        help="continue the run in RUN_DIR (its config.yaml, archive and learner checkpoints) "
+                             "after its coordinator was killed; no config file or --set with it")
     parser.set_defaults(func=run_command)
 
 
 def run_command(args: argparse.Namespace) -> int:
     from pdo import api
 
-    config = config_from_args(args)
+    if args.resume is not None:
+        if getattr(args, "config", None) or getattr(args, "set", None) or args.run_dir:
+            raise SystemExit("pdo run: --resume takes the run's own config.yaml; give no config, --set or --run-dir")
+        if not (args.resume / "config.yaml").exists():
+            raise SystemExit(f"pdo run: {args.resume} holds no config.yaml: not a run directory")
+        args.run_dir = args.resume
+        config = api.resolve_config(args.resume / "config.yaml")
+    else:
+        config = config_from_args(args)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s coordinator %(levelname)s %(message)s")
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
@@ -301,7 +312,8 @@ def run_command(args: argparse.Namespace) -> int:
     try:
         api.run(config, mode=args.mode, run_dir=args.run_dir,
                 local_learners=not (args.no_local_learners or args.no_local_workers),
-                local_services=not args.no_local_workers, max_restarts=args.max_restarts, stop=stop)
+                local_services=not args.no_local_workers, max_restarts=args.max_restarts, stop=stop,
+                resume=args.resume is not None)
     except (ValueError, RunDirLocked) as exc:  # a config that cannot run in this mode; a run dir in use
         raise SystemExit(f"pdo run: {exc}") from None
     return 0

@@ -20,7 +20,7 @@ from pdo.bandits import LambdaSchedule, make_bandit
 from pdo.bus import TransportError
 from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.protocol import ArchiveStatsReply, BanditInfo, Command, RoundStatus, SelectRequest
-from pdo.runlog import RunLog
+from pdo.runlog import RunLog, read_rows
 from pdo.wiring import Ports
 
 from .rounds import LearnerReport, Round, RoundSchedule
@@ -51,6 +51,17 @@ class RoundKeeper:
                                                    np.random.default_rng(config.seed_for("bandit"))))
                         if config.method in BANDIT_METHODS else None)
         self.bandit_reward: int | None = None  # the latest round's reward to the bandit
+
+    def resume(self) -> int:
+        """Take up the rounds of ``rounds.csv`` (a resumed run); returns how many there were.
+
+        For the configured population, round k is every learner's k-th evaluation, so the marks
+        are the rounds' count; the bandit starts afresh (its state is not logged)."""
+        rounds = [Round(int(row["round"]), int(row["env_steps"]), int(row["archive_size"]), row["started"] == "1",
+                        int(row["exploit_learner"]) if row["exploit_learner"] else None, row["diversify"] == "1")
+                  for row in read_rows(self.rounds.path)]
+        self.schedule.restore(rounds)
+        return len(rounds)
 
     @property
     def weight(self) -> float:

@@ -105,6 +105,14 @@ class RoundSchedule:
             return self._last_exploit_steps is None or steps - self._last_exploit_steps >= config.interval_steps
         return (self._started_rounds - 1) % config.every_rounds == 0
 
+    def restore(self, rounds: list[Round]) -> None:
+        """Go on after ``rounds`` (a resumed run): round k was every learner's k-th evaluation."""
+        self.rounds = list(rounds)
+        self._marks = {i: len(rounds) for i in range(self.population)}
+        self._started_rounds = sum(r.started for r in rounds)
+        exploited = [r.env_steps for r in rounds if r.exploit is not None]
+        self._last_exploit_steps = exploited[-1] if exploited else None
+
     def grow(self, population: int) -> None:
         """A learner joined beyond M: rounds wait for it from now on."""
         self.population = population

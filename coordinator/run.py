@@ -114,7 +114,7 @@ class Coordinator:
     """The service's coordinator: the Zenoh router, the local worker processes, rounds, logs."""
 
     def __init__(self, config: RunConfig, run_dir: Path, local_learners: bool = True, max_restarts: int = 3,
-                 console: Console | None = None, local_services: bool = True) -> None:
+                 console: Console | None = None, local_services: bool = True, resume: bool = False) -> None:
         self.config, self.run_dir, self.local_learners = config, run_dir, local_learners
         self.local_services = local_services
         self.console = console or Console()
@@ -122,12 +122,12 @@ class Coordinator:
         run_dir.mkdir(parents=True, exist_ok=True)
         self.lock = RunLock(run_dir / COORDINATOR_LOCK, "coordinator")  # before anything is written
         try:
-            self._open(config, run_dir, max_restarts)
+            self._open(config, run_dir, max_restarts, resume)
         except BaseException:
             self.lock.release()
             raise
 
-    def _open(self, config: RunConfig, run_dir: Path, max_restarts: int) -> None:
+    def _open(self, config: RunConfig, run_dir: Path, max_restarts: int, resume: bool) -> None:
         self.low_disk = check_free_space(run_dir, config.logging.min_free_disk_mb, self.console)
         self.config_path = save_config(config, run_dir / "config.yaml")
         # per-run identities and the ACL the router enforces (pdo.access); workers started here log in
@@ -147,6 +147,9 @@ class Coordinator:
         self.supervisor = Supervisor(self.config_path, run_dir, config.zenoh.listen, max_restarts)
         self.events = RunLog(run_dir / "events.csv", EVENTS)
         self.keeper = RoundKeeper(config, self.ports, run_dir, self.event)
+        if resume:
+            rounds = self.keeper.resume()
+            self.event("resume", "coordinator", 0, f"after round {rounds}")
         self.started = time.time()
         self.metrics = open_metrics(config, run_dir)
         # the DvD methods' minibatch lockstep, in this process (docs/methods/dvd.md)

@@ -36,6 +36,7 @@ from pdo.protocol import (
     StateSample,
     SubmitReply,
 )
+from pdo.run_lock import RunLock
 from pdo.runlog import RunLog
 from pdo.wiring import connect
 
@@ -67,6 +68,10 @@ class LearnerWorker:
         self.deterministic_ids = deterministic_ids
         self.dir = run_dir / "learners" / str(index)
         (self.dir / "pending").mkdir(parents=True, exist_ok=True)
+        # one learner per index and run directory: a resumed run's learner waits for the killed
+        # coordinator's to save its state and go (it stops after zenoh.coordinator_timeout_s)
+        self.lock = RunLock(self.dir / ".lock", f"learner {index}",
+                            wait_s=(config.zenoh.coordinator_timeout_s or 0.0) + GONE_GRACE_S + 30.0)
         self.submissions = RunLog(self.dir / "submissions.csv", SUBMISSIONS)  # what became of each evaluated agent
         self.progress = RunLog(self.dir / "progress.csv", PROGRESS)  # training times, for overlap checks
         self.exploits = RunLog(self.dir / "exploits.csv", EXPLOITS)
@@ -260,6 +265,7 @@ class LearnerWorker:
                                 "inserted": int(reply.inserted), "cell": reply.cell})
 
     def close(self) -> None:
+        self.lock.release()
         self.learner.close()
         for watch in self._watches:
             watch.close()

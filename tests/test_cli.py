@@ -159,7 +159,7 @@ def test_pdo_coordinator_alone_runs_the_embedded_default_as_pdo_run(fake_run):
     assert config == same_config == default_config()
     assert kwargs.pop("stop").is_set() and same_kwargs.pop("stop").is_set()  # SIGTERM sets the stop event
     assert kwargs == same_kwargs == {"mode": "processes", "run_dir": None, "local_learners": True,
-                                     "local_services": True, "max_restarts": 3}
+                                     "local_services": True, "max_restarts": 3, "resume": False}
 
 
 def test_pdo_run_passes_its_options_on(fake_run, tmp_path):
@@ -170,7 +170,7 @@ def test_pdo_run_passes_its_options_on(fake_run, tmp_path):
     assert (config.population, config.seed, config.run_id) == (3, 7, "smoke-pendulum")
     assert isinstance(kwargs.pop("stop"), threading.Event)
     assert kwargs == {"mode": "serial", "run_dir": tmp_path, "local_learners": False, "local_services": True,
-                      "max_restarts": 5}
+                      "max_restarts": 5, "resume": False}
     assert (workers["local_learners"], workers["local_services"]) == (False, False)
 
 
