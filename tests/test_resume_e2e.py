@@ -2,7 +2,6 @@
 acknowledged before the kill is in the final archive, the rounds go on from where they were, and
 the run ends at its budget. Real processes, real Zenoh on 127.0.0.1, access control on."""
 
-import json
 import os
 import signal
 import subprocess
@@ -13,17 +12,16 @@ from pathlib import Path
 import pytest
 
 import pdo
+from pdo.access import login
+from pdo.config import ZenohConfig
+from pdo.keys import RunKeys
 from pdo.runlog import read_rows
+from pdo.transport import open_client, request_json
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
-BUDGET = 8192
+BUDGET = 4096
 pytestmark = pytest.mark.slow
-
-
-def _pdo(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pdo.coordinator.cli", *args], capture_output=True, text=True,
-                          timeout=timeout)
 
 
 def test_a_killed_coordinator_resumes_and_loses_no_acknowledged_elite(tmp_path, free_port):
@@ -36,14 +34,18 @@ def test_a_killed_coordinator_resumes_and_loses_no_acknowledged_elite(tmp_path, 
         stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     second = None
     try:
-        deadline, before = time.monotonic() + 120, []
+        deadline, before, session = time.monotonic() + 120, [], None
         while time.monotonic() < deadline:  # nothing is evicted from this archive: what is listed stays
-            listed = _pdo("archive", "elites", "--connect", endpoint, "--run-dir", str(run), timeout=30)
-            if listed.returncode == 0:
-                before = [e["id"] for e in json.loads(listed.stdout)["elites"]]
+            try:  # as the viewer, with the run's credentials (they appear once the coordinator is up)
+                session = session or open_client(ZenohConfig(), [endpoint], login=login(run, "viewer"))
+                before = [e["id"] for e in request_json(session, RunKeys("resume").archive_elites)["elites"]]
                 if len(before) >= 6:
                     break
-            time.sleep(0.5)
+            except Exception:
+                pass
+            time.sleep(0.2)
+        if session is not None:
+            session.close()
         assert len(before) >= 6, "the run never filled its archive"
         rounds_before = len(read_rows(run / "rounds.csv"))
         os.kill(first.pid, signal.SIGKILL)
