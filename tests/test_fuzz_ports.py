@@ -209,3 +209,40 @@ def test_a_learner_and_the_diversifier_survive_every_hostile_input(tmp_path, rou
         for session in sessions:
             session.close()
     print(f"learner and diversifier: {COUNTS['workers']} hostile inputs x {len(heard)} subscribers")
+
+
+def test_a_dvd_learners_lockstep_inboxes_survive_every_hostile_input(router):
+    """The two subscribers only a DvD learner has: the hub's states and its own gradients."""
+    import torch
+
+    from pdo.learner.joint_term import JointTerm
+    from pdo.learner.ppo import PPOLearner
+    from pdo.wiring import connect
+
+    config = load_config(SMOKE, ["run_id=fuzz-lockstep"]).model_copy(update={"zenoh": router})
+    keys = RunKeys(config.run_id)
+    member, attacker = open_client(router), open_client(router)
+    ports = connect(ZenohBus(member, owns_session=False), "lockstep_member", keys, 0)
+    learner = PPOLearner(config, 0)
+    term = JointTerm(ports, 0, "w2", timeout_s=0.5)
+    heard = _keys("lockstep_member", keys)[1]
+    try:
+        @settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
+        @given(payload=hostile())
+        def attack(payload):
+            _attack(attacker, [], heard, payload, "lockstep")
+
+        attack()
+        time.sleep(0.3)
+        rollout = learner.collect_rollout()
+        obs = rollout.obs.flatten(0, 1)[:8]
+        loss = learner.policy(obs)[0].square().mean()
+        term.minibatch_step(loss, rollout.raw_obs.reshape(-1, rollout.raw_obs.shape[-1])[:8], learner.policy,
+                            learner.obs_normalizer, torch.optim.SGD(learner._parameters, lr=0.1), clip=lambda: None)
+        assert term.counters.steps == 1 and term.counters.missed == 1  # no hub here: it stepped alone
+    finally:
+        ports.close()
+        learner.close()
+        member.close()
+        attacker.close()
+    print(f"DvD learner's lockstep: {COUNTS['lockstep']} hostile inputs x {len(heard)} subscribers")
