@@ -1,7 +1,7 @@
 """Archive submissions per second for 1 MB learner states from many simulated learners, against the
 same payloads through bare Zenoh queries (a queryable that only takes delivery and answers) in the same run.
 
-    python bench/archive_throughput.py [--learners 16 --seconds 6 --rounds 3 --megabytes 1 --tensors 28]
+    python bench/archive_throughput.py [--learners 16 --seconds 6 --rounds 3 --hidden 256]
 
 Both sides are built alike, so the ratio is the archive's own cost: a router session in this
 process, the receiver in a separate process, ``--learners`` sender threads each with its own
@@ -40,6 +40,7 @@ from pdo import protocol
 from pdo.config import RunConfig
 from pdo.config_loader import save_config
 from pdo.keys import RunKeys
+from pdo.learner.schema import AgentSchema
 from pdo.protocol import AgentSubmission, ArchiveStatsReply, EliteInfo, SubmitReply
 from pdo.transport import TransportError, open_client, open_router, request
 
@@ -130,17 +131,22 @@ def main() -> None:
     parser.add_argument("--learners", type=int, default=16)
     parser.add_argument("--seconds", type=float, default=6.0, help="per side and round")
     parser.add_argument("--rounds", type=int, default=3)
-    parser.add_argument("--megabytes", type=float, default=1.0)
-    parser.add_argument("--tensors", type=int, default=28,
-                        help="tensors the state is split into (a PPO learner's state has 25-28)")
+    parser.add_argument("--hidden", type=int, default=256,
+                        help="units of each of the two hidden layers: the size of an agent (the archive refuses "
+                             "anything but the run's layout)")
     parser.add_argument("--port", type=int, default=17999)
     args = parser.parse_args()
     config = RunConfig(run_id="bench-archive", archive={"kind": "priority", "capacity": 10},
-                       zenoh={"listen": [f"tcp/127.0.0.1:{args.port}"], "coordinator_timeout_s": None},
+                       learner={"ppo": {"hidden_sizes": [args.hidden, args.hidden]}},
+                       zenoh={"listen": [f"tcp/127.0.0.1:{args.port}"], "coordinator_timeout_s": None,
+                              "access_control": False},
                        logging={"snapshot_interval_s": 5})  # no coordinator here: the archive must not time out
     keys = RunKeys(config.run_id)
-    weights = np.random.default_rng(0).standard_normal(int(args.megabytes * 2**20 / 4)).astype(np.float32)
-    state = protocol.tensor_dict({f"state.{i}": part for i, part in enumerate(np.array_split(weights, args.tensors))})
+    rng0 = np.random.default_rng(0)
+    example = AgentSchema.for_run(config).example()  # the run's layout, filled with noise
+    state = protocol.tensor_dict({k: (rng0.standard_normal(v.shape).astype(v.dtype) if v.dtype.kind == "f" else v)
+                                  for k, v in example.items()})
+    megabytes = sum(len(t.data) for t in state.values()) / 2**20
     rng = np.random.default_rng(1)
     spliced = SplicedSubmissions(state, rng)
     payload, new_id, fitness = spliced.next()
@@ -196,7 +202,7 @@ def main() -> None:
             bare.kill()
             archive.wait()
             router.close()
-    table = Table(title=f"{args.learners} senders, {args.megabytes:g} MB submissions of {args.tensors} tensors, "
+    table = Table(title=f"{args.learners} senders, {megabytes:.2f} MB submissions of {len(state)} tensors, "
                         f"{args.seconds:g} s per side "
                         "and round; CPU per message: senders + router process, receiver process")
     columns = ("round", "bare/s (baseline)", "archive/s", "ratio", "target", "CPU ms bare", "CPU ms archive",
