@@ -387,6 +387,13 @@ class DiversifierStatus(Message):
 MAX_LOCKSTEP_ROWS = 65536
 
 
+def _observation_rows(value: WireTensor, name: str) -> WireTensor:
+    if len(value.shape) != 2 or not 1 <= value.shape[0] <= MAX_LOCKSTEP_ROWS:
+        raise ValueError(f"{name} must have shape (rows, obs_dim) with 1 <= rows <= {MAX_LOCKSTEP_ROWS}, "
+                         f"got {value.shape}")
+    return value
+
+
 class LockstepObs(Message):
     """Learner -> hub: the raw (unnormalised) observations of its next minibatch, shape (N, obs_dim)."""
 
@@ -398,9 +405,7 @@ class LockstepObs(Message):
     @field_validator("obs")
     @classmethod
     def _rows(cls, value: WireTensor) -> WireTensor:
-        if len(value.shape) != 2 or not 1 <= value.shape[0] <= MAX_LOCKSTEP_ROWS:
-            raise ValueError(f"obs must have shape (N, obs_dim) with 1 <= N <= {MAX_LOCKSTEP_ROWS}, got {value.shape}")
-        return value
+        return _observation_rows(value, "obs")
 
 
 class LockstepStates(Message):
@@ -416,9 +421,7 @@ class LockstepStates(Message):
     @field_validator("states")
     @classmethod
     def _rows(cls, value: WireTensor) -> WireTensor:
-        if len(value.shape) != 2 or not 1 <= value.shape[0] <= MAX_LOCKSTEP_ROWS:
-            raise ValueError(f"states must have shape (S, obs_dim), got {value.shape}")
-        return value
+        return _observation_rows(value, "states")
 
 
 class LockstepOutputs(Message):
