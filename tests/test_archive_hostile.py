@@ -111,7 +111,8 @@ def test_one_archive_per_run_directory(tmp_path):
 
 @pytest.mark.parametrize("shape", [[2.0, 3], [True, 3], [2, 1.5]])
 def test_a_tensor_shape_of_floats_or_bools_is_refused(shape):
-    data = np.zeros(6, np.float32).tobytes()
+    # bytes for the shape read as ints, so that only the type of a dimension can refuse it
+    data = np.zeros(int(np.prod([int(d) for d in shape])), np.float32).tobytes()
     raw = {"type": "state_sample", "learner": 0, "env_steps": 0,
            "obs": {"dtype": "float32", "shape": shape, "data": data}}
     with pytest.raises(ProtocolError):
