@@ -1,6 +1,6 @@
 """Where a trained red pilot's episodes end: replay a checkpoint on seeded evaluation episodes.
 
-    python bench/dogfight_where.py RUN_DIR [--checkpoint last] [--episodes 8]
+    python bench/dogfight_where.py RUN_DIR [--checkpoint last] [--episodes 8] [--stochastic]
 
 For each episode: how it ended, its length and eval return, the locks of each side, and red's and
 blue's altitude, red's position and speed at the end (docs/dogfight.md uses it to find out why
@@ -30,6 +30,8 @@ def main() -> None:
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--checkpoint", default="last", help="last or best (RUN_DIR/checkpoints/NAME.pdoc)")
     parser.add_argument("--episodes", type=int, default=8)
+    parser.add_argument("--stochastic", action="store_true",
+                        help="sample actions as in training (seeded), instead of the deterministic mean")
     args = parser.parse_args()
     raw = yaml.safe_load((args.run_dir / "config.yaml").read_text())
     for section, names in REMOVED.items():
@@ -41,11 +43,16 @@ def main() -> None:
     load_learner_state(learner, load_checkpoint(args.run_dir / "checkpoints" / f"{args.checkpoint}.pdoc"))
     env = gym.make(config.env.id, **(config.env.kwargs | config.env.eval_kwargs)).unwrapped
     for episode in range(args.episodes):
+        torch.manual_seed(1000 + episode)
         obs, _ = env.reset(seed=1000 + episode)
         done, steps, total, red_locks, blue_locks = False, 0, 0.0, 0, 0
         while not done:
             with torch.no_grad():
-                action = learner.policy.deterministic_action(torch.as_tensor(learner.obs_normalizer(obs[None])))
+                normalized = torch.as_tensor(learner.obs_normalizer(obs[None]))
+                if args.stochastic:
+                    action, _ = learner.policy.sample(normalized)
+                else:
+                    action = learner.policy.deterministic_action(normalized)
             obs, reward, terminated, truncated, info = env.step(np.clip(action.numpy()[0], -1, 1))
             total, steps = total + reward, steps + 1
             red_locks, blue_locks = red_locks + info["red_locks_blue"], blue_locks + info["blue_locks_red"]

@@ -33,7 +33,7 @@ from pdo.config_loader import save_config
 from pdo.keys import RunKeys
 from pdo.protocol import ActorInfo, Command, JoinReply, JoinRequest, LearnerStatus, RunStatus
 from pdo.run_lock import RunLock
-from pdo.runlog import RunLog
+from pdo.runlog import RunLog, read_rows
 from pdo.summary import Summary
 from pdo.transport import ZenohBus, open_router
 from pdo.wiring import connect
@@ -55,6 +55,15 @@ def open_metrics(config: RunConfig, run_dir: Path) -> RunLog:
     """metrics.csv, and the archive's figures as TensorBoard scalars keyed by the slowest learner's env steps."""
     return RunLog(run_dir / "metrics.csv", METRICS, run_dir / "tb" if config.logging.tensorboard else None,
                   scalars=ARCHIVE_SCALARS, tb_prefix="archive")
+
+
+def previous_elapsed(metrics_csv: Path) -> float:
+    """The elapsed seconds of the last row of an earlier session's metrics.csv (0 if none)."""
+    rows = read_rows(metrics_csv)
+    try:
+        return max(0.0, float(rows[-1]["elapsed_s"])) if rows else 0.0
+    except (KeyError, ValueError):
+        return 0.0
 
 
 def metrics_row(started: float, keeper: RoundKeeper, phases: int) -> dict:
@@ -147,10 +156,13 @@ class Coordinator:
         self.supervisor = Supervisor(self.config_path, run_dir, config.zenoh.listen, max_restarts)
         self.events = RunLog(run_dir / "events.csv", EVENTS)
         self.keeper = RoundKeeper(config, self.ports, run_dir, self.event)
+        self.started = time.time()
         if resume:
             rounds = self.keeper.resume()
             self.event("resume", "coordinator", 0, f"after round {rounds}")
-        self.started = time.time()
+            # elapsed time goes on from the last row the killed session wrote, so curves stay monotone
+            # and the summary's wall time counts each session once
+            self.started -= previous_elapsed(run_dir / "metrics.csv")
         self.metrics = open_metrics(config, run_dir)
         # the DvD methods' minibatch lockstep, in this process (docs/methods/dvd.md)
         self.hub = HubThread(config, self.bus, run_dir).start() if config.method in BANDIT_METHODS else None
@@ -349,12 +361,11 @@ class Coordinator:
         figures = finish_figures(self.run_dir, listing)
         self.keeper.report_unfinished()
         steps = self.keeper.learner_steps()
-        summary = Summary(
-            run_id=self.config.run_id, method=self.config.method, mode="processes", run_dir=str(self.run_dir),
-            stats=self.keeper.stats, rounds=self.keeper.schedule.number, exploitations=self.keeper.exploitations,
-            diversity_phases_due=self.keeper.schedule.phases_due, diversity_phases=self._phases(),
-            learner_env_steps=[steps.get(i, 0) for i in range(self.population)], wall_s=time.time() - self.started,
-            figures=figures)
+        summary = Summary.of_run(
+            self.config, [steps.get(i, 0) for i in range(self.population)], mode="processes",
+            run_dir=str(self.run_dir), stats=self.keeper.stats, rounds=self.keeper.schedule.number,
+            exploitations=self.keeper.exploitations, diversity_phases_due=self.keeper.schedule.phases_due,
+            diversity_phases=self._phases(), wall_s=time.time() - self.started, figures=figures)
         summary.save(self.run_dir)
         self.console.print(summary_table(summary))
         return summary

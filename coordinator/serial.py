@@ -115,12 +115,11 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
             after_round()
         keeper.report_unfinished()
         listing = bus.request_json(RunKeys(config.run_id).archive_elites)
-        summary = Summary(
-            run_id=config.run_id, method=config.method, mode="serial", run_dir=str(run_dir), stats=keeper.stats,
+        summary = Summary.of_run(
+            config, [w.learner.env_steps for w in learners], mode="serial", run_dir=str(run_dir), stats=keeper.stats,
             rounds=keeper.schedule.number, exploitations=keeper.exploitations,
             diversity_phases_due=keeper.schedule.phases_due, diversity_phases=diversifier.phase if diversifier else 0,
-            learner_env_steps=[w.learner.env_steps for w in learners], wall_s=time.time() - started,
-            figures=finish_figures(run_dir, listing))
+            wall_s=time.time() - started, figures=finish_figures(run_dir, listing))
     finally:
         for learner in learners:
             learner.close()

@@ -2,15 +2,48 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+import platform
+from importlib import metadata
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from .files import atomic_write_bytes
 from .protocol import ArchiveStatsReply
 
+if TYPE_CHECKING:
+    from .config import RunConfig
+
 SUMMARY_FILE = "summary.json"
+#: distributions whose versions a summary records (what decides the numbers a run produces)
+VERSIONED = ("pdo", "torch", "numpy", "gymnasium", "mujoco", "jsbsim", "eclipse-zenoh", "msgpack", "pydantic")
+# fields that name where a run lives, not what it computes: two runs that differ only here share a hash
+_PLACE_FIELDS = ("run_id",)
+_PLACE_SECTIONS = {"logging": ("output_dir", "progress"), "zenoh": ("listen", "connect", "config_file")}
+
+
+def config_hash(config: RunConfig) -> str:
+    """sha256 of the resolved config, without its id, output folder and network endpoints."""
+    data = config.model_dump(mode="json")
+    for name in _PLACE_FIELDS:
+        data.pop(name, None)
+    for section, names in _PLACE_SECTIONS.items():
+        for name in names:
+            data.get(section, {}).pop(name, None)
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+def package_versions() -> dict[str, str]:
+    versions = {"python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
 
 
 class Summary(BaseModel):
@@ -28,12 +61,26 @@ class Summary(BaseModel):
     diversity_phases_due: int = Field(0, ge=0, description="Rounds that called for a diversity phase.")
     diversity_phases: int = Field(0, ge=0, description="Diversity phases that ran.")
     learner_env_steps: list[int] = Field(default_factory=list, description="Env steps of each learner at the end.")
-    wall_s: float = Field(0.0, ge=0)
+    env_steps: int = Field(0, ge=0, description="Training env steps of all learners together.")
+    complete: bool = Field(False, description="Every learner reached its budget: the run was not stopped early.")
+    wall_s: float = Field(0.0, ge=0, description="Seconds the run ran; a resumed run adds its earlier sessions.")
+    config_hash: str = Field("", description="sha256 of the resolved config without its id, folder and endpoints.")
+    versions: dict[str, str] = Field(default_factory=dict, description="Python and the packages that shape results.")
     figures: list[str] = Field(default_factory=list)
+
+    @classmethod
+    def of_run(cls, config: RunConfig, learner_env_steps: list[int], **fields) -> Summary:
+        """A summary with the derived fields (totals, completeness, hash, versions) filled in."""
+        budget = config.budget.env_steps_per_learner
+        complete = bool(learner_env_steps) and min(learner_env_steps) >= budget
+        return cls(run_id=config.run_id, method=config.method, learner_env_steps=learner_env_steps,
+                   env_steps=sum(learner_env_steps), complete=complete, config_hash=config_hash(config),
+                   versions=package_versions(), **fields)
 
     def save(self, run_dir: Path) -> Path:
         path = Path(run_dir) / SUMMARY_FILE
-        path.write_text(json.dumps(self.model_dump(mode="json"), indent=2) + "\n")
+        # atomic: an experiment runner takes a present summary.json as a finished run
+        atomic_write_bytes(path, (json.dumps(self.model_dump(mode="json"), indent=2) + "\n").encode())
         return path
 
     @classmethod

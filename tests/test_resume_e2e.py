@@ -48,6 +48,7 @@ def test_a_killed_coordinator_resumes_and_loses_no_acknowledged_elite(tmp_path, 
             session.close()
         assert len(before) >= 6, "the run never filled its archive"
         rounds_before = len(read_rows(run / "rounds.csv"))
+        elapsed_before = float(read_rows(run / "metrics.csv")[-1]["elapsed_s"])
         os.kill(first.pid, signal.SIGKILL)
         first.wait()
         killed = time.monotonic()
@@ -65,6 +66,10 @@ def test_a_killed_coordinator_resumes_and_loses_no_acknowledged_elite(tmp_path, 
     after = {e.id for e in record.archive}
     assert set(before) <= after, sorted(set(before) - after)
     assert record.summary.learner_env_steps == [BUDGET, BUDGET]
+    assert record.summary.complete and record.summary.env_steps == 2 * BUDGET
+    # the second session's clock goes on from the first's: wall time counts both, each once
+    elapsed = [float(r["elapsed_s"]) for r in read_rows(run / "metrics.csv")]
+    assert elapsed == sorted(elapsed) and record.summary.wall_s > elapsed_before
     numbers = [int(r["round"]) for r in read_rows(run / "rounds.csv")]
     assert numbers == list(range(1, len(numbers) + 1)) and len(numbers) > rounds_before  # going on, no repeats
     assert any(e["event"] == "resume" for e in read_rows(run / "events.csv"))

@@ -1,0 +1,253 @@
+"""``pdo-experiment SPEC``: run an experiment's matrix of methods x seeds (x tasks), resumable.
+
+    pdo-experiment configs/experiments/dogfight-table1-small.yaml            # runs/experiments/<name>
+    pdo-experiment SPEC --out DIR --jobs 2
+
+Each run is a normal run directory under ``DIR/runs/`` and runs as its own ``pdo run`` process
+(its own router on its own port), pinned to a disjoint slice of the cores: as many side by side as
+the cores hold whole (``--jobs`` overrides). The live table reads each run's ``metrics.csv``.
+Interrupted (Ctrl-C, SIGTERM), the runs stop cleanly; started again with the same spec, finished
+runs are skipped and unfinished ones resume from their checkpoints (serial-mode ones start over).
+Every spec is validated before anything starts. Afterwards: ``pdo report DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
+
+from pdo.config_loader import ConfigError
+from pdo.experiment import (
+    PLAN_FILE,
+    Plan,
+    PlannedRun,
+    can_resume,
+    core_sets,
+    jobs_for,
+    load_spec,
+    plan,
+    run_dir,
+    run_state,
+    usable_cores,
+)
+from pdo.files import atomic_write_bytes
+from pdo.runlog import read_rows
+
+STATUS_FILE = "status.json"
+STOP_GRACE_S = 60.0  # a stopping run writes its checkpoints and summary first
+
+
+@dataclass
+class Slot:
+    cores: list[int]
+    run: PlannedRun | None = None
+    process: subprocess.Popen | None = None
+    log: object = None
+
+
+@dataclass
+class Progress:
+    """What the runner knows of each run; saved as status.json for a reader of the folder."""
+
+    state: dict[str, str] = field(default_factory=dict)
+    attempts: dict[str, int] = field(default_factory=dict)
+    exits: dict[str, list[int]] = field(default_factory=dict)
+
+    def save(self, path: Path) -> None:
+        data = {name: {"state": state, "attempts": self.attempts.get(name, 0), "exits": self.exits.get(name, [])}
+                for name, state in self.state.items()}
+        atomic_write_bytes(path, (json.dumps(data, indent=2) + "\n").encode())
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _command(run: PlannedRun, directory: Path, mode: str, endpoint: str) -> list[str]:
+    base = [sys.executable, "-m", "pdo.coordinator.cli", "run"]
+    if can_resume(directory, mode):
+        # --resume takes the run's own config.yaml; only its router endpoint is new (the old port may be taken)
+        config_file = directory / "config.yaml"
+        config = yaml.safe_load(config_file.read_text())
+        config.setdefault("zenoh", {})["listen"] = [endpoint]
+        config.setdefault("logging", {})["progress"] = False
+        atomic_write_bytes(config_file, yaml.safe_dump(config, sort_keys=False).encode())
+        return [*base, "--resume", str(directory)]
+    if directory.exists():
+        shutil.rmtree(directory)  # a serial run, or one that never reached its first round: start over
+    sets = [*run.overrides, f"zenoh.listen=[{endpoint}]", "logging.progress=false"]
+    return [*base, run.config, "--run-dir", str(directory), "--mode", mode, *(f"--set={s}" for s in sets)]
+
+
+def _tail(directory: Path) -> dict[str, str]:
+    rows = read_rows(directory / "metrics.csv")
+    return rows[-1] if rows else {}
+
+
+def _number(row: dict[str, str], key: str, digits: int = 1) -> str:
+    try:
+        return f"{float(row[key]):.{digits}f}"
+    except (KeyError, ValueError):
+        return ""
+
+
+class ExperimentRunner:
+    def __init__(self, the_plan: Plan, out: Path, jobs: int | None = None, console: Console | None = None) -> None:
+        self.plan, self.out = the_plan, out
+        self.console = console or Console()
+        self.budgets = {r.name: r.resolve().budget.env_steps_per_learner for r in the_plan.runs}
+        populations = [r.resolve().population for r in the_plan.runs]
+        per_run = the_plan.spec.cores_per_run or max(populations)
+        cores = usable_cores()
+        self.progress = Progress({r.name: run_state(run_dir(out, r)) for r in the_plan.runs})
+        todo = sum(state != "done" for state in self.progress.state.values())
+        self.slots = [Slot(c) for c in core_sets(cores, jobs or jobs_for(len(cores), per_run, max(1, todo)))]
+        self.stop = threading.Event()
+
+    # ------------------------------------------------------------------ the loop
+
+    def run(self) -> int:
+        queue = [r for r in self.plan.runs if self.progress.state[r.name] != "done"]
+        skipped = len(self.plan.runs) - len(queue)
+        self.console.print(f"experiment {self.plan.spec.name}: {len(self.plan.runs)} runs, {skipped} already "
+                           f"finished, {len(self.slots)} side by side on cores "
+                           f"{', '.join(str(s.cores) for s in self.slots)}; folder {self.out}")
+        with Live(self._table(), console=self.console, refresh_per_second=1, transient=False) as live:
+            while (queue or self._busy()) and not self.stop.is_set():
+                for slot in self.slots:
+                    if slot.process is not None and slot.process.poll() is not None:
+                        self._finished(slot)
+                    if slot.process is None and queue and not self.stop.is_set():
+                        self._start(slot, queue.pop(0))
+                live.update(self._table())
+                self.stop.wait(1.0)
+            if self.stop.is_set():
+                self._stop_all()
+            live.update(self._table())
+        failed = [n for n, s in self.progress.state.items() if s != "done"]
+        if self.stop.is_set():
+            self.console.print(f"stopped: {len(failed)} runs unfinished; the same command resumes them")
+            return 130
+        if failed:
+            self.console.print(f"{len(failed)} runs did not finish: {', '.join(failed)} (logs in {self.out / 'logs'})")
+            return 1
+        self.console.print(f"every run finished; next: pdo report {self.out}")
+        return 0
+
+    def _busy(self) -> bool:
+        return any(slot.process is not None for slot in self.slots)
+
+    def _start(self, slot: Slot, run: PlannedRun) -> None:
+        directory = run_dir(self.out, run)
+        command = _command(run, directory, self.plan.spec.mode, f"tcp/127.0.0.1:{_free_port()}")
+        (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        slot.log = (self.out / "logs" / f"{run.name}.log").open("ab")
+        # its own process group: a Ctrl-C in the terminal reaches the runner, which stops each run in order
+        slot.process = subprocess.Popen(command, stdout=slot.log, stderr=subprocess.STDOUT, start_new_session=True)
+        if hasattr(os, "sched_setaffinity"):  # before the run spawns its workers, which inherit it
+            with contextlib.suppress(OSError):  # it exited already: _finished reports it
+                os.sched_setaffinity(slot.process.pid, slot.cores)
+        slot.run = run
+        self.progress.state[run.name] = "running"
+        self.progress.attempts[run.name] = self.progress.attempts.get(run.name, 0) + 1
+        self.progress.save(self.out / STATUS_FILE)
+
+    def _finished(self, slot: Slot) -> None:
+        run, code = slot.run, slot.process.returncode
+        state = run_state(run_dir(self.out, run))
+        self.progress.state[run.name] = "done" if code == 0 and state == "done" else ("failed" if code else state)
+        self.progress.exits.setdefault(run.name, []).append(code)
+        slot.log.close()
+        slot.run = slot.process = slot.log = None
+        self.progress.save(self.out / STATUS_FILE)
+
+    def _stop_all(self) -> None:
+        for slot in self.slots:
+            if slot.process is not None and slot.process.poll() is None:
+                slot.process.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + STOP_GRACE_S
+        for slot in self.slots:
+            if slot.process is None:
+                continue
+            try:
+                slot.process.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(slot.process.pid, signal.SIGKILL)
+                slot.process.wait()
+            self._finished(slot)
+
+    def _table(self) -> Table:
+        table = Table(title=f"{self.plan.spec.name}")
+        for column in ("run", "state", "env steps", "rounds", "max fitness", "coverage", "QD-score", "elapsed"):
+            table.add_column(column, justify="left" if column in ("run", "state") else "right")
+        for run in self.plan.runs:
+            row = _tail(run_dir(self.out, run))
+            steps = row.get("min_learner_steps", "")
+            share = f" ({int(steps) / self.budgets[run.name]:.0%})" if steps.isdigit() else ""
+            table.add_row(run.name, self.progress.state[run.name], f"{steps}{share}", row.get("rounds", ""),
+                          _number(row, "max_fitness"), _number(row, "coverage", 3), _number(row, "qd_score", 0),
+                          _number(row, "elapsed_s", 0))
+        return table
+
+
+def prepare(spec_path: Path, out: Path | None) -> tuple[Plan, Path]:
+    """Validate the spec and every run config; refuse a folder that holds another experiment's plan."""
+    the_plan = plan(load_spec(spec_path), spec_path.resolve().parent)
+    out = out or Path("runs") / "experiments" / the_plan.spec.name
+    existing = out / PLAN_FILE
+    if existing.exists():
+        old = Plan.from_json(existing.read_text())
+        if old.runs != the_plan.runs:
+            raise ConfigError(f"{out} holds another plan of experiment {old.spec.name!r} (its runs differ): give "
+                              "another --out, or remove the folder")
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(existing, the_plan.to_json().encode())
+    return the_plan, out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="pdo-experiment", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog="\n".join(__doc__.splitlines()[2:]))
+    parser.add_argument("spec", type=Path, help="the experiment file (configs/experiments/*.yaml)")
+    parser.add_argument("--out", type=Path, help="the experiment folder (default: runs/experiments/<name>)")
+    parser.add_argument("--jobs", type=int, help="runs side by side (default: as the cores allow)")
+    parser.add_argument("--dry-run", action="store_true", help="validate and list the runs; start nothing")
+    args = parser.parse_args(argv)
+    if args.jobs is not None and args.jobs < 1:
+        parser.error("--jobs must be at least 1")
+    try:
+        if args.dry_run:
+            the_plan = plan(load_spec(args.spec), args.spec.resolve().parent)
+            for run in the_plan.runs:
+                print(f"{run.name}: {run.config} {' '.join(run.overrides)}")
+            return 0
+        the_plan, out = prepare(args.spec, args.out)
+    except ConfigError as exc:
+        raise SystemExit(f"pdo-experiment: {exc}") from None
+    runner = ExperimentRunner(the_plan, out, args.jobs)
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: runner.stop.set())
+    return runner.run()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

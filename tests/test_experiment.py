@@ -1,0 +1,172 @@
+"""The experiment matrix (pure) and ``pdo-experiment`` end to end: runs, an interruption, a resume
+that repeats no finished run, and specs refused before anything starts."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pdo.config_loader import ConfigError
+from pdo.experiment import ExperimentSpec, Plan, core_sets, jobs_for, load_spec, plan, run_state
+from pdo.summary import Summary
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "configs" / "smoke"
+
+
+def _spec(**fields) -> ExperimentSpec:
+    data = {"name": "t", "tasks": ["pendulum"], "seeds": [0, 1],
+            "methods": [{"name": "pbt", "config": "pbt-pendulum.yaml"}, {"name": "pdo", "config": "pdo-pendulum.yaml",
+                                                                       "set": ["diversity.epochs=3"]}],
+            "set": ["budget.env_steps_per_learner=256"]}
+    return ExperimentSpec.model_validate(data | fields)
+
+
+def test_the_matrix_names_every_run_and_applies_overrides_in_order():
+    runs = plan(_spec(), SMOKE).runs
+    assert [r.name for r in runs] == ["pendulum-pbt-s0", "pendulum-pbt-s1", "pendulum-pdo-s0", "pendulum-pdo-s1"]
+    pdo_s1 = runs[3]
+    assert pdo_s1.overrides == ("budget.env_steps_per_learner=256", "diversity.epochs=3", "seed=1",
+                                "run_id=pendulum-pdo-s1")
+    config = pdo_s1.resolve()
+    assert (config.seed, config.run_id, config.diversity.epochs, config.budget.env_steps_per_learner) == (
+        1, "pendulum-pdo-s1", 3, 256)
+    assert runs[0].resolve().diversity.enabled is False  # pbt's own config, untouched by pdo's override
+
+
+def test_task_placeholders_pick_a_config_per_task():
+    spec = ExperimentSpec.model_validate({"name": "m", "tasks": ["hopper", "walker2d"], "seeds": [0],
+                                          "methods": [{"name": "pdo", "config": "../mujoco/{task}-pdo.yaml"}]})
+    runs = plan(spec, SMOKE).runs
+    assert [(r.name, Path(r.config).name) for r in runs] == [("hopper-pdo-s0", "hopper-pdo.yaml"),
+                                                              ("walker2d-pdo-s0", "walker2d-pdo.yaml")]
+    assert runs[1].resolve().env.id == "Walker2d-v5"
+
+
+def test_the_plan_round_trips_through_its_file():
+    the_plan = plan(_spec(), SMOKE)
+    assert Plan.from_json(the_plan.to_json()) == the_plan
+
+
+@pytest.mark.parametrize(("fields", "message"), [
+    ({"methods": [{"name": "x", "config": "missing.yaml"}]}, "no config file"),
+    ({"set": ["budget.env_steps_per_learner=-1"]}, "run pendulum-pbt-s0"),
+    ({"set": ["nosuchsection.field=1"]}, "nosuchsection"),
+    ({"mode": "serial", "methods": [{"name": "dvd", "config": "dvd-pendulum.yaml"}]}, "needs mode processes"),
+])
+def test_bad_cells_are_refused_by_name(fields, message):
+    with pytest.raises(ConfigError, match=message):
+        plan(_spec(**fields), SMOKE)
+
+
+@pytest.mark.parametrize("fields", [
+    {"seeds": [0, 0]}, {"seeds": []}, {"tasks": ["a/b"]}, {"name": "has space"},
+    {"methods": [{"name": "a", "config": "x.yaml"}, {"name": "a", "config": "y.yaml"}]},
+    {"report": "ablation"},  # an ablation's entries need their x values
+])
+def test_bad_specs_do_not_validate(fields):
+    with pytest.raises(ValueError):
+        _spec(**fields)
+
+
+def test_load_spec_names_the_file_and_field(tmp_path):
+    path = tmp_path / "e.yaml"
+    path.write_text("name: e\ntasks: [t]\nseeds: [0]\nmethods: []\n")
+    with pytest.raises(ConfigError, match=r"(?s)e\.yaml.*methods"):
+        load_spec(path)
+
+
+def test_jobs_and_core_slices():
+    assert jobs_for(cores=2, cores_per_run=5, runs=18) == 1  # a population of 5 on 2 cores: one at a time
+    assert jobs_for(cores=16, cores_per_run=5, runs=18) == 3
+    assert jobs_for(cores=16, cores_per_run=1, runs=4) == 4  # never more than there are runs
+    assert core_sets(list(range(5)), 2) == [[0, 1, 2], [3, 4]]
+    assert core_sets([0, 1], 2) == [[0], [1]]
+    assert core_sets([0, 1], 3) == [[0, 1]] * 3  # more jobs than cores: they share
+
+
+def test_a_run_is_done_only_when_its_summary_says_every_learner_finished(tmp_path):
+    assert run_state(tmp_path) == "pending"
+    (tmp_path / "config.yaml").write_text("{}")
+    assert run_state(tmp_path) == "partial"
+    summary = Summary(run_id="r", method="pdo", mode="serial", run_dir=str(tmp_path), complete=False)
+    summary.save(tmp_path)
+    assert run_state(tmp_path) == "partial"  # stopped early
+    summary.model_copy(update={"complete": True}).save(tmp_path)
+    assert run_state(tmp_path) == "done"
+    (tmp_path / "summary.json").write_text("{not json")
+    assert run_state(tmp_path) == "partial"
+
+
+# ---------------------------------------------------------------------- end to end
+
+
+def _experiment(tmp_path: Path) -> Path:
+    spec = tmp_path / "smoke.yaml"
+    spec.write_text(f"""name: smoke
+mode: serial
+tasks: [pendulum]
+seeds: [0, 1]
+methods: [{{name: pdo, config: {SMOKE / 'pdo-pendulum.yaml'}}}]
+set: [budget.env_steps_per_learner=256, "exploitation.start_steps=128"]
+""")
+    return spec
+
+
+def _pdo_experiment(*args: str) -> list[str]:
+    return [sys.executable, "-m", "pdo.coordinator.experiment", *args]
+
+
+@pytest.mark.slow
+def test_an_interrupted_experiment_resumes_without_repeating_finished_runs(tmp_path):
+    spec, out = _experiment(tmp_path), tmp_path / "out"
+    first = subprocess.Popen(_pdo_experiment(str(spec), "--out", str(out), "--jobs", "1"),
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    done, second_started = out / "runs" / "pendulum-pdo-s0" / "summary.json", out / "runs" / "pendulum-pdo-s1"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not ((second_started / "config.yaml").exists() and done.exists()):
+        time.sleep(0.1)
+    first.send_signal(signal.SIGINT)
+    output, _ = first.communicate(timeout=90)
+    assert first.returncode == 130, output
+    assert "the same command resumes them" in output
+    finished = done.stat().st_mtime_ns, done.read_text()
+    status = json.loads((out / "status.json").read_text())
+    assert status["pendulum-pdo-s0"]["state"] == "done" and status["pendulum-pdo-s1"]["state"] != "done"
+
+    second = subprocess.run(_pdo_experiment(str(spec), "--out", str(out), "--jobs", "1"), capture_output=True,
+                            text=True, timeout=120)
+    assert second.returncode == 0, second.stdout + second.stderr
+    assert "2 runs, 1 already finished" in second.stdout
+    assert (done.stat().st_mtime_ns, done.read_text()) == finished  # not run again
+    for name in ("pendulum-pdo-s0", "pendulum-pdo-s1"):
+        summary = Summary.load(out / "runs" / name)
+        assert summary.complete and summary.learner_env_steps == [256, 256] and summary.run_id == name
+    status = json.loads((out / "status.json").read_text())
+    assert status["pendulum-pdo-s0"]["attempts"] == 0 and status["pendulum-pdo-s1"]["state"] == "done"
+
+
+def test_a_bad_spec_starts_nothing(tmp_path):
+    spec = tmp_path / "bad.yaml"
+    spec.write_text(f"name: bad\ntasks: [t]\nseeds: [0]\nmethods: [{{name: a, config: {SMOKE / 'pdo-pendulum.yaml'}}}]"
+                    "\nset: [population=0]\n")
+    out = tmp_path / "out"
+    result = subprocess.run(_pdo_experiment(str(spec), "--out", str(out)), capture_output=True, text=True, timeout=60)
+    assert result.returncode != 0 and "run t-a-s0" in result.stderr and "population" in result.stderr
+    assert not out.exists()
+
+
+def test_a_folder_of_another_plan_is_refused(tmp_path):
+    from pdo.coordinator.experiment import prepare
+
+    spec, out = _experiment(tmp_path), tmp_path / "out"
+    prepare(spec, out)
+    prepare(spec, out)  # the same plan: resumes
+    spec.write_text(spec.read_text().replace("seeds: [0, 1]", "seeds: [0, 2]"))
+    with pytest.raises(ConfigError, match="holds another plan"):
+        prepare(spec, out)
+    assert [r.seed for r in Plan.read(out).runs] == [0, 1]  # the folder's plan is unchanged
