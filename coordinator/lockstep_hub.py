@@ -21,6 +21,7 @@ from pdo.keys import RunKeys
 from pdo.lockstep import HubSettings, LockstepHub
 from pdo.protocol import LockstepInfo
 from pdo.runlog import RunLog
+from pdo.user_packages import load_user_packages
 from pdo.wiring import connect
 
 log = logging.getLogger(__name__)
@@ -29,6 +30,7 @@ LOCKSTEP = ("step", "time", "members", "answered", "weight", "det", "gather_obs_
 
 def hub_settings(config: RunConfig) -> HubSettings:
     """The hub's shapes from the run's spaces (built once, from the env the learners build)."""
+    load_user_packages(config.env)  # pdo.run has imported them already; a no-op then, but not assumed
     env = gym.make(config.env.id, **config.env.kwargs)
     try:
         obs_dim = int(np.prod(env.observation_space.shape))

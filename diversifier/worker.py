@@ -35,6 +35,7 @@ from pdo.learner.schema import AgentSchema
 from pdo.process import run_worker, worker_arguments
 from pdo.protocol import AgentSubmission, DiversifierStatus, EliteInfo, SelectRequest
 from pdo.runlog import RunLog, read_rows
+from pdo.user_packages import load_user_packages
 from pdo.wiring import connect
 
 from .phase import diversify
@@ -176,6 +177,7 @@ def main(argv: list[str] | None = None) -> None:
     args = worker_arguments("pdo.diversifier.worker", __doc__.splitlines()[0]).parse_args(argv)
 
     def body(config: RunConfig, run_dir: Path, bus: Bus, stop: threading.Event) -> None:
+        load_user_packages(config.env)  # registers the user's env and descriptor before gymnasium.make
         worker = DiversifierWorker(config, run_dir, bus, stop)
         try:
             worker.run()

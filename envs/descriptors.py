@@ -1,11 +1,14 @@
 """Behaviour descriptors: pluggable per-task functions from a recorded episode to a vector.
 
 An evaluation averages the descriptor over its episodes; the MAP-Elites grid bins the result.
-Register a new one with ``@register_descriptor("name")`` and name it in ``env.descriptor``.
+Register a new one with ``@register_descriptor("name")`` and name it in ``env.descriptor``, or
+name a function of your own there as ``module:function`` (imported on first use): every
+descriptor is resolved by :func:`get_descriptor`.
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -38,10 +41,33 @@ def register_descriptor(name: str) -> Callable[[Descriptor], Descriptor]:
 
 
 def get_descriptor(name: str) -> Descriptor:
+    """The descriptor ``env.descriptor`` names: a registered name, or ``module:function`` (imported).
+
+    ValueError naming what failed: an unknown name, a module that does not import, a missing or
+    non-callable attribute."""
+    if ":" in name:
+        return _import_descriptor(name)
     try:
         return _REGISTRY[name]
     except KeyError:
-        raise ValueError(f"unknown descriptor {name!r}; known: {', '.join(sorted(_REGISTRY))}") from None
+        raise ValueError(f"unknown descriptor {name!r}; known: {', '.join(sorted(_REGISTRY))} "
+                         "(or module:function)") from None
+
+
+def _import_descriptor(reference: str) -> Descriptor:
+    module_name, _, attribute = reference.partition(":")
+    if not module_name or not attribute or ":" in attribute:
+        raise ValueError(f"descriptor {reference!r}: expected module:function, e.g. mypkg.descriptors:my_bd")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as exc:  # the user's module: any error of its import is the config's fault
+        raise ValueError(f"descriptor {reference!r}: cannot import {module_name!r}: {exc}") from exc
+    fn = getattr(module, attribute, None)
+    if fn is None:
+        raise ValueError(f"descriptor {reference!r}: module {module_name!r} has no {attribute!r}")
+    if not callable(fn):
+        raise ValueError(f"descriptor {reference!r}: {attribute!r} is a {type(fn).__name__}, not a function")
+    return fn
 
 
 def descriptor_names() -> list[str]:

@@ -61,7 +61,12 @@ def run(config: RunConfig | str | Path | dict | None = None, mode: Mode = "proce
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    from .user_packages import check_task
+
     resolved = resolve_config(config, overrides)
+    # env.packages imported here, before any role is built: serial mode's roles share this
+    # process; a missing module, env id or descriptor is refused before anything starts
+    check_task(resolved.env)
     if resolved.method in BANDIT_METHODS and mode == "serial":
         raise ValueError(f"method {resolved.method} trains its learners in a minibatch lockstep, which needs them "
                          "running at once: use mode='processes'")

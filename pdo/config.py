@@ -23,6 +23,8 @@ BANDIT_METHODS = ("dvd", "dse_ucb", "edo_cs")
 
 _ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
 _RUN_ID = re.compile(r"^[A-Za-z0-9_.-]+$")
+_MODULE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$", re.ASCII)
+_REFERENCE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*$", re.ASCII)
 
 
 class StrictModel(BaseModel):
@@ -41,8 +43,32 @@ class EnvConfig(StrictModel):
     num_envs: int = Field(16, ge=1, le=1024, description="Training env copies per learner (vectorised).")
     eval_episodes: int = Field(10, ge=1, description="Episodes per evaluation (deterministic actions).")
     descriptor: str | None = Field(
-        None, description="Behaviour descriptor function name (pdo.envs registry); None: no descriptor."
-    )
+        None, min_length=1, description="Behaviour descriptor: a name registered with "
+        "pdo.envs.descriptors.register_descriptor (built in: mean_action, humanoid_com_x_length, "
+        "dogfight_elevator_roll), or module:function (e.g. mypkg.descriptors:my_bd, imported; EpisodeRecord -> "
+        "np.ndarray); None: no descriptor.")
+    packages: list[str] = Field(
+        default_factory=list, description="Modules every process (coordinator, each worker, pdo worker on other "
+        "hosts) imports before gymnasium.make, as rl-zoo's --gym-packages: their import registers your envs "
+        "(gymnasium.register) and descriptors (register_descriptor). Each host must be able to import them "
+        "(installed, or on PYTHONPATH); pdo run refuses one that does not import before starting anything.")
+
+    @field_validator("packages")
+    @classmethod
+    def _module_names(cls, packages: list[str]) -> list[str]:
+        for name in packages:
+            if not _MODULE.match(name):
+                raise ValueError(f"{name!r} is not a module name (dotted Python identifiers, e.g. mypkg.envs)")
+        return packages
+
+    @field_validator("descriptor")
+    @classmethod
+    def _descriptor_reference(cls, descriptor: str | None) -> str | None:
+        # only the form: importing user code is pdo.user_packages' job, not a config validator's
+        if descriptor is not None and ":" in descriptor and not _REFERENCE.match(descriptor):
+            raise ValueError(f"{descriptor!r} is neither a registered name nor module:function "
+                             "(e.g. mypkg.descriptors:my_bd)")
+        return descriptor
 
 
 class PPOConfig(StrictModel):

@@ -29,6 +29,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from .config import BANDIT_METHODS, RunConfig, StrictModel
 from .config_loader import ConfigError, format_validation_error, load_config
 from .summary import SUMMARY_FILE, Summary
+from .user_packages import check_task
 
 PLAN_FILE = "plan.json"  # the expanded matrix, written when an experiment starts; `pdo report` reads it
 RUNS_DIR = "runs"
@@ -150,7 +151,8 @@ def plan(spec: ExperimentSpec, spec_dir: Path) -> Plan:
                 run = PlannedRun(name, task, method.name, seed, method.value, str(config), overrides)
                 try:
                     resolved = run.resolve()
-                except ConfigError as exc:
+                    check_task(resolved.env)  # its env id, packages and descriptor exist here
+                except ValueError as exc:  # ConfigError and TaskError
                     raise ConfigError(f"run {name}: {exc}") from None
                 if spec.mode == "serial" and resolved.method in BANDIT_METHODS:
                     raise ConfigError(f"run {name}: method {resolved.method} needs mode processes (its learners "

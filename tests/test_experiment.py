@@ -56,6 +56,8 @@ def test_the_plan_round_trips_through_its_file():
     ({"methods": [{"name": "x", "config": "missing.yaml"}]}, "no config file"),
     ({"set": ["budget.env_steps_per_learner=-1"]}, "run pendulum-pbt-s0"),
     ({"set": ["nosuchsection.field=1"]}, "nosuchsection"),
+    ({"set": ["env.id=NoSuchEnv-v0"]}, "run pendulum-pbt-s0: env.id 'NoSuchEnv-v0' is not registered"),
+    ({"set": ["env.packages=[no_such_package_here]"]}, "cannot import 'no_such_package_here'"),
     ({"mode": "serial", "methods": [{"name": "dvd", "config": "dvd-pendulum.yaml"}]}, "needs mode processes"),
 ])
 def test_bad_cells_are_refused_by_name(fields, message):

@@ -7,11 +7,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SHELLS = {"service.py", "worker.py", "run.py", "serial.py", "cli.py", "supervisor.py", "train.py", "replay.py",
-          "lockstep_hub.py"}
+          "lockstep_hub.py", "experiment.py"}
 PURE_FILES = [
     *(ROOT / "pdo" / f for f in ("config.py", "config_loader.py", "diversity.py", "nets.py", "codec.py",
                                   "protocol.py", "keys.py", "files.py", "plots.py", "lockstep.py", "bandits.py",
-                                  "joint_diversity.py")),
+                                  "joint_diversity.py", "experiment.py", "summary.py")),
     *(p for folder in ("archive_service", "learner", "diversifier", "coordinator", "envs", "envs/dogfight")
       for p in sorted((ROOT / folder).glob("*.py")) if p.name not in SHELLS),
 ]
