@@ -172,3 +172,23 @@ def test_a_folder_of_another_plan_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="holds another plan"):
         prepare(spec, out)
     assert [r.seed for r in Plan.read(out).runs] == [0, 1]  # the folder's plan is unchanged
+
+
+EXPERIMENTS = ROOT / "configs" / "experiments"
+
+
+@pytest.mark.parametrize(("name", "runs", "budget", "population"), [
+    ("dogfight-table1", 30, 3_000_000, 5), ("dogfight-table1-small", 18, 204_800, 5),
+    ("mujoco-curves", 120, 1_000_000, 5), ("mujoco-curves-small", 18, 102_400, 5),
+    ("dogfight-ablation", 25, 3_000_000, 5), ("dogfight-ablation-small", 9, 204_800, 5),
+])
+def test_every_experiment_file_plans_at_its_budget(name, runs, budget, population):
+    the_plan = plan(load_spec(EXPERIMENTS / f"{name}.yaml"), EXPERIMENTS)
+    assert len(the_plan.runs) == runs
+    configs = [r.resolve() for r in the_plan.runs]
+    assert {c.budget.env_steps_per_learner for c in configs} == {budget}
+    assert {c.population for c in configs if c.method not in ("ppo", "ppg")} == {population}
+    assert {r.seed for r in the_plan.runs} == set(the_plan.spec.seeds)
+    if the_plan.spec.report == "ablation":
+        for run, config in zip(the_plan.runs, configs, strict=True):  # each entry's x is what it runs
+            assert run.value == (config.diversity.epochs if config.diversity.enabled else 0)
