@@ -20,7 +20,7 @@ import yaml
 import pdo.envs  # noqa: F401  (registers the dogfight)
 from pdo.config_loader import config_from_mapping
 from pdo.learner.factory import make_learner
-from pdo.learner.state import load_checkpoint, load_learner_state
+from pdo.learner.state import checkpoint_file, load_checkpoint, load_learner_state
 
 REMOVED = {"learner": ("device",), "logging": ("csv",)}  # fields older run configs still hold
 
@@ -28,7 +28,7 @@ REMOVED = {"learner": ("device",), "logging": ("csv",)}  # fields older run conf
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
-    parser.add_argument("--checkpoint", default="last", help="last or best (RUN_DIR/checkpoints/NAME.pdoc)")
+    parser.add_argument("--checkpoint", default="last", help="last or best (RUN_DIR/checkpoints/NAME.*)")
     parser.add_argument("--episodes", type=int, default=8)
     parser.add_argument("--stochastic", action="store_true",
                         help="sample actions as in training (seeded), instead of the deterministic mean")
@@ -40,7 +40,10 @@ def main() -> None:
     raw["env"]["num_envs"] = 1
     config = config_from_mapping(raw)
     learner = make_learner(config, 0)
-    load_learner_state(learner, load_checkpoint(args.run_dir / "checkpoints" / f"{args.checkpoint}.pdoc"))
+    path = checkpoint_file(args.run_dir / "checkpoints", args.checkpoint)
+    if path is None:
+        raise SystemExit(f"{args.run_dir}/checkpoints holds no {args.checkpoint} checkpoint")
+    load_learner_state(learner, load_checkpoint(path))
     env = gym.make(config.env.id, **(config.env.kwargs | config.env.eval_kwargs)).unwrapped
     for episode in range(args.episodes):
         torch.manual_seed(1000 + episode)

@@ -3,13 +3,15 @@
     pdo run [CONFIG] [--set KEY=VALUE ...]     the experiment (coordinator, router, every role)
     pdo worker --connect tcp/HOST:7447 --role learner
     pdo status --connect tcp/127.0.0.1:7447    live actors, like `ray list actors`
-    pdo archive stats|elites|export --connect ...
+    pdo archive stats|elites|export --connect ...   (or --run-dir RUN_DIR alone: a finished run, offline)
+    pdo evaluate PATH [--elite best|ID|CELL]   replay a saved agent (checkpoint, exported elite, run's elite)
     pdo train CONFIG / pdo demo / pdo dogfight-replay
     pdo config show [CONFIG] [--set ...]       the resolved config, every field described
 
-``pdo train``, ``pdo demo`` and ``pdo dogfight-replay`` keep their parsers and actions beside
-their code (``add_arguments(parser)`` and ``command(args) -> int`` in ``pdo.learner.train``,
-``pdo.diversifier.demo`` and ``pdo.envs.dogfight.replay``); those modules are imported only
+``pdo evaluate``, ``pdo train``, ``pdo demo`` and ``pdo dogfight-replay`` keep their parsers and
+actions beside their code (``add_arguments(parser)`` and ``command(args) -> int`` in
+``pdo.coordinator.evaluate``, ``pdo.learner.train``, ``pdo.diversifier.demo`` and
+``pdo.envs.dogfight.replay``); those modules are imported only
 when their subcommand is chosen, so ``pdo status`` starts without torch. The config file and
 ``--set`` are parsed by :mod:`pdo.cli_args` for every subcommand. The old script names
 (``pdo-coordinator``, ``pdo-worker``, ``pdo-train``, ``pdo-demo``, ``pdo-dogfight-replay``) are
@@ -32,6 +34,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import yaml
 import zenoh
@@ -80,14 +83,19 @@ def _keys(session: zenoh.Session, run_id: str | None) -> RunKeys:
     return RunKeys(run_id or discover_run(session))
 
 
-def _add_connection_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--connect", action="append", required=True, metavar="ENDPOINT",
-                        help="router endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
+def _add_connection_arguments(parser: argparse.ArgumentParser, offline: bool = False) -> None:
+    """``offline``: --connect is optional, and --run-dir alone reads the run's files instead."""
+    parser.add_argument("--connect", action="append", required=not offline, metavar="ENDPOINT",
+                        help="router endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)"
+                        + ("; without it, --run-dir is read offline" if offline else ""))
     parser.add_argument("--run-id", help="the run to read (default: the first run that answers on the router)")
     parser.add_argument("--zenoh-config", type=Path, metavar="FILE", help="a Zenoh JSON5 file (TLS)")
-    parser.add_argument("--run-dir", type=Path, metavar="DIR",
-                        help="the run's directory: log in as its viewer (DIR/access/credentials.json), as a run "
-                        "with the generated access control requires")
+    run_dir_help = ("the run's directory: log in as its viewer (DIR/access/credentials.json), as a run with the "
+                    "generated access control requires")
+    if offline:
+        run_dir_help = ("alone: read this finished (or stopped) run's archive from its files; with --connect: "
+                        + run_dir_help.removeprefix("the run's directory: "))
+    parser.add_argument("--run-dir", type=Path, metavar="DIR", help=run_dir_help)
     parser.add_argument("--credentials", type=Path, metavar="FILE",
                         help="a run's access/credentials.json, copied from its run directory (viewer login)")
 
@@ -134,6 +142,9 @@ def _print_method_state(data: dict) -> None:
 
 
 def archive(args: argparse.Namespace) -> int:
+    """``pdo archive``: live with --connect, else offline from --run-dir; the same JSON either way."""
+    if not args.connect:
+        return archive_offline(args)
     session = _session(args.connect, args.zenoh_config, _credentials(args))
     try:
         keys = _keys(session, args.run_id)
@@ -141,17 +152,72 @@ def archive(args: argparse.Namespace) -> int:
             key = keys.archive_stats if args.what == "stats" else keys.archive_elites
             print(json.dumps(request_json(session, key), indent=2))
             return 0
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
         listing = request_json(session, keys.archive_elites)
-        (out / "elites.json").write_text(json.dumps(listing, indent=2))
-        for elite in listing["elites"]:
-            reply = request(session, keys.archive_elite(elite["id"]), None, EliteBatchReply, timeout=30.0)
-            (out / f"{elite['id']}.msg").write_bytes(protocol.encode(reply))
-        print(f"exported {len(listing['elites'])} elites to {out}")
-        return 0
+        config = _run_config(args.run_dir)  # the viewer's copy of the run directory may lack it
+
+        def elites():
+            for elite in listing["elites"]:
+                reply = request(session, keys.archive_elite(elite["id"]), None, EliteBatchReply, timeout=30.0)
+                for state in reply.elites:
+                    yield state.info.model_dump(mode="json"), protocol.numpy_dict(state.state, copy=False)
+
+        return _export(Path(args.out), listing, elites(), config)
     finally:
         session.close()
+
+
+def _run_config(run_dir: Path | None):
+    """The run's config.yaml (what an exported elite embeds), or None where there is none."""
+    from pdo.config_loader import load_config
+
+    path = None if run_dir is None else run_dir / "config.yaml"
+    return load_config(path) if path is not None and path.exists() else None
+
+
+def archive_offline(args: argparse.Namespace) -> int:
+    """A finished run's archive (snapshot plus journal, read only), answered as the live service answers."""
+    from pdo.archive_service.book import ArchiveBook, elite_info
+
+    name = f"pdo archive {args.what}"
+    if args.run_dir is None:
+        raise SystemExit(f"{name}: give --connect ENDPOINT (a running run) or --run-dir RUN_DIR (a run's "
+                         "directory, read offline)")
+    live_only = [f"--{o.replace('_', '-')}" for o in ("run_id", "zenoh_config", "credentials") if getattr(args, o)]
+    if live_only:
+        raise SystemExit(f"{name}: {', '.join(live_only)} only with --connect")
+    config = _run_config(args.run_dir)
+    if config is None:
+        raise SystemExit(f"{name}: {args.run_dir} is not a run directory (no config.yaml)")
+    if not (args.run_dir / "archive").is_dir():
+        raise SystemExit(f"{name}: {args.run_dir} holds no archive (no archive/ folder)")
+    try:
+        archive = ArchiveBook.read(config.archive, args.run_dir / "archive")
+    except ValueError as exc:  # a damaged snapshot
+        raise SystemExit(f"{name}: {exc}") from None
+    # the service's own reply builders (they read only .config and .archive), so the JSON is the live one
+    book = SimpleNamespace(config=config.archive, archive=archive)
+    if args.what in ("stats", "elites"):
+        reply = ArchiveBook.stats(book) if args.what == "stats" else ArchiveBook.listing(book)
+        print(json.dumps(json.loads(protocol.to_json(reply)), indent=2))
+        return 0
+    listing = json.loads(protocol.to_json(ArchiveBook.listing(book)))
+    elites = ((elite_info(e).model_dump(mode="json"), e.agent["state"]) for e in archive)
+    return _export(Path(args.out), listing, elites, config)
+
+
+def _export(out: Path, listing: dict, elites: Iterable[tuple[dict, dict]], config) -> int:
+    """elites.json, and one agent file per elite: ``<id>.safetensors`` with the run's config when known."""
+    from pdo.safetensors_io import save_agent
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "elites.json").write_text(json.dumps(listing, indent=2))
+    count = 0
+    for info, state in elites:
+        save_agent(out / f"{info['id']}.safetensors", state, "elite", config=config, info=info)
+        count += 1
+    print(f"exported {count} elites to {out}" + ("" if config is not None else
+          " (no run config embedded: pass --run-dir RUN_DIR to embed it, or --config to pdo evaluate)"))
+    return 0
 
 
 def _client(action: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
@@ -174,17 +240,22 @@ def _add_status(parser: argparse.ArgumentParser) -> None:
 
 ARCHIVE_COMMANDS = {"stats": "JSON: num_elites, coverage, qd_score, ...",
                     "elites": "JSON: every elite's metadata",
-                    "export": "every elite's full state, one file each, and elites.json"}
+                    "export": "every elite's full state, one safetensors file each, and elites.json"}
+ARCHIVE_EPILOG = """\
+examples:
+  pdo archive {what} --connect tcp/127.0.0.1:7447 --run-dir runs/hopper-pdo   a running run (viewer login)
+  pdo archive {what} --run-dir runs/hopper-pdo                                a finished run, from its files"""
 
 
 def _add_archive(parser: argparse.ArgumentParser) -> None:
     whats = parser.add_subparsers(dest="what", required=True, metavar="WHAT")
     for what, summary in ARCHIVE_COMMANDS.items():
-        sub = whats.add_parser(what, help=summary, description=summary, formatter_class=FORMATTER)
+        sub = whats.add_parser(what, help=summary, description=summary, formatter_class=FORMATTER,
+                               epilog=ARCHIVE_EPILOG.format(what=what if what != "export" else "export OUT_DIR"))
         if what == "export":
             sub.add_argument("out", nargs="?", default="archive-export", metavar="OUT_DIR",
                              help="output folder (default: archive-export)")
-        _add_connection_arguments(sub)
+        _add_connection_arguments(sub, offline=True)
         sub.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # accepted, as before
     parser.set_defaults(func=_client(archive))
 
@@ -365,16 +436,23 @@ SUBCOMMANDS = (
     Subcommand("worker", "join a running run from this host as one role (archive, learner or diversifier)",
                _add_worker),
     Subcommand("status", "list the live actors of a running run", _add_status),
-    Subcommand("archive", "read a running run's archive: stats, elites, or export every elite", _add_archive),
+    Subcommand("archive", "read a run's archive, live or from its files: stats, elites, or export every elite",
+               _add_archive),
+    Subcommand("evaluate", "replay a saved agent (checkpoint, exported elite, or a run's elite): return, length, "
+               "descriptor; --video, --acmi", module="pdo.coordinator.evaluate"),
     Subcommand("train", "train one learner alone (PPO or PPG) with progress, TensorBoard, CSV and checkpoints",
                module="pdo.learner.train"),
     Subcommand("demo", "one diversity phase of PDO on a real task, in one process", module="pdo.diversifier.demo"),
     Subcommand("dogfight-replay", "fly one scripted dogfight episode; write its 3-D picture and Tacview file",
                module="pdo.envs.dogfight.replay"),
     Subcommand("config", "show a run config resolved, with every field's description", _add_config),
+    Subcommand("experiment", "run a matrix of methods x seeds (x tasks) from configs/experiments/, resumable",
+               module="pdo.coordinator.experiment"),
+    Subcommand("report", "write an experiment's report.md: the paper's tables and figures beside ours",
+               module="pdo.coordinator.report"),
 )
 ALIASES = {"pdo-coordinator": "run", "pdo-worker": "worker", "pdo-train": "train", "pdo-demo": "demo",
-           "pdo-dogfight-replay": "dogfight-replay"}
+           "pdo-dogfight-replay": "dogfight-replay", "pdo-experiment": "experiment"}
 EPILOG = ("Run 'pdo COMMAND --help' for a command's options.\n\naliases (the same app, the subcommand prepended):\n"
           + "\n".join(f"  {alias:<22}pdo {name}" for alias, name in ALIASES.items()))
 

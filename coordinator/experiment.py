@@ -223,17 +223,19 @@ def prepare(spec_path: Path, out: Path | None) -> tuple[Plan, Path]:
     return the_plan, out
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="pdo-experiment", description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter,
-                                     epilog="\n".join(__doc__.splitlines()[2:]))
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.epilog = "\n".join(__doc__.splitlines()[2:]).replace("``", "")  # the docstring, as plain text
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("spec", type=Path, help="the experiment file (configs/experiments/*.yaml)")
     parser.add_argument("--out", type=Path, help="the experiment folder (default: runs/experiments/<name>)")
     parser.add_argument("--jobs", type=int, help="runs side by side (default: as the cores allow)")
     parser.add_argument("--dry-run", action="store_true", help="validate and list the runs; start nothing")
-    args = parser.parse_args(argv)
+
+
+def command(args: argparse.Namespace) -> int:
+    """``pdo experiment``: validate, then run (or resume) the matrix; 130 when interrupted."""
     if args.jobs is not None and args.jobs < 1:
-        parser.error("--jobs must be at least 1")
+        raise SystemExit("pdo experiment: --jobs must be at least 1")
     try:
         if args.dry_run:
             the_plan = plan(load_spec(args.spec), args.spec.resolve().parent)
@@ -242,11 +244,18 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         the_plan, out = prepare(args.spec, args.out)
     except ConfigError as exc:
-        raise SystemExit(f"pdo-experiment: {exc}") from None
+        raise SystemExit(f"pdo experiment: {exc}") from None
     runner = ExperimentRunner(the_plan, out, args.jobs)
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: runner.stop.set())
     return runner.run()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``pdo-experiment``, an alias: ``pdo experiment`` with ``argv``."""
+    from .cli import main as pdo
+
+    return pdo(["experiment", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

@@ -145,6 +145,12 @@ def command(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     args.config = args.config or args.config_option
     config = config_from_args(args, default=demo_config(args.population, args.env, args.steps))
+    from pdo.user_packages import check_task
+
+    try:
+        check_task(config.env)  # env.packages imported; a missing env or descriptor refused by name
+    except ValueError as exc:
+        raise SystemExit(f"pdo demo: {exc}") from None
     result = run_demo(config, Console())
     if result["logdet_end"] <= result["logdet_start"]:
         raise SystemExit("the diversity phase did not increase the determinant")

@@ -5,6 +5,7 @@ observation statistics frozen. Used by the learners and by the diversifier."""
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -39,9 +40,13 @@ def env_action(action: torch.Tensor, space: gym.Space) -> np.ndarray:
 
 @torch.no_grad()
 def evaluate_policy(config: RunConfig, policy, obs_normalizer: ObservationNormalizer, episodes: int | None,
-                    seed: int) -> Evaluation:
+                    seed: int, wrap: Callable[[gym.Env], gym.Env] | None = None) -> Evaluation:
+    """``wrap``: a wrapper around the env that watches the episodes (``pdo evaluate``'s video and
+    Tacview recorders) without changing them."""
     episodes = episodes or config.env.eval_episodes
     env = gym.make(config.env.id, **(config.env.kwargs | config.env.eval_kwargs))
+    if wrap is not None:
+        env = wrap(env)
     records = []
     for episode in range(episodes):
         raw, info = env.reset(seed=seed + episode)

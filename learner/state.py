@@ -5,21 +5,24 @@ Names: ``policy.*`` and ``value.*`` (network weights), ``<optimiser>.<param inde
 (``optim``; PPG adds ``aux_optim``), ``obs_norm.*`` and ``reward_norm.*`` (running
 statistics, the running return included), ``counters.env_steps`` / ``counters.iteration``, and
 ``rng.numpy`` / ``rng.torch`` (uint8 bytes). The dict goes over the wire as
-:func:`pdo.protocol.tensor_dict` and to disk with :func:`save_checkpoint`; neither pickles.
+:func:`pdo.protocol.tensor_dict` (msgpack) and to disk with :func:`save_checkpoint` (a safetensors
+file with the run's config in its metadata, :mod:`pdo.safetensors_io`); neither pickles.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
-from pdo.codec import decode_value, encode_value, pack, unpack
-from pdo.files import atomic_write_bytes
+from pdo.safetensors_io import LEGACY_SUFFIX, SUFFIX, load_agent, save_agent
 
 if TYPE_CHECKING:
+    from pdo.config import RunConfig
+
     from .ppo import PPOLearner
 
 _PCG_KEYS = ("state", "inc")
@@ -131,13 +134,24 @@ def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray], exploi
     torch.set_rng_state(torch.as_tensor(state["rng.torch"], dtype=torch.uint8))
 
 
-def save_checkpoint(state: dict[str, np.ndarray], path: str | Path) -> None:
-    """Write a learner state atomically (msgpack of dtype/shape/raw bytes, never pickle)."""
-    atomic_write_bytes(path, pack(encode_value(state)))
+def checkpoint_file(directory: str | Path, name: str) -> Path | None:
+    """The checkpoint ``name`` (``last``, ``best``) in ``directory``: ``NAME.safetensors``, else one
+    of the older ``NAME.pdoc`` (runs from before format 1), else None."""
+    for suffix in (SUFFIX, LEGACY_SUFFIX):
+        path = Path(directory) / f"{name}{suffix}"
+        if path.exists():
+            return path
+    return None
+
+
+def save_checkpoint(state: dict[str, np.ndarray], path: str | Path, config: RunConfig | None = None,
+                    info: Mapping[str, Any] | None = None) -> None:
+    """Write a learner state atomically as ``*.safetensors``; ``config`` (embedded as YAML) and
+    ``info`` (fitness, descriptor, ... of the evaluation it follows) make it self-contained."""
+    save_agent(path, state, "checkpoint", config=config, info=info)
 
 
 def load_checkpoint(path: str | Path) -> dict[str, np.ndarray]:
-    state = decode_value(unpack(Path(path).read_bytes()))
-    if not isinstance(state, dict) or not all(isinstance(v, np.ndarray) for v in state.values()):
-        raise ValueError(f"{path}: not a learner checkpoint")
-    return state
+    """A learner state from a checkpoint or an exported elite (an older ``.pdoc`` too); ValueError
+    (:class:`pdo.safetensors_io.AgentFileError`) with the reason for anything else."""
+    return load_agent(path).state

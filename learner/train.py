@@ -5,7 +5,7 @@
 
 The run directory (``logging.output_dir / run_id`` unless ``--run-dir``) holds the resolved
 ``config.yaml``, ``metrics.csv`` (env steps, wall time, evaluation return, descriptor),
-TensorBoard scalars under ``tb/``, ``checkpoints/last.pdoc`` and ``best.pdoc``, and
+TensorBoard scalars under ``tb/``, ``checkpoints/last.safetensors`` and ``best.safetensors``, and
 ``learning_curve.png``. A resumed run restores the full learner state; its env copies start
 fresh episodes.
 """
@@ -28,7 +28,7 @@ from pdo.runlog import RunLog
 
 from .factory import make_learner
 from .ppo import PPOLearner
-from .state import learner_state, load_checkpoint, load_learner_state, save_checkpoint
+from .state import checkpoint_file, learner_state, load_checkpoint, load_learner_state, save_checkpoint
 
 CSV_FIELDS = ("env_steps", "iteration", "wall_time", "eval_return", "eval_return_std", "descriptor", "endings")
 WALL_TIME_KEY = "train.wall_time"
@@ -39,17 +39,20 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, console: Conso
     console = console or Console()
     torch.set_num_threads(config.learner.torch_threads)
     checkpoints = run_dir / "checkpoints"
-    if (checkpoints / "last.pdoc").exists() and not resume:
+    last = checkpoint_file(checkpoints, "last")  # an older run's last.pdoc too
+    if last is not None and not resume:
         raise SystemExit(f"{run_dir} already holds a checkpoint: pass --resume, or choose another --run-dir")
     checkpoints.mkdir(parents=True, exist_ok=True)
     save_config(config, run_dir / "config.yaml")
     learner = make_learner(config, config.seed_for("learner", 0))
     wall_offset, best = 0.0, -np.inf
     if resume:
-        state = load_checkpoint(checkpoints / "last.pdoc")
+        if last is None:
+            raise SystemExit(f"{run_dir} holds no checkpoint to resume (checkpoints/last.safetensors)")
+        state = load_checkpoint(last)
         wall_offset = float(state.pop(WALL_TIME_KEY, 0.0))
         load_learner_state(learner, state)
-        console.print(f"resumed from {checkpoints / 'last.pdoc'} at {learner.env_steps} env steps")
+        console.print(f"resumed from {last} at {learner.env_steps} env steps")
     logger = RunLog(run_dir / "metrics.csv", CSV_FIELDS, run_dir / "tb" if config.logging.tensorboard else None)
     budget = config.budget.env_steps_per_learner
     started = time.perf_counter()
@@ -91,9 +94,11 @@ def _record(learner: PPOLearner, evaluation, logger: RunLog, checkpoints: Path, 
     })
     logger.scalars({"learner/eval_return": evaluation.fitness}, learner.env_steps)
     state = learner_state(learner) | {WALL_TIME_KEY: np.array(wall)}
-    save_checkpoint(state, checkpoints / "last.pdoc")
+    descriptor = None if evaluation.descriptor is None else [float(d) for d in evaluation.descriptor]
+    info = {"fitness": evaluation.fitness, "descriptor": descriptor, "step": learner.env_steps}
+    save_checkpoint(state, checkpoints / "last.safetensors", learner.config, info)
     if evaluation.fitness > best:
-        save_checkpoint(state, checkpoints / "best.pdoc")
+        save_checkpoint(state, checkpoints / "best.safetensors", learner.config, info)
         best = evaluation.fitness
     return best
 
@@ -105,8 +110,9 @@ examples:
 
 The run directory (logging.output_dir/run_id unless --run-dir) holds the resolved config.yaml,
 metrics.csv (env steps, wall time, evaluation return, descriptor), TensorBoard scalars under
-tb/, checkpoints/last.pdoc and best.pdoc, and learning_curve.png. A resumed run restores the
-full learner state; its env copies start fresh episodes."""
+tb/, checkpoints/last.safetensors and best.safetensors (pdo evaluate replays them), and
+learning_curve.png. A resumed run restores the full learner state; its env copies start fresh
+episodes."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -116,14 +122,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.epilog = EPILOG
     add_config_arguments(parser, optional=False)
     parser.add_argument("--run-dir", type=Path, help="default: logging.output_dir/run_id")
-    parser.add_argument("--resume", action="store_true", help="continue from checkpoints/last.pdoc")
+    parser.add_argument("--resume", action="store_true", help="continue from checkpoints/last.safetensors")
 
 
 def command(args: argparse.Namespace) -> int:
     """``pdo train``: train to the budget, print the final evaluation."""
     from pdo.cli_args import config_from_args
+    from pdo.user_packages import check_task
 
     config = config_from_args(args)
+    try:
+        check_task(config.env)  # env.packages imported; a missing env or descriptor refused by name
+    except ValueError as exc:
+        raise SystemExit(f"pdo train: {exc}") from None
     run_dir = args.run_dir or Path(config.logging.output_dir) / config.run_id
     console = Console()
     result = train(config, run_dir, resume=args.resume, console=console)

@@ -38,12 +38,13 @@ from pdo.protocol import (
 )
 from pdo.run_lock import RunLock
 from pdo.runlog import RunLog
+from pdo.user_packages import load_user_packages
 from pdo.wiring import connect
 
 from .factory import make_learner
 from .joint_term import JointTerm
 from .schema import AgentSchema
-from .state import learner_state, load_checkpoint, load_learner_state, save_checkpoint
+from .state import checkpoint_file, learner_state, load_checkpoint, load_learner_state, save_checkpoint
 
 log = logging.getLogger(__name__)
 SUBMISSIONS = ("id", "env_steps", "fitness", "inserted", "cell")
@@ -81,9 +82,10 @@ class LearnerWorker:
         self.fitness: float | None = None
         self.from_archive = False  # a late joiner that started from an archive sample
         self.stopped = False  # told to stop by the coordinator
-        self.restarted = (self.dir / "last.pdoc").exists()
-        if self.restarted:
-            load_learner_state(self.learner, load_checkpoint(self.dir / "last.pdoc"))
+        checkpoint = checkpoint_file(self.dir, "last")  # an older run's last.pdoc too
+        self.restarted = checkpoint is not None
+        if checkpoint is not None:
+            load_learner_state(self.learner, load_checkpoint(checkpoint))
             log.info("learner %d resumed at %d env steps", index, self.learner.env_steps)
         # a checkpoint is written at each evaluation, so a resumed learner has submitted its weights
         self._evaluated_at = self.learner.iteration
@@ -232,7 +234,7 @@ class LearnerWorker:
         state = learner_state(self.learner)
         submission = AgentSubmission(request_id=info.id, info=info, state=protocol.tensor_dict(state))
         atomic_write_bytes(self.dir / "pending" / f"{info.id}.msg", protocol.encode(submission))
-        save_checkpoint(state, self.dir / "last.pdoc")
+        save_checkpoint(state, self.dir / "last.safetensors", self.config, info.model_dump(mode="json"))
 
     def _flush_pending(self, deadline: float | None = None) -> None:
         """Submit every unacknowledged agent; keep those the archive did not answer."""
@@ -284,6 +286,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
 
     def body(config: RunConfig, run_dir: Path, bus: Bus, stop: threading.Event) -> None:
+        load_user_packages(config.env)  # registers the user's env and descriptor before gymnasium.make
         worker = LearnerWorker(config, args.index, run_dir, bus)
         if args.start_from_archive and not worker.restarted:
             worker.start_from_archive()

@@ -21,7 +21,8 @@ from pdo.coordinator.defaults import default_config
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
 BIN = Path(sys.executable).parent
-SUBCOMMANDS = ("run", "worker", "status", "archive", "train", "demo", "dogfight-replay", "config")
+SUBCOMMANDS = ("run", "worker", "status", "archive", "evaluate", "train", "demo", "dogfight-replay", "config",
+               "experiment", "report")
 SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
 
 
@@ -61,7 +62,7 @@ def test_pdo_help_lists_every_subcommand_without_loading_torch():
     assert result.returncode == 0, result.stderr
     listed = re.findall(r"^    (\S+)", result.stdout, flags=re.MULTILINE)
     assert listed == list(SUBCOMMANDS)
-    for alias in ("pdo-coordinator", "pdo-worker", "pdo-train", "pdo-demo", "pdo-dogfight-replay"):
+    for alias in ("pdo-coordinator", "pdo-worker", "pdo-train", "pdo-demo", "pdo-dogfight-replay", "pdo-experiment"):
         assert alias in result.stdout
     # the subcommands' modules load only when chosen: `pdo status` is a light client
     code = ("import sys\nfrom pdo.coordinator.cli import main\n"
@@ -212,7 +213,7 @@ def test_the_worker_role_map_is_the_supervisor_s(capsys):
 
 def test_every_script_is_the_one_app_with_its_subcommand(monkeypatch, capsys):
     expected = {"pdo": None, "pdo-coordinator": "run", "pdo-worker": "worker", "pdo-train": "train",
-                "pdo-demo": "demo", "pdo-dogfight-replay": "dogfight-replay"}
+                "pdo-demo": "demo", "pdo-dogfight-replay": "dogfight-replay", "pdo-experiment": "experiment"}
     assert set(SCRIPTS) == set(expected) and dict(cli.ALIASES) == {k: v for k, v in expected.items() if v}
 
     def load(target):

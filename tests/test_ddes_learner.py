@@ -176,9 +176,9 @@ def test_short_run_on_cartpole_trains_and_its_checkpoint_round_trips(tmp_path):
     after = learner.evaluate(episodes=5).fitness
     assert after > 50 and after > 3 * before, (before, after)
     assert learner.scaling.alpha != 0.1 and len(learner.buffer) == 5
-    save_checkpoint(learner_state(learner), tmp_path / "last.pdoc")
+    save_checkpoint(learner_state(learner), tmp_path / "last.safetensors")
     resumed = DDESLearner(config, seed=7)
-    load_learner_state(resumed, load_checkpoint(tmp_path / "last.pdoc"))
+    load_learner_state(resumed, load_checkpoint(tmp_path / "last.safetensors"))
     assert resumed.iteration == learner.iteration and len(resumed.buffer) == 0  # the buffer refills
     # the same rollout, with the buffer dropped on both sides, gives the same update to the bit
     learner.state_replaced()

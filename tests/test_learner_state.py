@@ -49,8 +49,8 @@ def test_copied_learner_makes_the_same_update():
 def test_checkpoint_round_trip_and_mismatch_leaves_learner_unchanged(tmp_path):
     a = PPOLearner(_config(), seed=0)
     a.train_iteration()
-    save_checkpoint(learner_state(a), tmp_path / "ckpt.pdoc")
-    state = load_checkpoint(tmp_path / "ckpt.pdoc")
+    save_checkpoint(learner_state(a), tmp_path / "ckpt.safetensors")
+    state = load_checkpoint(tmp_path / "ckpt.safetensors")
     for key, value in learner_state(a).items():
         if key != "rng.torch":
             np.testing.assert_array_equal(state[key], value)

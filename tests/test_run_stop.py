@@ -282,4 +282,4 @@ def test_no_worker_outlives_a_killed_coordinator(tmp_path, free_port):
             assert "gone; unacknowledged submissions stay in" in text or "not acknowledged" not in text, text[-2000:]
     assert (run / "archive" / "archive.pdoa").exists()  # the archive snapshotted on its way out
     for index in (0, 1):
-        assert (run / "learners" / str(index) / "last.pdoc").exists()
+        assert (run / "learners" / str(index) / "last.safetensors").exists()

@@ -25,8 +25,8 @@ def test_entry_point_writes_the_run_directory(tmp_path):
     result = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     run = tmp_path / "run"
-    expected = ("config.yaml", "metrics.csv", "learning_curve.png", "checkpoints/last.pdoc",
-                "checkpoints/best.pdoc")
+    expected = ("config.yaml", "metrics.csv", "learning_curve.png", "checkpoints/last.safetensors",
+                "checkpoints/best.safetensors")
     for name in expected:
         assert (run / name).exists(), name
     assert any((run / "tb").iterdir())
