@@ -68,7 +68,9 @@ class DiversifierWorker:
         rows = read_rows(self.dir / "phases.csv")
         if rows:  # a restart goes on from where it was, owing no phase for rounds already answered
             self.phase, self.ledger.answered_due = int(rows[-1]["phase"]) + 1, int(rows[-1]["phases_due"])
-        self.phases = RunLog(self.dir / "phases.csv", PHASES_CSV)
+        # TensorBoard: each phase's log-determinants, keyed by the round it answers
+        self.phases = RunLog(self.dir / "phases.csv", PHASES_CSV,
+                             self.dir / "tb" if config.logging.tensorboard else None)
         self.stopped = False
 
     def _drain_states(self) -> None:
@@ -140,6 +142,10 @@ class DiversifierWorker:
             "started_at": f"{started:.3f}", "ended_at": f"{ended:.3f}", "agents": len(agents),
             "logdet_before": f"{result.logdet_before:.6f}", "logdet_after": f"{result.logdet_after:.6f}",
             "inserted": inserted})
+        self.phases.scalars({"diversifier/logdet_before": result.logdet_before,
+                             "diversifier/logdet_after": result.logdet_after,
+                             "diversifier/logdet_gain": result.logdet_after - result.logdet_before,
+                             "diversifier/inserted": float(inserted)}, owed.round)
         self.phase += 1
         self.ledger.ran(owed)
         return True

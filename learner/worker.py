@@ -74,7 +74,9 @@ class LearnerWorker:
         self.lock = RunLock(self.dir / ".lock", f"learner {index}",
                             wait_s=(config.zenoh.coordinator_timeout_s or 0.0) + GONE_GRACE_S + 30.0)
         self.submissions = RunLog(self.dir / "submissions.csv", SUBMISSIONS)  # what became of each evaluated agent
-        self.progress = RunLog(self.dir / "progress.csv", PROGRESS)  # training times, for overlap checks
+        # training times, for overlap checks; TensorBoard scalars keyed by env steps (as pdo train's)
+        self.progress = RunLog(self.dir / "progress.csv", PROGRESS,
+                               self.dir / "tb" if config.logging.tensorboard else None)
         self.exploits = RunLog(self.dir / "exploits.csv", EXPLOITS)
         self.learner = make_learner(config, config.seed_for("learner", index))
         self.schema = AgentSchema.build(config, self.learner.envs.single_observation_space,
@@ -133,7 +135,9 @@ class LearnerWorker:
         if self._handle_commands():
             self.stopped = True
             return False
-        rollout, _ = self.learner.train_iteration()
+        started, steps = time.perf_counter(), self.learner.env_steps
+        rollout, stats = self.learner.train_iteration()
+        self._log_iteration(stats, rollout, (self.learner.env_steps - steps) / max(time.perf_counter() - started, 1e-9))
         self._publish_states(rollout.raw_obs)
         evaluated = self.learner.iteration % self.config.learner.eval_interval == 0
         if evaluated:
@@ -144,6 +148,12 @@ class LearnerWorker:
         self.progress.write({"time": f"{time.time():.3f}", "env_steps": self.learner.env_steps,
                              "lockstep_wait_s": "" if term is None else f"{term.counters.wait_s:.4f}"})
         return evaluated
+
+    def _log_iteration(self, stats: dict[str, float], rollout, steps_per_s: float) -> None:
+        scalars = {f"learner/{k}": float(v) for k, v in stats.items()} | {"learner/fps": steps_per_s}
+        if rollout.episode_returns:
+            scalars["learner/episode_return"] = float(np.mean(rollout.episode_returns))
+        self.progress.scalars(scalars, self.learner.env_steps)
 
     def train_to_next_evaluation(self) -> None:
         """One round of this learner: policy iterations up to its next evaluation (or its budget)."""
@@ -228,6 +238,8 @@ class LearnerWorker:
         self._evaluated_at = self.learner.iteration
         evaluation = self.learner.evaluate()
         self.fitness = evaluation.fitness
+        self.progress.scalars({"learner/eval_return": evaluation.fitness,
+                               "learner/eval_return_std": float(np.std(evaluation.returns))}, self.learner.env_steps)
         descriptor = None if evaluation.descriptor is None else [float(d) for d in evaluation.descriptor]
         info = EliteInfo(id=self._agent_id(), fitness=evaluation.fitness, descriptor=descriptor, origin="reward",
                          learner=self.index, step=self.learner.env_steps, time=time.time())
