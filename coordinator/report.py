@@ -1,0 +1,681 @@
+"""``pdo report EXPERIMENT_DIR``: the paper's tables and figures from an experiment folder.
+
+    python -m pdo.coordinator.experiment SPEC --out DIR      # the runs
+    pdo report DIR                                           # DIR/report.md, DIR/figures/*.png
+    pdo report DIR --no-trajectories                         # dogfight: no episodes flown
+
+What the report holds depends on the spec's ``report``: ``table1`` (the paper's Table I, its
+claims checked seed by seed, and the archives on one colour scale), ``curves`` (the MuJoCo
+figure: the best agent's return against env steps, mean +-1 std over seeds, a panel per task) or
+``ablation`` (final max/min fitness, coverage and QD-score against the entries' values, and the
+same metrics' curves over env steps). Every report has a header (each run's state, env steps,
+wall time, config hash, package versions; the command that reproduces it), the learning dynamics
+(log det before and after each diversity phase, exploitations, the bandit's lambda) and, for the
+dogfight, four agents from distant archive cells flown for one episode each (a 3-D picture and a
+Tacview file each, in DIR/trajectories/). Unfinished or missing runs are listed and left out.
+The numbers come from pdo.coordinator.report_tables (pure), the pictures from report_figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import shlex
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from pdo.experiment import Plan, PlannedRun, run_dir, run_state
+from pdo.paper_results import (
+    ABLATION_CLAIMS,
+    CURVES_CLAIMS,
+    DOGFIGHT_TABLE1,
+    PAPER_TABLES,
+    PaperTable,
+    canonical_method,
+)
+from pdo.runlog import read_rows
+
+from .report_tables import (
+    Aggregate,
+    RunResult,
+    aggregate,
+    band,
+    best_so_far,
+    by_seed,
+    check_claims,
+    check_trend,
+    claim_sentences,
+    cumulative,
+    digits,
+    farthest_cells,
+    fmt,
+    fmt_aggregate,
+    grid_image,
+    last_per_x,
+    markdown_table,
+    metric_label,
+    number,
+    paper_key_of,
+    reproducible_spec,
+    shared_limits,
+    table1,
+    trend_sentence,
+)
+
+REPORT_FILE = "report.md"
+FIGURES_DIR = "figures"
+TRAJECTORIES_DIR = "trajectories"
+REPRODUCE_FILE = "reproduce.yaml"
+DOGFIGHT_ID = "pdo/Dogfight-v0"
+ABLATION_METRICS = ("max_fitness", "min_fitness", "num_elites", "qd_score")
+STATE_WORDS = {"done": "finished", "partial": "unfinished", "pending": "not started"}
+DEFINITIONS = """\
+- Mean ± std over seeds: the mean and the sample standard deviation (ddof = 1) of the finished runs;
+  one seed shows its value alone. Unfinished runs are left out of every number and figure.
+- Coverage (elites) is the number of agents in the archive, as the paper's Table I counts it
+  ("Coverage refers to the total number of agents in the archive"); coverage (fraction) divides it
+  by the grid's cells (or the priority queue's capacity).
+- QD-score (offset) is the sum over elites of fitness minus the run's `archive.qd_offset` (the
+  paper's: "offset by minimum rewards"); QD-score (raw) the plain sum of fitnesses.
+- A claim "A above B" is checked seed by seed, the seeds paired by number, on the seeds where both
+  finished; a tie is not "above".
+- Best-so-far return (curves): at x env steps per learner, the highest fitness of any learner's
+  evaluation at x or fewer of its own env steps (learners/*/submissions.csv); the diversity phase's
+  agents are not counted. Curves over env steps are step functions (a value holds until the next
+  point, no linear interpolation), averaged on the union of the seeds' points between the latest
+  first point and the earliest last point, so every seed has a value at every point."""
+
+
+# ---------------------------------------------------------------------- reading the folder
+
+
+@dataclass
+class RunInfo:
+    run: PlannedRun
+    directory: Path
+    state: str  # done, partial, pending (pdo.experiment.run_state)
+    summary: object = None  # pdo.summary.Summary
+    config: object = None  # the run's RunConfig (its config.yaml, else the plan's)
+    curve: tuple[np.ndarray, np.ndarray] = field(default_factory=lambda: (np.asarray([]), np.asarray([])))
+
+    @property
+    def finished(self) -> bool:
+        return self.state == "done"
+
+    def result(self) -> RunResult:
+        stats = dict(self.summary.stats.model_dump()) if self.summary is not None and self.summary.stats else {}
+        if len(self.curve[1]):
+            stats["final_best"] = float(self.curve[1][-1])
+        return RunResult(self.run.name, self.run.task, self.run.method, self.run.seed, self.run.value,
+                         self.finished, stats)
+
+
+def submissions(directory: Path) -> list[tuple[float, float]]:
+    """(env steps, fitness) of every evaluation of every learner of a run."""
+    points = []
+    for path in sorted((directory / "learners").glob("*/submissions.csv")):
+        points += [(number(r.get("env_steps")), number(r.get("fitness"))) for r in read_rows(path)]
+    return points
+
+
+def read_run(experiment_dir: Path, run: PlannedRun) -> RunInfo:
+    from pdo.config_loader import ConfigError, load_config
+    from pdo.summary import Summary
+
+    directory = run_dir(experiment_dir, run)
+    info = RunInfo(run, directory, run_state(directory))
+    if (directory / "summary.json").exists():
+        with contextlib.suppress(ValueError, OSError):  # an unreadable summary: an unfinished run
+            info.summary = Summary.load(directory)
+    try:
+        info.config = load_config(directory / "config.yaml") if (directory / "config.yaml").exists() else run.resolve()
+    except (ConfigError, OSError):
+        info.config = None
+    info.curve = best_so_far(submissions(directory))
+    return info
+
+
+def read_experiment(experiment_dir: Path) -> tuple[Plan, list[RunInfo]]:
+    the_plan = Plan.read(experiment_dir)
+    return the_plan, [read_run(experiment_dir, run) for run in the_plan.runs]
+
+
+# ---------------------------------------------------------------------- the report's parts
+
+
+@dataclass
+class Context:
+    plan: Plan
+    infos: list[RunInfo]
+    out: Path  # the experiment folder
+    figures: Path
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def entries(self) -> list[str]:
+        return [m.name for m in self.plan.spec.methods]
+
+    @property
+    def values(self) -> dict[str, float | None]:
+        return {m.name: m.value for m in self.plan.spec.methods}
+
+    @property
+    def results(self) -> list[RunResult]:
+        return [i.result() for i in self.infos]
+
+    def canonical(self) -> dict[str, str | None]:
+        """Entry -> the paper's method: by its name, else by its runs' config method."""
+        out = {}
+        for entry in self.entries:
+            methods = {i.config.method for i in self.infos if i.run.method == entry and i.config is not None}
+            out[entry] = canonical_method(entry) or (canonical_method(methods.pop()) if len(methods) == 1 else None)
+        return out
+
+    def label(self, entry: str) -> str:
+        value = self.values.get(entry)
+        return entry if value is None or self.plan.spec.report != "ablation" else f"{entry} ({value:g})"
+
+    def task_infos(self, task: str) -> list[RunInfo]:
+        return [i for i in self.infos if i.run.task == task]
+
+    def env_id(self, task: str) -> str | None:
+        ids = {i.config.env.id for i in self.task_infos(task) if i.config is not None}
+        return ids.pop() if len(ids) == 1 else None
+
+    def rel(self, path: Path) -> str:
+        return path.relative_to(self.out).as_posix()
+
+
+def _image(ctx: Context, path: Path, alt: str) -> str:
+    return f"![{alt}]({ctx.rel(path)})"
+
+
+def header(ctx: Context, command: list[str]) -> str:
+    spec = ctx.plan.spec
+    done = sum(i.finished for i in ctx.infos)
+    lines = [f"# Experiment {spec.name}", ""]
+    if spec.description:
+        lines += [spec.description.strip(), ""]
+    lines += [f"Report: **{spec.report}**" + (f", paper: `{spec.paper}`" if spec.paper else "")
+              + f"; {len(spec.tasks)} task(s), {len(spec.methods)} method(s), seeds {', '.join(map(str, spec.seeds))}, "
+              f"mode {spec.mode}; {done} of {len(ctx.infos)} runs finished.", ""]
+    lines += ["Reproduce:", "", "```bash", *command, "```", ""]
+    return "\n".join(lines)
+
+
+def reproduce_commands(ctx: Context) -> list[str]:
+    """The commands that rerun the experiment and this report; writes DIR/reproduce.yaml."""
+    spec = reproducible_spec(ctx.plan.spec.model_dump(mode="json"),
+                             [{"task": r.task, "method": r.method, "config": r.config} for r in ctx.plan.runs])
+    where = ctx.out.resolve()
+    out = shlex.quote(str(where))
+    lines = []
+    if spec is not None:
+        path = ctx.out / REPRODUCE_FILE
+        path.write_text("# the experiment's spec as plan.json holds it, configs as absolute paths (pdo report)\n"
+                        + yaml.safe_dump(spec, sort_keys=False))
+        lines += [f"python -m pdo.coordinator.experiment {shlex.quote(str(path.resolve()))} --out {out}"
+                  "   # finished runs are kept; --out NEW_DIR runs all again"]
+    else:
+        lines += ["# one run at a time (plan.json's configs and overrides):"]
+        for run in ctx.plan.runs:
+            sets = " ".join(f"--set {shlex.quote(s)}" for s in run.overrides)
+            lines.append(f"pdo run {shlex.quote(run.config)} --mode {ctx.plan.spec.mode} {sets} "
+                         f"--run-dir {shlex.quote(str(run_dir(where, run)))}")
+    lines.append(f"pdo report {out}")
+    return lines
+
+
+def runs_section(ctx: Context) -> str:
+    ablation = ctx.plan.spec.report == "ablation"
+    head = ["run", "task", "method", "seed", *(["value"] if ablation else []), "state", "env steps (all learners)",
+            "learner steps / budget", "wall s", "config hash"]
+    rows = []
+    for i in ctx.infos:
+        s = i.summary
+        budget = i.config.budget.env_steps_per_learner if i.config is not None else None
+        steps = f"{min(s.learner_env_steps)} / {budget}" if s is not None and s.learner_env_steps else "–"
+        rows.append([i.run.name, i.run.task, i.run.method, str(i.run.seed), *([f"{i.run.value:g}"] if ablation else []),
+                     STATE_WORDS.get(i.state, i.state), str(s.env_steps) if s else "–", steps,
+                     fmt(s.wall_s, 1) if s else "–", f"`{s.config_hash[:12]}`" if s and s.config_hash else "–"])
+    lines = ["## Runs", "", markdown_table(head, rows, [False] * (5 if ablation else 4) + [False] + [True] * 3
+                                           + [False]), ""]
+    missing = [i.run.name for i in ctx.infos if not i.finished]
+    if missing:
+        lines += [f"Left out of every number and figure (not finished): {', '.join(missing)}.", ""]
+    versions: dict[tuple, list[str]] = {}
+    for i in ctx.infos:
+        if i.summary is not None and i.summary.versions:
+            versions.setdefault(tuple(sorted(i.summary.versions.items())), []).append(i.run.name)
+    for key, names in versions.items():
+        who = "every run with a summary" if len(versions) == 1 else ", ".join(names)
+        lines.append(f"Versions ({who}): " + ", ".join(f"{k} {v}" for k, v in key) + ".")
+    if versions:
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _paper_table(ctx: Context, task: str) -> PaperTable | None:
+    spec = ctx.plan.spec
+    if spec.paper:
+        table = PAPER_TABLES.get(spec.paper)
+        if table is None:
+            ctx.notes.append(f"the spec's paper key {spec.paper!r} is not in pdo.paper_results "
+                             f"(known: {', '.join(PAPER_TABLES)})")
+        return table
+    return DOGFIGHT_TABLE1 if spec.report == "table1" and ctx.env_id(task) == DOGFIGHT_ID else None
+
+
+def _claims_block(checks, where: str) -> list[str]:
+    lines = []
+    for check in checks:
+        lines.append(f"- *\"{check.claim.text}\"* ({where}):")
+        lines += [f"  - {sentence}" for sentence in claim_sentences(check)]
+    return lines
+
+
+def table1_section(ctx: Context, task: str) -> str:
+    table = _paper_table(ctx, task)
+    canonical = ctx.canonical()
+    planned = {e: sum(1 for r in ctx.plan.runs if r.task == task and r.method == e) for e in ctx.entries}
+    keys = {e: paper_key_of(e, canonical.get(e), table) for e in ctx.entries}
+    lines = [f"## Table I: {task}", ""]
+    if table is not None:
+        lines += [f"Ours: mean ± std over the finished seeds. Paper: {table.caption}; {table.setting}.", ""]
+    lines += [table1(ctx.results, task, ctx.entries, planned, table, keys), ""]
+    offsets = {e: {number(i.result().stats.get("qd_offset")) for i in ctx.task_infos(task) if i.run.method == e
+                   and i.finished} for e in ctx.entries}
+    offsets_text = "; ".join(f"{e} {', '.join(fmt(o, 1) for o in sorted(v))}" for e, v in offsets.items() if v)
+    if offsets_text:
+        lines += [f"QD offsets (archive.qd_offset): {offsets_text}.", ""]
+    unmapped = [e for e in ctx.entries if table is not None and keys[e] is None]
+    if unmapped:
+        lines += [f"No column in the paper's table for: {', '.join(unmapped)}.", ""]
+    checks = check_claims(DOGFIGHT_TABLE1.claims, ctx.results, task, ctx.entries, canonical, ctx.values, table)
+    lines += ["### The paper's claims, checked", "", *_claims_block(checks, "Table I's text"), ""]
+    return "\n".join(lines)
+
+
+def _final_table(ctx: Context, task: str, metrics: tuple[str, ...]) -> str:
+    head = ["method", "seeds", *(metric_label(m) for m in metrics)]
+    rows = []
+    for e in ctx.entries:
+        row = [ctx.label(e)]
+        seeds = by_seed(ctx.results, task, e, metrics[0])
+        row.append(str(len(seeds)))
+        row += [fmt_aggregate(aggregate(by_seed(ctx.results, task, e, m).values()), digits(m)) for m in metrics]
+        rows.append(row)
+    return markdown_table(head, rows, [False, True, *([True] * len(metrics))])
+
+
+def curves_section(ctx: Context) -> str:
+    from .report_figures import Line, Panel, panels_figure
+
+    panels = []
+    for task in ctx.plan.spec.tasks:
+        lines = []
+        for e in ctx.entries:
+            curves = [i.curve for i in ctx.task_infos(task) if i.run.method == e and i.finished]
+            b = band(curves)
+            if len(b.x):
+                lines.append(Line(f"{ctx.label(e)} (n={b.n})", b.x, b.mean, b.std))
+        panels.append(Panel(task, "env steps per learner", "best return so far", lines, note="no finished run"))
+    path = panels_figure(panels, ctx.figures / "curves.png", columns=4,
+                         title="best agent's return (mean ± 1 std over seeds)")
+    out = ["## The MuJoCo figure: the best agent's return against env steps", "",
+           _image(ctx, path, "best return curves"), "",
+           "Best return so far over the population (definition below), mean ± 1 std over the finished seeds.", ""]
+    canonical = ctx.canonical()
+    for task in ctx.plan.spec.tasks:
+        out += [f"### {task}", "", _final_table(ctx, task, ("final_best", "max_fitness", "num_elites", "qd_score")),
+                ""]
+        checks = check_claims(CURVES_CLAIMS, ctx.results, task, ctx.entries, canonical)
+        if checks:
+            out += ["The paper's claims, checked on the final best return:", "",
+                    *_claims_block(checks, "the MuJoCo figure's text"), ""]
+    return "\n".join(out)
+
+
+def _metric_curve(info: RunInfo, metric: str) -> tuple[np.ndarray, np.ndarray]:
+    rows = read_rows(info.directory / "metrics.csv")
+    return last_per_x([r.get("min_learner_steps") for r in rows], [r.get(metric) for r in rows])
+
+
+def ablation_section(ctx: Context) -> str:
+    from .report_figures import Line, Panel, panels_figure
+
+    axis = ctx.plan.spec.ablation or "value"
+    out = [f"## The ablation: against {axis}", ""]
+    ordered = sorted(ctx.entries, key=lambda e: ctx.values[e])
+    for task in ctx.plan.spec.tasks:
+        finals, overtime = [], []
+        for metric in ABLATION_METRICS:
+            xs, means, stds = [], [], []
+            for e in ordered:
+                agg: Aggregate = aggregate(by_seed(ctx.results, task, e, metric).values())
+                if agg.n:
+                    xs.append(ctx.values[e])
+                    means.append(agg.mean)
+                    stds.append(agg.std)
+            lines = [Line("mean ± std over seeds", xs, means, stds, steps=False)] if xs else []
+            finals.append(Panel(f"final {metric_label(metric)}", axis, metric_label(metric), lines,
+                                note="no finished run"))
+            lines = []
+            for e in ordered:
+                b = band([_metric_curve(i, metric) for i in ctx.task_infos(task) if i.run.method == e and i.finished])
+                if len(b.x):
+                    lines.append(Line(f"{axis} {ctx.values[e]:g}", b.x, b.mean, b.std))
+            overtime.append(Panel(metric_label(metric), "env steps per learner (slowest learner)",
+                                  metric_label(metric), lines, note="no finished run"))
+        final = panels_figure(finals, ctx.figures / f"ablation-final-{task}.png", title=f"{task}: final archive")
+        curves = panels_figure(overtime, ctx.figures / f"ablation-curves-{task}.png",
+                               title=f"{task}: archive metrics over env steps (mean ± 1 std over seeds)")
+        out += [f"### {task}", "", _image(ctx, final, "final metrics against the ablation value"), "",
+                "The paper's version, the four metrics over env steps for each value (metrics.csv against "
+                "min_learner_steps):", "", _image(ctx, curves, "metric curves per ablation value"), "",
+                _final_table(ctx, task, ABLATION_METRICS), ""]
+        checks = check_claims(ABLATION_CLAIMS, ctx.results, task, ordered, ctx.canonical(), ctx.values)
+        out += ["The paper's claims, checked (with diversity: value > 0; without: value 0):", "",
+                *_claims_block(checks, "the ablation's text")]
+        for claim in ABLATION_CLAIMS:
+            if claim.kind == "trend":
+                out += [f"- *\"{claim.text}\"* (the ablation's text):",
+                        f"  - {trend_sentence(check_trend(claim, ctx.results, task, ordered, ctx.values), axis)}"]
+        out.append("")
+    return "\n".join(out)
+
+
+def archive_seed(ctx: Context, task: str, wanted: int | None) -> int | None:
+    """The seed whose archives are drawn: ``wanted``, else the smallest every method finished."""
+    finished = {e: {i.run.seed for i in ctx.task_infos(task) if i.run.method == e and i.finished}
+                for e in ctx.entries}
+    if wanted is not None:
+        return wanted
+    common = set.intersection(*finished.values()) if finished else set()
+    if common:
+        return min(common)
+    anyone = set.union(*finished.values()) if finished else set()
+    return min(anyone) if anyone else None
+
+
+def _archive(info: RunInfo):
+    from pdo.api import load_run
+
+    try:
+        return load_run(info.directory).archive
+    except (FileNotFoundError, ValueError, OSError) as exc:
+        return exc
+
+
+def archives_section(ctx: Context, task: str, seed: int | None) -> str:
+    from .report_figures import archives_figure
+
+    out = [f"## The archives: {task}, seed {seed}", ""]
+    if seed is None:
+        return "\n".join([*out, "No finished run to draw.", ""])
+    images, titles, skipped, dims_seen = [], [], [], set()
+    for e in ctx.entries:
+        info = next((i for i in ctx.task_infos(task) if i.run.method == e and i.run.seed == seed), None)
+        if info is None or not info.finished:
+            skipped.append(f"{e}: no finished run of seed {seed}")
+            continue
+        archive = _archive(info)
+        if isinstance(archive, Exception) or archive is None:
+            skipped.append(f"{e}: its archive does not read ({archive})")
+            continue
+        if archive.kind != "grid":
+            skipped.append(f"{e}: a {archive.kind} archive (no grid to draw)")
+            continue
+        image = grid_image(archive.dims, [(el.cell, el.fitness) for el in archive])
+        if image is None:
+            skipped.append(f"{e}: a {len(archive.dims)}-D grid (only 1-D and 2-D grids are drawn)")
+            continue
+        dims_seen.add(tuple(archive.dims))
+        images.append(image)
+        titles.append(f"{ctx.label(e)}: {int(np.isfinite(image).sum())} of {image.size} cells")
+    if images:
+        limits = shared_limits(images)
+        descriptor = next((i.config.env.descriptor for i in ctx.task_infos(task) if i.config is not None), None)
+        two_d = any(len(d) == 2 for d in dims_seen)
+        dogfight = descriptor == "dogfight_elevator_roll"
+        xlabel = ("roll bin" if dogfight else "descriptor 2 bin") if two_d else "descriptor bin"
+        ylabel = ("elevator bin" if dogfight else "descriptor 1 bin") if two_d else ""
+        path = archives_figure(images, titles, limits, ctx.figures / f"archives-{task}.png", xlabel, ylabel)
+        out += [_image(ctx, path, "archives"), "",
+                f"One colour scale for all: fitness {fmt(limits[0])} to {fmt(limits[1])}; empty cells blank"
+                + ("; rows: descriptor 1 increasing downwards, columns: descriptor 2 increasing to the right"
+                   if two_d else "") + (f" (descriptor {descriptor})" if descriptor else "") + ".", ""]
+    if skipped:
+        out += ["Not drawn: " + "; ".join(skipped) + ".", ""]
+    return "\n".join(out)
+
+
+# ---------------------------------------------------------------------- trajectories (the dogfight)
+
+
+def fly(config, state: dict, seed: int | None = None):
+    """One deterministic evaluation episode of a learner state, recorded: (recording, its return).
+    The agent is rebuilt and flown by ``pdo evaluate``'s own code (pdo.coordinator.evaluate)."""
+    import gymnasium as gym
+
+    from .evaluate import evaluate_state
+
+    env = config.env.model_copy(update={"eval_kwargs": config.env.eval_kwargs | {"record": True}})
+    config = config.model_copy(update={"env": env})
+    recordings = []
+
+    class Keep(gym.Wrapper):
+        def step(self, action):
+            out = self.env.step(action)
+            if out[2] or out[3]:
+                recordings.append(self.env.unwrapped.recording)
+            return out
+
+    evaluation = evaluate_state(config, state, episodes=1, seed=seed, wrap=Keep)
+    return recordings[-1], float(evaluation.returns[0])
+
+
+def trajectories_section(ctx: Context, task: str, seed: int | None, entry: str | None, cells: int) -> str:
+    from pdo.envs.dogfight.recording import plot_trajectories, to_acmi
+
+    from .report_figures import compose
+
+    out = [f"## Trajectories: {task}", ""]
+    canonical = ctx.canonical()
+    entry = entry or next((e for e in ctx.entries if canonical.get(e) == "pdo"), ctx.entries[0])
+    info = next((i for i in ctx.task_infos(task) if i.run.method == entry and i.run.seed == seed), None)
+    if info is None or not info.finished or info.config is None:
+        return "\n".join([*out, f"Not drawn: no finished run of {entry}, seed {seed}.", ""])
+    archive = _archive(info)
+    if isinstance(archive, Exception) or archive is None or archive.kind != "grid" or len(archive) == 0:
+        return "\n".join([*out, f"Not drawn: {info.run.name} has no grid archive with elites.", ""])
+    elites = list(archive)
+    coords = np.array([np.unravel_index(el.cell, archive.dims) for el in elites])
+    chosen = [elites[k] for k in farthest_cells(coords, [el.fitness for el in elites], cells)]
+    seed_eval = info.config.seed_for("eval")
+    folder = ctx.out / TRAJECTORIES_DIR
+    folder.mkdir(exist_ok=True)
+    pictures, rows = [], []
+    for elite in chosen:
+        cell = tuple(int(c) for c in np.unravel_index(elite.cell, archive.dims))
+        tag = "-".join(map(str, cell))
+        try:
+            recording, episode_return = fly(info.config, elite.agent["state"], seed_eval)
+        except (Exception, SystemExit) as exc:  # an agent that does not load or fly: the rest of the report stands
+            return "\n".join([*out, f"Not drawn: elite {elite.id} of {info.run.name} does not fly ({exc}).", ""])
+        acmi = to_acmi(recording, folder / f"{info.run.name}-cell-{tag}.acmi")
+        red_locks = int(np.sum(recording.red_locks))
+        title = f"cell {cell}: fitness {elite.fitness:.1f}, this episode {episode_return:.1f}"
+        picture = plot_trajectories(recording, ctx.figures / f"trajectory-{info.run.name}-cell-{tag}.png", title)
+        pictures.append(picture)
+        rows.append([str(cell), elite.id, fmt(elite.fitness, 3), fmt(episode_return, 3), str(len(recording.steps) - 1),
+                     str(red_locks), f"[{ctx.rel(acmi)}]({ctx.rel(acmi)})"])
+    combined = compose(pictures, ctx.figures / f"trajectories-{task}.png")
+    out += [f"{len(chosen)} agents of {info.run.name}'s archive from distant cells (farthest-point sampling over "
+            "the cells' grid coordinates, from the fittest elite), each flown for one deterministic episode from the "
+            f"run's evaluation seed {seed_eval} (the same start for all, as in the paper's figure). Red: the agent; "
+            "blue: the scripted expert.", "", _image(ctx, combined, "trajectories"), "",
+            markdown_table(["cell", "elite", "fitness (archive)", "this episode's return", "decision steps",
+                            "red lock steps", "Tacview"], rows, [False, False, True, True, True, True, False]), ""]
+    return "\n".join(out)
+
+
+# ---------------------------------------------------------------------- learning dynamics
+
+
+def _phases(info: RunInfo) -> list[dict]:
+    return read_rows(info.directory / "diversifier" / "phases.csv")
+
+
+def _exploit_curve(info: RunInfo) -> tuple[np.ndarray, np.ndarray]:
+    steps = [number(r.get("env_steps")) for path in sorted((info.directory / "learners").glob("*/exploits.csv"))
+             for r in read_rows(path)]
+    x, y = cumulative(steps)
+    end = max(info.summary.learner_env_steps) if info.summary and info.summary.learner_env_steps else None
+    xs, ys = [0.0, *x.tolist()], [0.0, *y.tolist()]
+    if end is not None and end > xs[-1]:
+        xs.append(float(end))
+        ys.append(ys[-1])
+    return np.asarray(xs), np.asarray(ys)
+
+
+def dynamics_section(ctx: Context, task: str) -> str:
+    from pdo.config import BANDIT_METHODS
+
+    from .report_figures import Line, Panel, panels_figure
+
+    logdets, exploits, lambdas = [], [], []
+    rows = []
+    for e in ctx.entries:
+        infos = [i for i in ctx.task_infos(task) if i.run.method == e and i.finished]
+        if not infos:
+            continue
+        phase_curves: dict[str, list] = {"before": [], "after": []}
+        gains, counts = [], []
+        for i in infos:
+            phases = _phases(i)
+            counts.append(len(phases))
+            for key, curves in phase_curves.items():
+                curves.append(last_per_x([p.get("round") for p in phases], [p.get(f"logdet_{key}") for p in phases]))
+            gains += [number(p.get("logdet_after")) - number(p.get("logdet_before")) for p in phases]
+        for key, curves in phase_curves.items():
+            b = band([c for c in curves if len(c[0])])
+            if len(b.x):
+                logdets.append(Line(f"{ctx.label(e)} {key}", b.x, b.mean, b.std, steps=False, colour_of=e,
+                                    dashed=key == "before"))
+        b = band([_exploit_curve(i) for i in infos])
+        if len(b.x):
+            exploits.append(Line(ctx.label(e), b.x, b.mean, b.std, colour_of=e))
+        bandit = all(i.config is not None and i.config.method in BANDIT_METHODS for i in infos)
+        if bandit:
+            curves = []
+            for i in infos:
+                r = read_rows(i.directory / "rounds.csv")
+                curves.append(last_per_x([x.get("round") for x in r], [x.get("lambda") for x in r]))
+            b = band([c for c in curves if len(c[0])])
+            if len(b.x):
+                lambdas.append(Line(ctx.label(e), b.x, b.mean, b.std, steps=False, colour_of=e))
+        summaries = [i.summary for i in infos if i.summary is not None]
+        rows.append([ctx.label(e), str(len(infos)),
+                     fmt_aggregate(aggregate(s.rounds for s in summaries), 1),
+                     fmt_aggregate(aggregate(counts), 1),
+                     fmt_aggregate(aggregate(gains), 3),
+                     fmt_aggregate(aggregate(s.exploitations for s in summaries), 1),
+                     "yes" if bandit else "no"])
+    panels = [Panel("log det before (dashed) and after each diversity phase", "round", "log det", logdets,
+                    note="no diversity phase"),
+              Panel("exploitations carried out", "env steps per learner", "cumulative", exploits,
+                    note="no exploitation"),
+              Panel("bandit's lambda", "round", "lambda", lambdas, note="no bandit method")]
+    path = panels_figure(panels, ctx.figures / f"dynamics-{task}.png", columns=3,
+                         title=f"{task}: learning dynamics (mean ± 1 std over seeds)")
+    table = markdown_table(["method", "seeds", "rounds", "diversity phases", "log det gain per phase",
+                            "exploitations", "bandit"], rows, [False, True, True, True, True, True, False])
+    return "\n".join([f"## Learning dynamics: {task}", "",
+                      "Not in the paper: the diversity phases' log det of the kernel over the M agents before and "
+                      "after each phase (diversifier/phases.csv), the exploitations the learners carried out "
+                      "(learners/*/exploits.csv, against the exploited learner's env steps) and the bandit's lambda "
+                      "per round (rounds.csv; DvD, DSE-UCB, EDO-CS).", "", _image(ctx, path, "learning dynamics"), "",
+                      table, ""])
+
+
+# ---------------------------------------------------------------------- the command
+
+
+def write_report(experiment_dir: Path, trajectories: bool = True, seed: int | None = None,
+                 trajectory_method: str | None = None, cells: int = 4) -> Path:
+    """Read the folder, write DIR/report.md and its figures; returns the report's path."""
+    experiment_dir = Path(experiment_dir)
+    the_plan, infos = read_experiment(experiment_dir)
+    figures = experiment_dir / FIGURES_DIR
+    figures.mkdir(exist_ok=True)
+    ctx = Context(the_plan, infos, experiment_dir, figures)
+    if trajectory_method is not None and trajectory_method not in ctx.entries:
+        raise SystemExit(f"pdo report: no method {trajectory_method!r} in this experiment ({', '.join(ctx.entries)})")
+    parts = [header(ctx, reproduce_commands(ctx)), runs_section(ctx)]
+    kind = the_plan.spec.report
+    if kind == "curves":
+        parts.append(curves_section(ctx))
+    elif kind == "ablation":
+        parts.append(ablation_section(ctx))
+    for task in the_plan.spec.tasks:
+        if kind == "table1":
+            parts.append(table1_section(ctx, task))
+        chosen = archive_seed(ctx, task, seed)
+        parts.append(archives_section(ctx, task, chosen))
+        if ctx.env_id(task) == DOGFIGHT_ID:
+            if trajectories:
+                parts.append(trajectories_section(ctx, task, chosen, trajectory_method, cells))
+            else:
+                parts.append(f"## Trajectories: {task}\n\nNot flown (--no-trajectories).\n")
+        parts.append(dynamics_section(ctx, task))
+    parts.append("## Definitions\n\n" + DEFINITIONS + "\n")
+    if ctx.notes:
+        parts.append("## Notes\n\n" + "\n".join(f"- {n}" for n in ctx.notes) + "\n")
+    path = experiment_dir / REPORT_FILE
+    path.write_text("\n".join(parts))
+    return path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``pdo report``."""
+    parser.epilog = "\n".join(__doc__.splitlines()[2:6])
+    parser.add_argument("experiment", type=Path, metavar="EXPERIMENT_DIR",
+                        help="an experiment folder (python -m pdo.coordinator.experiment SPEC --out DIR)")
+    parser.add_argument("--no-trajectories", dest="trajectories", action="store_false",
+                        help="the dogfight: do not fly the four agents (their pictures and Tacview files)")
+    parser.add_argument("--seed", type=int, help="the seed whose archives are drawn and flown (default: the "
+                        "smallest seed every method finished)")
+    parser.add_argument("--trajectory-method", metavar="NAME", help="whose archive's agents are flown (default: "
+                        "pdo, else the first method)")
+    parser.add_argument("--cells", type=int, default=4, metavar="K", help="agents flown (default: 4)")
+
+
+def command(args: argparse.Namespace) -> int:
+    """``pdo report``: write the report, print its path."""
+    if args.cells < 1:
+        raise SystemExit("pdo report: --cells must be at least 1")
+    try:
+        path = write_report(args.experiment, args.trajectories, args.seed, args.trajectory_method, args.cells)
+    except FileNotFoundError as exc:
+        raise SystemExit(f"pdo report: {exc}") from None
+    text = path.read_text()
+    figures = sorted((path.parent / FIGURES_DIR).glob("*.png"))
+    print(f"{path} ({len(text.splitlines())} lines, {len(figures)} figures in {path.parent / FIGURES_DIR})")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m pdo.coordinator.report DIR``: ``pdo report`` without the app."""
+    parser = argparse.ArgumentParser(prog="pdo report", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    return command(parser.parse_args(sys.argv[1:] if argv is None else argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,361 @@
+"""``pdo report``: the pure math against hand-worked numbers, reports of fabricated experiment
+folders (known numbers in their summary.json, submissions.csv, metrics.csv), and one real tiny
+dogfight experiment run by the runner, reported with its archive and four flown agents."""
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pdo.config_loader import dump_config
+from pdo.coordinator import report
+from pdo.coordinator.report_tables import (
+    RunResult,
+    aggregate,
+    band,
+    best_so_far,
+    check_above,
+    check_claims,
+    check_trend,
+    claim_sentences,
+    farthest_cells,
+    fmt_aggregate,
+    grid_image,
+    hold,
+    last_per_x,
+    reproducible_spec,
+    shared_limits,
+    slope,
+)
+from pdo.experiment import ExperimentSpec, plan, run_dir
+from pdo.paper_results import ABLATION_CLAIMS, DOGFIGHT_TABLE1, canonical_method
+from pdo.protocol import ArchiveStatsReply
+from pdo.summary import Summary
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "configs" / "smoke"
+
+
+# ---------------------------------------------------------------------- pure math
+
+
+def test_mean_and_sample_std_over_seeds():
+    agg = aggregate([10.0, 20.0, 30.0, None, float("nan")])  # missing values are left out
+    assert (agg.mean, agg.std, agg.n) == (20.0, 10.0, 3)  # sqrt((100 + 0 + 100) / (3 - 1))
+    assert fmt_aggregate(agg) == "20.0 ± 10.0"
+    one = aggregate([7.0])
+    assert one.n == 1 and math.isnan(one.std) and fmt_aggregate(one) == "7.0"
+    assert fmt_aggregate(aggregate([])) == "–"
+
+
+def test_claims_pair_seeds_by_number_and_ties_are_not_above():
+    pdo = {0: 5.0, 1: 3.0, 2: 9.0}
+    others = {"pbt": {0: 4.0, 1: 4.0, 3: 100.0}, "dvd": {0: 1.0, 1: 1.0, 2: 9.0}}
+    pairs, every, above_all, means_hold = check_above(pdo, others)
+    assert (pairs[0].other, pairs[0].seeds, pairs[0].holds) == ("pbt", (0, 1), (0,))  # seed 3: pbt's alone
+    assert (pairs[1].seeds, pairs[1].holds) == ((0, 1, 2), (0, 1))  # seed 2 is a tie
+    assert (every, above_all) == ((0, 1), (0,))
+    assert means_hold is False  # 17/3 against pbt's 36
+
+
+def test_best_so_far_is_the_running_max_over_every_learner():
+    learner0 = [(0, -5.0), (10, -3.0), (20, -4.0)]
+    learner1 = [(0, -6.0), (10, -1.0), (20, -2.0)]
+    x, y = best_so_far(learner0 + learner1)
+    assert x.tolist() == [0, 10, 20] and y.tolist() == [-5.0, -1.0, -1.0]
+
+
+def test_curves_align_as_step_functions_on_the_common_grid():
+    a = (np.array([0.0, 10.0, 20.0]), np.array([1.0, 2.0, 3.0]))
+    b = (np.array([0.0, 5.0, 15.0, 30.0]), np.array([0.0, 4.0, 4.0, 8.0]))
+    assert hold(*a, np.array([-1.0, 0.0, 9.9, 10.0, 25.0])).tolist()[1:] == [1.0, 1.0, 2.0, 3.0]
+    assert math.isnan(hold(*a, np.array([-1.0]))[0])
+    result = band([a, b])
+    # grid: both curves' points from 0 to 20 (b's 30 lies past a's end); a held 1,1,2,2,3 and b 0,4,4,4,4
+    assert result.x.tolist() == [0, 5, 10, 15, 20] and result.n == 2
+    assert result.mean.tolist() == [0.5, 2.5, 3.0, 3.0, 3.5]
+    assert np.allclose(result.std, np.array([1, 3, 2, 2, 1]) / math.sqrt(2))
+
+
+def test_metric_rows_keep_the_last_value_at_each_step():
+    x, y = last_per_x(["0", "0", "128", "128", "256"], ["", "-5", "-4", "-3", "-2"])
+    assert x.tolist() == [0, 128, 256] and y.tolist() == [-5.0, -3.0, -2.0]
+
+
+def test_farthest_cells_start_at_the_fittest_and_spread():
+    coords = np.array([(0, 0), (9, 9), (0, 9), (9, 0), (5, 5), (4, 4)])
+    fitness = [1.0, 0.0, 0.0, 0.0, 5.0, 0.0]
+    # (5,5) is the fittest; (0,0) is farthest from it (sqrt 50); then (0,9) and (9,0) tie at sqrt 41 from
+    # their nearest chosen cell, equally fit: the earlier one, (0,9); then (9,0) at sqrt 41 beats (9,9) at sqrt 32
+    assert farthest_cells(coords, fitness, 4) == [4, 0, 2, 3]
+    assert farthest_cells(coords[:2], fitness[:2], 4) == [0, 1]  # fewer elites than asked
+    assert farthest_cells(np.zeros((0, 2)), [], 4) == []
+
+
+def test_archives_share_one_colour_scale():
+    a = grid_image([2, 3], [(0, 1.0), (5, 4.0)])
+    b = grid_image([2, 3], [(2, -2.0)])
+    assert a.shape == (2, 3) and a[0, 0] == 1.0 and a[1, 2] == 4.0 and np.isnan(a[0, 1])
+    assert shared_limits([a, b]) == (-2.0, 4.0)
+    assert grid_image([4], [(3, 1.0)]).shape == (1, 4)  # a 1-D grid: one row
+    assert grid_image([2, 2, 2], []) is None
+
+
+def test_the_spec_is_made_reproducible_with_absolute_configs():
+    spec = {"name": "m", "tasks": ["hopper", "ant"], "methods": [{"name": "pdo", "config": "../x/{task}-pdo.yaml"},
+                                                                 {"name": "pbt", "config": "pbt.yaml"}]}
+    runs = [{"task": t, "method": "pdo", "config": f"/ant/x/{t}-pdo.yaml"} for t in ("hopper", "ant")]
+    runs += [{"task": t, "method": "pbt", "config": "/c/e/pbt.yaml"} for t in ("hopper", "ant")]
+    out = reproducible_spec(spec, runs)
+    assert [m["config"] for m in out["methods"]] == ["/ant/x/{task}-pdo.yaml", "/c/e/pbt.yaml"]
+    runs[0]["config"] = "/c/y/hopper-pdo.yaml"  # no one pattern: the runs' own commands instead
+    assert reproducible_spec(spec, runs) is None
+    assert spec["methods"][0]["config"] == "../x/{task}-pdo.yaml"  # the input is not changed
+
+
+def test_the_papers_table_and_its_claims():
+    assert DOGFIGHT_TABLE1.values["pdo"] == {"max_fitness": 972, "qd_score": 39201, "num_elites": 50.8}
+    assert DOGFIGHT_TABLE1.values["pbt"] == {"max_fitness": 968, "qd_score": 21032, "num_elites": 20.2}
+    assert [canonical_method(n) for n in ("DSE-UCB", "dse_ucb", "edo-cs", "PDO", "ppo", "mine")] == [
+        "dse_ucb", "dse_ucb", "edo_cs", "pdo", "ppo", None]
+    # the paper's own numbers satisfy its claims (PPO, which has no column, aside): checked as ours are
+    entries = [*DOGFIGHT_TABLE1.values, "ppo"]
+    canonical = {e: e for e in entries}
+    checks = check_claims(DOGFIGHT_TABLE1.claims, [], "dogfight", entries, canonical, table=DOGFIGHT_TABLE1)
+    assert len(checks) == 4 and all(c.paper_holds for c in checks)
+    assert "in the paper's own numbers it holds" in claim_sentences(checks[0])
+
+
+def test_the_trend_is_the_sign_of_the_least_squares_slope():
+    assert slope([0, 1, 2], [3, 1, -1]) == -2.0
+    assert math.isnan(slope([5, 5], [1, 2]))
+    values = {"a": 0.0, "b": 10.0}
+    results = [RunResult("r", "t", "a", 0, 0.0, True, {"min_fitness": 1.0}),
+               RunResult("r", "t", "b", 0, 10.0, True, {"min_fitness": -1.0}),
+               RunResult("r", "t", "a", 1, 0.0, True, {"min_fitness": 1.0}),
+               RunResult("r", "t", "b", 1, 10.0, False, {"min_fitness": -9.0})]  # unfinished: left out
+    trend = check_trend(ABLATION_CLAIMS[2], results, "t", ["a", "b"], values)
+    assert (trend.seeds, trend.holds) == ((0,), (0,)) and trend.slope_of_means == pytest.approx(-0.2)
+
+
+# ---------------------------------------------------------------------- fabricated experiment folders
+
+
+def _stats(max_fitness, num_elites, qd, qd_raw, min_fitness=None, cells=40, offset=0.0):
+    low = max_fitness - 10 if min_fitness is None else min_fitness
+    return ArchiveStatsReply(kind="grid", num_elites=num_elites, num_cells=cells, coverage=num_elites / cells,
+                             qd_score=qd, qd_score_raw=qd_raw, qd_offset=offset, max_fitness=max_fitness,
+                             min_fitness=low, mean_fitness=(max_fitness + low) / 2)
+
+
+def _fabricate(out: Path, spec: dict, runs: dict) -> None:
+    """plan.json for ``spec``, and for each run name in ``runs`` a run folder: config.yaml, summary.json
+    (``stats``, finished unless ``finished=False``), learners/<i>/submissions.csv, metrics.csv."""
+    the_plan = plan(ExperimentSpec.model_validate(spec), SMOKE)
+    out.mkdir(parents=True)
+    (out / "plan.json").write_text(the_plan.to_json())
+    for run in the_plan.runs:
+        if run.name not in runs:
+            continue  # never started
+        fields = runs[run.name]
+        directory = run_dir(out, run)
+        directory.mkdir(parents=True)
+        config = run.resolve()
+        (directory / "config.yaml").write_text(dump_config(config))
+        budget = config.budget.env_steps_per_learner
+        steps = [budget if fields.get("finished", True) else budget // 2] * config.population
+        Summary.of_run(config, steps, mode="processes", run_dir=str(directory), stats=fields["stats"], rounds=5,
+                       exploitations=2, wall_s=12.5).save(directory)
+        for i, points in enumerate(fields.get("learners", [])):
+            (directory / "learners" / str(i)).mkdir(parents=True)
+            lines = ["id,env_steps,fitness,inserted,cell"] + [f"l{i}-{k},{x},{y},0," for k, (x, y) in enumerate(points)]
+            (directory / "learners" / str(i) / "submissions.csv").write_text("\n".join(lines) + "\n")
+        if "metrics" in fields:
+            lines = ["elapsed_s,min_learner_steps,max_fitness,min_fitness,num_elites,qd_score"]
+            lines += [f"{k},{x},{a},{b},{n},{q}" for k, (x, a, b, n, q) in enumerate(fields["metrics"])]
+            (directory / "metrics.csv").write_text("\n".join(lines) + "\n")
+
+
+def _table_row(text: str, label: str) -> list[str]:
+    line = next(line for line in text.splitlines() if line.startswith(f"| {label} |"))
+    return [c.strip() for c in line.strip("|").split("|")][1:]
+
+
+TABLE1_SPEC = {"name": "fab", "description": "A fabricated Table I.", "report": "table1", "paper": "dogfight_table1",
+               "tasks": ["pendulum"], "seeds": [0, 1, 2],
+               "methods": [{"name": "pbt", "config": "pbt-pendulum.yaml"},
+                           {"name": "pdo", "config": "pdo-pendulum.yaml"},
+                           {"name": "dse-ucb", "config": "dse-ucb-pendulum.yaml"}],
+               "set": ["budget.env_steps_per_learner=256"]}
+TABLE1_RUNS = {
+    "pendulum-pbt-s0": {"stats": _stats(100.0, 10, 1000.0, 500.0)},
+    "pendulum-pbt-s1": {"stats": _stats(110.0, 12, 1200.0, 600.0)},
+    "pendulum-pbt-s2": {"stats": _stats(120.0, 14, 1400.0, 700.0)},
+    "pendulum-pdo-s0": {"stats": _stats(130.0, 20, 3000.0, 1000.0)},
+    "pendulum-pdo-s1": {"stats": _stats(105.0, 22, 2000.0, 900.0)},
+    "pendulum-pdo-s2": {"stats": _stats(999.0, 39, 9999.0, 9999.0), "finished": False},  # stopped half-way
+    "pendulum-dse-ucb-s0": {"stats": _stats(90.0, 15, 1500.0, 800.0)},
+    "pendulum-dse-ucb-s1": {"stats": _stats(140.0, 25, 2500.0, 1000.0)},
+    # pendulum-dse-ucb-s2: never started
+}
+
+
+def test_table1_of_a_fabricated_experiment(tmp_path):
+    out = tmp_path / "fab"
+    _fabricate(out, TABLE1_SPEC, TABLE1_RUNS)
+    assert report.main([str(out)]) == 0
+    text = (out / "report.md").read_text()
+    # our mean ± sample std over the finished seeds, the paper's number beside each; pdo s2 (999) is unfinished
+    assert _table_row(text, "metric") == ["pbt (ours)", "pbt (paper)", "pdo (ours)", "pdo (paper)", "dse-ucb (ours)",
+                                          "dse-ucb (paper)"]
+    assert _table_row(text, "max fitness") == ["110.0 ± 10.0", "968", "117.5 ± 17.7", "972", "115.0 ± 35.4", "634"]
+    assert _table_row(text, "QD-score (offset)") == ["1200.0 ± 200.0", "21032", "2500.0 ± 707.1", "39201",
+                                                     "2000.0 ± 707.1", "35724"]
+    assert _table_row(text, "QD-score (raw)") == ["600.0 ± 100.0", "–", "950.0 ± 70.7", "–", "900.0 ± 141.4", "–"]
+    assert _table_row(text, "coverage (elites)") == ["12.0 ± 2.0", "20.2", "21.0 ± 1.4", "50.8", "20.0 ± 7.1", "40"]
+    assert _table_row(text, "coverage (fraction)") == ["0.300 ± 0.050", "–", "0.525 ± 0.035", "–", "0.500 ± 0.177",
+                                                       "–"]
+    assert _table_row(text, "seeds finished") == ["3 of 3", "5", "2 of 3", "5", "2 of 3", "5"]
+    # the claims, seed by seed: pdo 130/105 against pbt 100/110 and dse-ucb 90/140
+    assert "pdo's max fitness is above pbt's in 1 of 2 seeds (not in seed 1)" in text
+    assert "pdo's max fitness is above dse-ucb's in 1 of 2 seeds (not in seed 1)" in text
+    assert "pdo's max fitness is the highest of all 3 methods in 1 of 2 seeds where all finished" in text
+    assert ("on the means over seeds, pdo's max fitness is above every other's (pdo 117.5; pbt 110.0, "
+            "dse-ucb 115.0)") in text
+    assert "pdo's coverage (elites) is above pbt's in 2 of 2 seeds" in text
+    assert "pdo's coverage (elites) is above dse-ucb's in 1 of 2 seeds (not in seed 1)" in text
+    assert "pdo's QD-score (offset) is above pbt's in 2 of 2 seeds" in text
+    assert "in the paper's own numbers it holds" in text
+    # the header: every run's state, the unfinished ones named, the command that reproduces it
+    assert "A fabricated Table I." in text and "7 of 9 runs finished" in text
+    assert "| pendulum-pdo-s2 | pendulum | pdo | 2 | unfinished |" in text
+    assert "| pendulum-dse-ucb-s2 | pendulum | dse-ucb | 2 | not started |" in text
+    assert "not finished): pendulum-pdo-s2, pendulum-dse-ucb-s2" in text
+    assert f"python -m pdo.coordinator.experiment {out / 'reproduce.yaml'} --out {out}" in text
+    config_hash = Summary.load(out / "runs" / "pendulum-pbt-s0").config_hash
+    assert f"`{config_hash[:12]}`" in text and "torch " in text
+    assert (out / "figures" / "dynamics-pendulum.png").exists()
+    # the reproduce file plans the same runs as plan.json
+    from pdo.experiment import Plan, load_spec
+
+    again = plan(load_spec(out / "reproduce.yaml"), out)
+    assert again.runs == Plan.read(out).runs
+
+
+def _learners(*finals):
+    """Two learners' evaluations whose running max ends at ``finals[k]`` for learner k."""
+    return [[(0, -20.0), (128, final - 3), (256, final)] for final in finals]
+
+
+CURVES_SPEC = {"name": "fab-curves", "report": "curves", "tasks": ["hopper"], "seeds": [0, 1],
+               "methods": [{"name": "pbt", "config": "pbt-pendulum.yaml"},
+                           {"name": "pdo", "config": "pdo-pendulum.yaml"},
+                           {"name": "ppg", "config": "ppg-pendulum.yaml"}],
+               "set": ["budget.env_steps_per_learner=256"]}
+CURVES_RUNS = {  # final best returns: pbt -2, -3; pdo 0, -4; ppg -1, -6
+    "hopper-pbt-s0": {"stats": _stats(0.0, 3, 0.0, 0.0), "learners": _learners(-2.0, -5.0)},
+    "hopper-pbt-s1": {"stats": _stats(0.0, 3, 0.0, 0.0), "learners": _learners(-3.0, -3.0)},
+    "hopper-pdo-s0": {"stats": _stats(0.0, 3, 0.0, 0.0), "learners": _learners(-1.0, 0.0)},
+    "hopper-pdo-s1": {"stats": _stats(0.0, 3, 0.0, 0.0), "learners": _learners(-4.0, -9.0)},
+    "hopper-ppg-s0": {"stats": _stats(0.0, 3, 0.0, 0.0), "learners": _learners(-1.0)},
+    "hopper-ppg-s1": {"stats": _stats(0.0, 3, 0.0, 0.0), "learners": _learners(-6.0)},
+}
+
+
+def test_the_mujoco_figure_of_a_fabricated_experiment(tmp_path):
+    out = tmp_path / "fab"
+    _fabricate(out, CURVES_SPEC, CURVES_RUNS)
+    assert report.main([str(out)]) == 0
+    text = (out / "report.md").read_text()
+    assert (out / "figures" / "curves.png").exists()
+    assert _table_row(text, "pbt")[:2] == ["2", "-2.5 ± 0.7"]
+    assert _table_row(text, "pdo")[:2] == ["2", "-2.0 ± 2.8"]  # std of 0 and -4
+    assert _table_row(text, "ppg")[:2] == ["2", "-3.5 ± 3.5"]
+    assert "pbt's final best return is above ppg's in 1 of 2 seeds (not in seed 0)" in text
+    assert "pdo's final best return is above ppg's in 2 of 2 seeds" in text
+    assert "not checked: no DvD, DSE-UCB, DDES in this experiment" in text
+
+
+ABLATION_SPEC = {"name": "fab-ablation", "report": "ablation", "ablation": "diversity epochs", "tasks": ["dogfight"],
+                 "seeds": [0, 1], "set": ["budget.env_steps_per_learner=256"],
+                 "methods": [{"name": "pbt", "config": "pbt-pendulum.yaml", "value": 0},
+                             {"name": "pdo-e5", "config": "pdo-pendulum.yaml", "value": 5,
+                              "set": ["diversity.epochs=5"]},
+                             {"name": "pdo-e20", "config": "pdo-pendulum.yaml", "value": 20}]}
+METRICS = [(0, -30, -30, 1, 10), (128, -20, -25, 3, 30), (256, -10, -20, 5, 50)]
+ABLATION_RUNS = {  # min fitness: value 0: -10, -13; value 5: -14, -11; value 20: -20, -12
+    "dogfight-pbt-s0": {"stats": _stats(0.0, 5, 0.0, 0.0, min_fitness=-10.0), "metrics": METRICS},
+    "dogfight-pbt-s1": {"stats": _stats(0.0, 6, 0.0, 0.0, min_fitness=-13.0), "metrics": METRICS},
+    "dogfight-pdo-e5-s0": {"stats": _stats(0.0, 8, 0.0, 0.0, min_fitness=-14.0), "metrics": METRICS},
+    "dogfight-pdo-e5-s1": {"stats": _stats(0.0, 5, 0.0, 0.0, min_fitness=-11.0), "metrics": METRICS},
+    "dogfight-pdo-e20-s0": {"stats": _stats(0.0, 9, 0.0, 0.0, min_fitness=-20.0), "metrics": METRICS},
+    "dogfight-pdo-e20-s1": {"stats": _stats(0.0, 9, 0.0, 0.0, min_fitness=-12.0), "metrics": METRICS},
+}
+
+
+def test_the_ablation_of_a_fabricated_experiment(tmp_path):
+    out = tmp_path / "fab"
+    _fabricate(out, ABLATION_SPEC, ABLATION_RUNS)
+    assert report.main([str(out), "--no-trajectories"]) == 0
+    text = (out / "report.md").read_text()
+    for name in ("ablation-final-dogfight.png", "ablation-curves-dogfight.png"):
+        assert (out / "figures" / name).exists()
+    assert _table_row(text, "pdo-e20 (20)")[:3] == ["2", "0.0 ± 0.0", "-16.0 ± 5.7"]  # min fitness -20, -12
+    assert "pdo-e5's coverage (elites) is above pbt's in 1 of 2 seeds (not in seed 1)" in text
+    assert "pdo-e20's coverage (elites) is above pbt's in 2 of 2 seeds" in text
+    # slopes of min fitness against 0, 5, 20: seed 0 (-10, -14, -20) falls, seed 1 (-13, -11, -12) rises
+    # (+5 / 216.7); the means (-11.5, -12.5, -16) fall at -49.17 / 216.67 = -0.227 per epoch
+    assert ("min fitness falls with diversity epochs (least-squares slope of that sign) in 1 of 2 seeds (not in "
+            "seed 1); slope of the means over seeds: -0.227") in text
+
+
+def test_a_folder_without_a_plan_is_refused(tmp_path):
+    with pytest.raises(SystemExit, match="not an experiment folder"):
+        report.main([str(tmp_path)])
+
+
+# ---------------------------------------------------------------------- a real experiment, end to end
+
+# fitness from the shaped reward: dense and seed-dependent in 60 steps (the eval reward stays 0 that short)
+TINY_DOGFIGHT = ["population=2", "env.num_envs=1", "env.eval_episodes=1", "env.kwargs.max_steps=60",
+                 "env.eval_kwargs.max_steps=60", "env.eval_kwargs.reward_mode=shaped", "learner.ppo.num_steps=32",
+                 "learner.ppo.minibatch_size=32",
+                 "learner.ppo.update_epochs=1", "learner.ppo.hidden_sizes=[8,8]", "learner.ppo.learning_rate=0.01",
+                 "learner.eval_interval=1", "budget.env_steps_per_learner=64", "diversity.epochs=2",
+                 "diversity.states_per_batch=16", "diversity.state_buffer_size=64", "diversity.learning_rate=0.05",
+                 "exploitation.start_steps=32", "logging.tensorboard=false", "archive.dims=[20,20]"]
+
+
+@pytest.mark.slow
+def test_a_tiny_dogfight_experiment_run_by_the_runner_and_reported(tmp_path):
+    spec, out = tmp_path / "dog.yaml", tmp_path / "out"
+    sets = ", ".join(f'"{s}"' for s in TINY_DOGFIGHT)
+    spec.write_text(f"name: dog\ndescription: a tiny dogfight\nreport: table1\nmode: serial\ntasks: [dogfight]\n"
+                    f"seeds: [0, 1]\nmethods: [{{name: pdo, config: {ROOT / 'configs/dogfight/pdo.yaml'}}}]\n"
+                    f"set: [{sets}]\n")
+    runner = subprocess.run([sys.executable, "-m", "pdo.coordinator.experiment", str(spec), "--out", str(out)],
+                            capture_output=True, text=True, timeout=180)
+    assert runner.returncode == 0, runner.stdout[-3000:] + runner.stderr[-3000:]
+
+    assert report.main([str(out), "--no-trajectories"]) == 0
+    text = (out / "report.md").read_text()
+    assert "Not flown (--no-trajectories)" in text and not (out / "trajectories").exists()
+
+    assert report.main([str(out)]) == 0
+    text = (out / "report.md").read_text()
+    assert "2 of 2 runs finished" in text and "| pdo (ours) | pdo (paper) |" in text and "| 972 |" in text
+    assert "not checked: no PBT in this experiment" in text and "not checked: nothing to compare with" in text
+    for name in ("archives-dogfight.png", "dynamics-dogfight.png", "trajectories-dogfight.png"):
+        assert (out / "figures" / name).stat().st_size > 1000
+        assert f"figures/{name}" in text
+    acmi = sorted((out / "trajectories").glob("*.acmi"))
+    elites = Summary.load(out / "runs" / "dogfight-pdo-s0").stats.num_elites
+    assert len(acmi) == min(4, elites) >= 2 and all(p.read_text().startswith("FileType=text/acmi") for p in acmi)
+    assert all(f"trajectories/{p.name}" in text for p in acmi)
+    # each agent flies its run's first evaluation episode: with one eval episode, its return is the stored fitness
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("| (")]
+    assert len(rows) == len(acmi) and len({row[2] for row in rows}) > 1  # distinct agents, distinct fitness
+    assert all(row[2] == row[3] for row in rows)
