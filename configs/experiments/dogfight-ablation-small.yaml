@@ -1,17 +1,18 @@
 # The ablation's twin for a 2-core machine, under 90 minutes: 0, 5 and 20 diversity epochs, 3 seeds,
-# M = 5, 204,800 steps per learner with the same scaled rhythm as dogfight-table1-small.yaml.
+# M = 5, 102,400 steps per learner (about 60 minutes at the rates of docs/experiments.md), with
+# the scaled rhythm of dogfight-table1-small.yaml (a round every 20,480 steps).
 name: dogfight-ablation-small
 description: >-
-  The diversity-epochs ablation at a 2-core budget (0, 5, 20 epochs; M = 5; 3 seeds; 204,800 steps
+  The diversity-epochs ablation at a 2-core budget (0, 5, 20 epochs; M = 5; 3 seeds; 102,400 steps
   per learner).
 report: ablation
 ablation: diversity epochs
 tasks: [dogfight]
 seeds: [0, 1, 2]
 set:
-  - budget.env_steps_per_learner=204800
-  - learner.eval_interval=10
-  - exploitation.start_steps=81920
+  - budget.env_steps_per_learner=102400
+  - learner.eval_interval=5
+  - exploitation.start_steps=40960
 methods:
   - {name: epochs-0, config: ../dogfight/pbt.yaml, value: 0}
   - {name: epochs-5, config: ../dogfight/pdo.yaml, set: [diversity.epochs=5], value: 5}
