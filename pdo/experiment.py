@@ -140,12 +140,14 @@ def load_spec(path: str | Path) -> ExperimentSpec:
 def plan(spec: ExperimentSpec, spec_dir: Path) -> Plan:
     """Expand the matrix and validate every run's config now, so that a bad cell stops nothing half-way."""
     runs = []
+    # seed-major: every method's first seed runs before any second seed, so an experiment cut short
+    # still compares every method
     for task in spec.tasks:
-        for method in spec.methods:
-            config = (Path(spec_dir) / method.config.replace("{task}", task)).resolve()
-            if not config.exists():
-                raise ConfigError(f"method {method.name}, task {task}: no config file {config}")
-            for seed in spec.seeds:
+        for seed in spec.seeds:
+            for method in spec.methods:
+                config = (Path(spec_dir) / method.config.replace("{task}", task)).resolve()
+                if not config.exists():
+                    raise ConfigError(f"method {method.name}, task {task}: no config file {config}")
                 name = f"{task}-{method.name}-s{seed}"
                 overrides = (*spec.set, *method.set, f"seed={seed}", f"run_id={name}")
                 run = PlannedRun(name, task, method.name, seed, method.value, str(config), overrides)

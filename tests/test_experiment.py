@@ -28,7 +28,7 @@ def _spec(**fields) -> ExperimentSpec:
 
 def test_the_matrix_names_every_run_and_applies_overrides_in_order():
     runs = plan(_spec(), SMOKE).runs
-    assert [r.name for r in runs] == ["pendulum-pbt-s0", "pendulum-pbt-s1", "pendulum-pdo-s0", "pendulum-pdo-s1"]
+    assert [r.name for r in runs] == ["pendulum-pbt-s0", "pendulum-pdo-s0", "pendulum-pbt-s1", "pendulum-pdo-s1"]
     pdo_s1 = runs[3]
     assert pdo_s1.overrides == ("budget.env_steps_per_learner=256", "diversity.epochs=3", "seed=1",
                                 "run_id=pendulum-pdo-s1")
