@@ -166,6 +166,8 @@ class ExperimentRunner:
             with contextlib.suppress(OSError):  # it exited already: _finished reports it
                 os.sched_setaffinity(slot.process.pid, slot.cores)
         slot.run = run
+        resumed = " (resumed from its checkpoints)" if "--resume" in command else ""
+        self.console.print(f"{time.strftime('%H:%M:%S')} start {run.name} on cores {slot.cores}{resumed}")
         self.progress.state[run.name] = "running"
         self.progress.attempts[run.name] = self.progress.attempts.get(run.name, 0) + 1
         self.progress.save(self.out / STATUS_FILE)
@@ -175,6 +177,8 @@ class ExperimentRunner:
         state = run_state(run_dir(self.out, run))
         self.progress.state[run.name] = "done" if code == 0 and state == "done" else ("failed" if code else state)
         self.progress.exits.setdefault(run.name, []).append(code)
+        # a line per event, so that a log (no terminal: no live table) shows the experiment's course
+        self.console.print(f"{time.strftime('%H:%M:%S')} {self.progress.state[run.name]} {run.name} (exit {code})")
         slot.log.close()
         slot.run = slot.process = slot.log = None
         self.progress.save(self.out / STATUS_FILE)

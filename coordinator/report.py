@@ -19,56 +19,49 @@ The numbers come from pdo.coordinator.report_tables (pure), the pictures from re
 from __future__ import annotations
 
 import argparse
-import contextlib
 import shlex
 import sys
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from pdo.experiment import Plan, PlannedRun, run_dir, run_state
+from pdo.experiment import run_dir
 from pdo.paper_results import (
     ABLATION_CLAIMS,
     CURVES_CLAIMS,
     DOGFIGHT_TABLE1,
     PAPER_TABLES,
     PaperTable,
-    canonical_method,
 )
 from pdo.runlog import read_rows
 
+from .report_archives import archive_seed, archives_section, trajectories_section
+from .report_folder import Context, RunInfo, image_link, read_experiment
 from .report_tables import (
     Aggregate,
-    RunResult,
     aggregate,
     band,
-    best_so_far,
     by_seed,
     check_claims,
     check_trend,
     claim_sentences,
     cumulative,
     digits,
-    farthest_cells,
     fmt,
     fmt_aggregate,
-    grid_image,
     last_per_x,
     markdown_table,
     metric_label,
     number,
     paper_key_of,
     reproducible_spec,
-    shared_limits,
     table1,
     trend_sentence,
 )
 
 REPORT_FILE = "report.md"
 FIGURES_DIR = "figures"
-TRAJECTORIES_DIR = "trajectories"
 REPRODUCE_FILE = "reproduce.yaml"
 DOGFIGHT_ID = "pdo/Dogfight-v0"
 ABLATION_METRICS = ("max_fitness", "min_fitness", "num_elites", "qd_score")
@@ -88,110 +81,6 @@ DEFINITIONS = """\
   agents are not counted. Curves over env steps are step functions (a value holds until the next
   point, no linear interpolation), averaged on the union of the seeds' points between the latest
   first point and the earliest last point, so every seed has a value at every point."""
-
-
-# ---------------------------------------------------------------------- reading the folder
-
-
-@dataclass
-class RunInfo:
-    run: PlannedRun
-    directory: Path
-    state: str  # done, partial, pending (pdo.experiment.run_state)
-    summary: object = None  # pdo.summary.Summary
-    config: object = None  # the run's RunConfig (its config.yaml, else the plan's)
-    curve: tuple[np.ndarray, np.ndarray] = field(default_factory=lambda: (np.asarray([]), np.asarray([])))
-
-    @property
-    def finished(self) -> bool:
-        return self.state == "done"
-
-    def result(self) -> RunResult:
-        stats = dict(self.summary.stats.model_dump()) if self.summary is not None and self.summary.stats else {}
-        if len(self.curve[1]):
-            stats["final_best"] = float(self.curve[1][-1])
-        return RunResult(self.run.name, self.run.task, self.run.method, self.run.seed, self.run.value,
-                         self.finished, stats)
-
-
-def submissions(directory: Path) -> list[tuple[float, float]]:
-    """(env steps, fitness) of every evaluation of every learner of a run."""
-    points = []
-    for path in sorted((directory / "learners").glob("*/submissions.csv")):
-        points += [(number(r.get("env_steps")), number(r.get("fitness"))) for r in read_rows(path)]
-    return points
-
-
-def read_run(experiment_dir: Path, run: PlannedRun) -> RunInfo:
-    from pdo.config_loader import ConfigError, load_config
-    from pdo.summary import Summary
-
-    directory = run_dir(experiment_dir, run)
-    info = RunInfo(run, directory, run_state(directory))
-    if (directory / "summary.json").exists():
-        with contextlib.suppress(ValueError, OSError):  # an unreadable summary: an unfinished run
-            info.summary = Summary.load(directory)
-    try:
-        info.config = load_config(directory / "config.yaml") if (directory / "config.yaml").exists() else run.resolve()
-    except (ConfigError, OSError):
-        info.config = None
-    info.curve = best_so_far(submissions(directory))
-    return info
-
-
-def read_experiment(experiment_dir: Path) -> tuple[Plan, list[RunInfo]]:
-    the_plan = Plan.read(experiment_dir)
-    return the_plan, [read_run(experiment_dir, run) for run in the_plan.runs]
-
-
-# ---------------------------------------------------------------------- the report's parts
-
-
-@dataclass
-class Context:
-    plan: Plan
-    infos: list[RunInfo]
-    out: Path  # the experiment folder
-    figures: Path
-    notes: list[str] = field(default_factory=list)
-
-    @property
-    def entries(self) -> list[str]:
-        return [m.name for m in self.plan.spec.methods]
-
-    @property
-    def values(self) -> dict[str, float | None]:
-        return {m.name: m.value for m in self.plan.spec.methods}
-
-    @property
-    def results(self) -> list[RunResult]:
-        return [i.result() for i in self.infos]
-
-    def canonical(self) -> dict[str, str | None]:
-        """Entry -> the paper's method: by its name, else by its runs' config method."""
-        out = {}
-        for entry in self.entries:
-            methods = {i.config.method for i in self.infos if i.run.method == entry and i.config is not None}
-            out[entry] = canonical_method(entry) or (canonical_method(methods.pop()) if len(methods) == 1 else None)
-        return out
-
-    def label(self, entry: str) -> str:
-        value = self.values.get(entry)
-        return entry if value is None or self.plan.spec.report != "ablation" else f"{entry} ({value:g})"
-
-    def task_infos(self, task: str) -> list[RunInfo]:
-        return [i for i in self.infos if i.run.task == task]
-
-    def env_id(self, task: str) -> str | None:
-        ids = {i.config.env.id for i in self.task_infos(task) if i.config is not None}
-        return ids.pop() if len(ids) == 1 else None
-
-    def rel(self, path: Path) -> str:
-        return path.relative_to(self.out).as_posix()
-
-
-def _image(ctx: Context, path: Path, alt: str) -> str:
-    return f"![{alt}]({ctx.rel(path)})"
 
 
 def header(ctx: Context, command: list[str]) -> str:
@@ -327,7 +216,7 @@ def curves_section(ctx: Context) -> str:
     path = panels_figure(panels, ctx.figures / "curves.png", columns=4,
                          title="best agent's return (mean ± 1 std over seeds)")
     out = ["## The MuJoCo figure: the best agent's return against env steps", "",
-           _image(ctx, path, "best return curves"), "",
+           image_link(ctx, path, "best return curves"), "",
            "Best return so far over the population (definition below), mean ± 1 std over the finished seeds.", ""]
     canonical = ctx.canonical()
     for task in ctx.plan.spec.tasks:
@@ -374,9 +263,9 @@ def ablation_section(ctx: Context) -> str:
         final = panels_figure(finals, ctx.figures / f"ablation-final-{task}.png", title=f"{task}: final archive")
         curves = panels_figure(overtime, ctx.figures / f"ablation-curves-{task}.png",
                                title=f"{task}: archive metrics over env steps (mean ± 1 std over seeds)")
-        out += [f"### {task}", "", _image(ctx, final, "final metrics against the ablation value"), "",
+        out += [f"### {task}", "", image_link(ctx, final, "final metrics against the ablation value"), "",
                 "The paper's version, the four metrics over env steps for each value (metrics.csv against "
-                "min_learner_steps):", "", _image(ctx, curves, "metric curves per ablation value"), "",
+                "min_learner_steps):", "", image_link(ctx, curves, "metric curves per ablation value"), "",
                 _final_table(ctx, task, ABLATION_METRICS), ""]
         checks = check_claims(ABLATION_CLAIMS, ctx.results, task, ordered, ctx.canonical(), ctx.values)
         out += ["The paper's claims, checked (with diversity: value > 0; without: value 0):", "",
@@ -386,141 +275,6 @@ def ablation_section(ctx: Context) -> str:
                 out += [f"- *\"{claim.text}\"* (the ablation's text):",
                         f"  - {trend_sentence(check_trend(claim, ctx.results, task, ordered, ctx.values), axis)}"]
         out.append("")
-    return "\n".join(out)
-
-
-def archive_seed(ctx: Context, task: str, wanted: int | None) -> int | None:
-    """The seed whose archives are drawn: ``wanted``, else the smallest every method finished."""
-    finished = {e: {i.run.seed for i in ctx.task_infos(task) if i.run.method == e and i.finished}
-                for e in ctx.entries}
-    if wanted is not None:
-        return wanted
-    common = set.intersection(*finished.values()) if finished else set()
-    if common:
-        return min(common)
-    anyone = set.union(*finished.values()) if finished else set()
-    return min(anyone) if anyone else None
-
-
-def _archive(info: RunInfo):
-    from pdo.api import load_run
-
-    try:
-        return load_run(info.directory).archive
-    except (FileNotFoundError, ValueError, OSError) as exc:
-        return exc
-
-
-def archives_section(ctx: Context, task: str, seed: int | None) -> str:
-    from .report_figures import archives_figure
-
-    out = [f"## The archives: {task}, seed {seed}", ""]
-    if seed is None:
-        return "\n".join([*out, "No finished run to draw.", ""])
-    images, titles, skipped, dims_seen = [], [], [], set()
-    for e in ctx.entries:
-        info = next((i for i in ctx.task_infos(task) if i.run.method == e and i.run.seed == seed), None)
-        if info is None or not info.finished:
-            skipped.append(f"{e}: no finished run of seed {seed}")
-            continue
-        archive = _archive(info)
-        if isinstance(archive, Exception) or archive is None:
-            skipped.append(f"{e}: its archive does not read ({archive})")
-            continue
-        if archive.kind != "grid":
-            skipped.append(f"{e}: a {archive.kind} archive (no grid to draw)")
-            continue
-        image = grid_image(archive.dims, [(el.cell, el.fitness) for el in archive])
-        if image is None:
-            skipped.append(f"{e}: a {len(archive.dims)}-D grid (only 1-D and 2-D grids are drawn)")
-            continue
-        dims_seen.add(tuple(archive.dims))
-        images.append(image)
-        titles.append(f"{ctx.label(e)}: {int(np.isfinite(image).sum())} of {image.size} cells")
-    if images:
-        limits = shared_limits(images)
-        descriptor = next((i.config.env.descriptor for i in ctx.task_infos(task) if i.config is not None), None)
-        two_d = any(len(d) == 2 for d in dims_seen)
-        dogfight = descriptor == "dogfight_elevator_roll"
-        xlabel = ("roll bin" if dogfight else "descriptor 2 bin") if two_d else "descriptor bin"
-        ylabel = ("elevator bin" if dogfight else "descriptor 1 bin") if two_d else ""
-        path = archives_figure(images, titles, limits, ctx.figures / f"archives-{task}.png", xlabel, ylabel)
-        out += [_image(ctx, path, "archives"), "",
-                f"One colour scale for all: fitness {fmt(limits[0])} to {fmt(limits[1])}; empty cells blank"
-                + ("; rows: descriptor 1 increasing downwards, columns: descriptor 2 increasing to the right"
-                   if two_d else "") + (f" (descriptor {descriptor})" if descriptor else "") + ".", ""]
-    if skipped:
-        out += ["Not drawn: " + "; ".join(skipped) + ".", ""]
-    return "\n".join(out)
-
-
-# ---------------------------------------------------------------------- trajectories (the dogfight)
-
-
-def fly(config, state: dict, seed: int | None = None):
-    """One deterministic evaluation episode of a learner state, recorded: (recording, its return).
-    The agent is rebuilt and flown by ``pdo evaluate``'s own code (pdo.coordinator.evaluate)."""
-    import gymnasium as gym
-
-    from .evaluate import evaluate_state
-
-    env = config.env.model_copy(update={"eval_kwargs": config.env.eval_kwargs | {"record": True}})
-    config = config.model_copy(update={"env": env})
-    recordings = []
-
-    class Keep(gym.Wrapper):
-        def step(self, action):
-            out = self.env.step(action)
-            if out[2] or out[3]:
-                recordings.append(self.env.unwrapped.recording)
-            return out
-
-    evaluation = evaluate_state(config, state, episodes=1, seed=seed, wrap=Keep)
-    return recordings[-1], float(evaluation.returns[0])
-
-
-def trajectories_section(ctx: Context, task: str, seed: int | None, entry: str | None, cells: int) -> str:
-    from pdo.envs.dogfight.recording import plot_trajectories, to_acmi
-
-    from .report_figures import compose
-
-    out = [f"## Trajectories: {task}", ""]
-    canonical = ctx.canonical()
-    entry = entry or next((e for e in ctx.entries if canonical.get(e) == "pdo"), ctx.entries[0])
-    info = next((i for i in ctx.task_infos(task) if i.run.method == entry and i.run.seed == seed), None)
-    if info is None or not info.finished or info.config is None:
-        return "\n".join([*out, f"Not drawn: no finished run of {entry}, seed {seed}.", ""])
-    archive = _archive(info)
-    if isinstance(archive, Exception) or archive is None or archive.kind != "grid" or len(archive) == 0:
-        return "\n".join([*out, f"Not drawn: {info.run.name} has no grid archive with elites.", ""])
-    elites = list(archive)
-    coords = np.array([np.unravel_index(el.cell, archive.dims) for el in elites])
-    chosen = [elites[k] for k in farthest_cells(coords, [el.fitness for el in elites], cells)]
-    seed_eval = info.config.seed_for("eval")
-    folder = ctx.out / TRAJECTORIES_DIR
-    folder.mkdir(exist_ok=True)
-    pictures, rows = [], []
-    for elite in chosen:
-        cell = tuple(int(c) for c in np.unravel_index(elite.cell, archive.dims))
-        tag = "-".join(map(str, cell))
-        try:
-            recording, episode_return = fly(info.config, elite.agent["state"], seed_eval)
-        except (Exception, SystemExit) as exc:  # an agent that does not load or fly: the rest of the report stands
-            return "\n".join([*out, f"Not drawn: elite {elite.id} of {info.run.name} does not fly ({exc}).", ""])
-        acmi = to_acmi(recording, folder / f"{info.run.name}-cell-{tag}.acmi")
-        red_locks = int(np.sum(recording.red_locks))
-        title = f"cell {cell}: fitness {elite.fitness:.1f}, this episode {episode_return:.1f}"
-        picture = plot_trajectories(recording, ctx.figures / f"trajectory-{info.run.name}-cell-{tag}.png", title)
-        pictures.append(picture)
-        rows.append([str(cell), elite.id, fmt(elite.fitness, 3), fmt(episode_return, 3), str(len(recording.steps) - 1),
-                     str(red_locks), f"[{ctx.rel(acmi)}]({ctx.rel(acmi)})"])
-    combined = compose(pictures, ctx.figures / f"trajectories-{task}.png")
-    out += [f"{len(chosen)} agents of {info.run.name}'s archive from distant cells (farthest-point sampling over "
-            "the cells' grid coordinates, from the fittest elite), each flown for one deterministic episode from the "
-            f"run's evaluation seed {seed_eval} (the same start for all, as in the paper's figure). Red: the agent; "
-            "blue: the scripted expert.", "", _image(ctx, combined, "trajectories"), "",
-            markdown_table(["cell", "elite", "fitness (archive)", "this episode's return", "decision steps",
-                            "red lock steps", "Tacview"], rows, [False, False, True, True, True, True, False]), ""]
     return "\n".join(out)
 
 
@@ -599,8 +353,8 @@ def dynamics_section(ctx: Context, task: str) -> str:
                       "Not in the paper: the diversity phases' log det of the kernel over the M agents before and "
                       "after each phase (diversifier/phases.csv), the exploitations the learners carried out "
                       "(learners/*/exploits.csv, against the exploited learner's env steps) and the bandit's lambda "
-                      "per round (rounds.csv; DvD, DSE-UCB, EDO-CS).", "", _image(ctx, path, "learning dynamics"), "",
-                      table, ""])
+                      "per round (rounds.csv; DvD, DSE-UCB, EDO-CS).", "",
+                      image_link(ctx, path, "learning dynamics"), "", table, ""])
 
 
 # ---------------------------------------------------------------------- the command
