@@ -59,6 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "evaluation seed)")
     parser.add_argument("--config", type=Path, metavar="FILE",
                         help="the run config, for a file that embeds none and lies outside its run directory")
+    parser.add_argument("--trust-config", action="store_true",
+                        help="let the config embedded in an agent file import the modules it names (env.packages, "
+                             "module:function); a file from elsewhere is refused that without this")
     parser.add_argument("--set", dest="overrides", action="append", default=[], type=override, metavar="KEY=VALUE",
                         help=SET_HELP + "; e.g. --set env.eval_kwargs.max_steps=100 (changes the fitness)")
     parser.add_argument("--video", type=Path, metavar="OUT.mp4", help="film the episodes (MuJoCo tasks)")
@@ -134,7 +137,7 @@ def _from_run_dir(run_dir: Path, which: str, overrides: list[str]) -> Target:
 
 
 def resolve_target(path: Path, elite: str | None = None, config_file: Path | None = None,
-                   overrides: list[str] | None = None) -> Target:
+                   overrides: list[str] | None = None, trust: bool = False) -> Target:
     overrides = list(overrides or [])
     if path.is_dir():
         return _from_run_dir(path, elite or "best", overrides)
@@ -148,11 +151,23 @@ def resolve_target(path: Path, elite: str | None = None, config_file: Path | Non
         config, source = _config(config_file, overrides), str(config_file)
     elif agent.config_yaml is not None:
         config, source = _config(agent.config_yaml, overrides), "embedded in the file"
+        _refuse_imports(config, path, trust)
     elif (near := _run_config_near(path)) is not None:
         config, source = _config(near, overrides), str(near)
     else:
         raise SystemExit(f"pdo evaluate: {path} embeds no run config and lies in no run directory: pass --config")
     return Target(f"{path} ({agent.kind})", agent.state, config, source, agent.info)
+
+
+def _refuse_imports(config, path: Path, trust: bool) -> None:
+    """A file's own config may name modules to import (env.packages, module:function descriptors,
+    module:Env ids): code runs only where the user says so, with --config or --trust-config."""
+    env = config.env
+    imports = [*env.packages, *([env.descriptor] if env.descriptor and ":" in env.descriptor else []),
+               *([env.id] if ":" in env.id else [])]
+    if imports and not trust:
+        raise SystemExit(f"pdo evaluate: the config embedded in {path} imports {', '.join(imports)}; "
+                         "pass --trust-config to run that code, or --config FILE to use a config of your own")
 
 
 # ---------------------------------------------------------------------- evaluation and recorders
@@ -309,7 +324,7 @@ def command(args: argparse.Namespace) -> int:
 
     if args.episodes is not None and args.episodes < 1:
         raise SystemExit("pdo evaluate: --episodes must be at least 1")
-    target = resolve_target(args.path, args.elite, args.config, args.overrides)
+    target = resolve_target(args.path, args.elite, args.config, args.overrides, args.trust_config)
     try:
         load_user_packages(target.config.env)  # the run's own env and descriptor, registered as in its workers
     except TaskError as exc:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import csv
 import json
 import os
 import shutil
@@ -22,7 +23,6 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,10 +47,14 @@ from pdo.experiment import (
     usable_cores,
 )
 from pdo.files import atomic_write_bytes
+from pdo.run_lock import COORDINATOR_LOCK, RunDirLocked, RunLock
 from pdo.runlog import read_rows
 
 STATUS_FILE = "status.json"
-STOP_GRACE_S = 60.0  # a stopping run writes its checkpoints and summary first
+LOCK_FILE = ".experiment.lock"
+# a stopping run stops its learners, diversifier and archive in turn (up to 30 s each), then writes
+# its figures and summary: give it that before killing what is left
+STOP_GRACE_S = 150.0
 
 
 @dataclass
@@ -68,6 +72,17 @@ class Progress:
     state: dict[str, str] = field(default_factory=dict)
     attempts: dict[str, int] = field(default_factory=dict)
     exits: dict[str, list[int]] = field(default_factory=dict)
+
+    @classmethod
+    def load(cls, path: Path, states: dict[str, str]) -> Progress:
+        """Attempts and exits of earlier sessions (status.json), with the states as the folders say."""
+        progress = cls(dict(states))
+        with contextlib.suppress(OSError, ValueError, TypeError, AttributeError):
+            for name, entry in json.loads(path.read_text()).items():
+                if name in states:
+                    progress.attempts[name] = int(entry.get("attempts", 0))
+                    progress.exits[name] = [int(code) for code in entry.get("exits", [])]
+        return progress
 
     def save(self, path: Path) -> None:
         data = {name: {"state": state, "attempts": self.attempts.get(name, 0), "exits": self.exits.get(name, [])}
@@ -92,21 +107,37 @@ def _command(run: PlannedRun, directory: Path, mode: str, endpoint: str) -> list
         atomic_write_bytes(config_file, yaml.safe_dump(config, sort_keys=False).encode())
         return [*base, "--resume", str(directory)]
     if directory.exists():
-        shutil.rmtree(directory)  # a serial run, or one that never reached its first round: start over
+        # a serial run, or one that never reached its first round: start over, unless it is alive
+        RunLock(directory / COORDINATOR_LOCK, "coordinator").release()  # RunDirLocked if its pdo run lives
+        shutil.rmtree(directory)
     sets = [*run.overrides, f"zenoh.listen=[{endpoint}]", "logging.progress=false"]
     return [*base, run.config, "--run-dir", str(directory), "--mode", mode, *(f"--set={s}" for s in sets)]
 
 
 def _tail(directory: Path) -> dict[str, str]:
-    rows = read_rows(directory / "metrics.csv")
-    return rows[-1] if rows else {}
+    """The last row of a run's metrics.csv; a torn or unreadable file reads as no row."""
+    try:
+        rows = read_rows(directory / "metrics.csv")
+    except (OSError, csv.Error, UnicodeDecodeError):
+        return {}
+    return {k: v for k, v in rows[-1].items() if isinstance(k, str) and isinstance(v, str)} if rows else {}
 
 
 def _number(row: dict[str, str], key: str, digits: int = 1) -> str:
     try:
         return f"{float(row[key]):.{digits}f}"
-    except (KeyError, ValueError):
+    except (KeyError, ValueError, TypeError):
         return ""
+
+
+def _kill_workers(directory: Path) -> None:
+    """SIGKILL every process whose command line names the run directory: its workers live in
+    sessions of their own, out of reach of the coordinator's process group."""
+    needle = str(directory).encode()
+    for proc in Path("/proc").glob("[0-9]*"):
+        with contextlib.suppress(OSError, ValueError):
+            if needle in (proc / "cmdline").read_bytes() and int(proc.name) != os.getpid():
+                os.kill(int(proc.name), signal.SIGKILL)
 
 
 class ExperimentRunner:
@@ -117,10 +148,11 @@ class ExperimentRunner:
         populations = [r.resolve().population for r in the_plan.runs]
         per_run = the_plan.spec.cores_per_run or max(populations)
         cores = usable_cores()
-        self.progress = Progress({r.name: run_state(run_dir(out, r)) for r in the_plan.runs})
+        self.progress = Progress.load(out / STATUS_FILE, {r.name: run_state(run_dir(out, r)) for r in the_plan.runs})
         todo = sum(state != "done" for state in self.progress.state.values())
         self.slots = [Slot(c) for c in core_sets(cores, jobs or jobs_for(len(cores), per_run, max(1, todo)))]
-        self.stop = threading.Event()
+        # set by a signal handler: a plain flag, since an Event's lock may be held by the interrupted wait
+        self.stopping = False
 
     # ------------------------------------------------------------------ the loop
 
@@ -130,20 +162,21 @@ class ExperimentRunner:
         self.console.print(f"experiment {self.plan.spec.name}: {len(self.plan.runs)} runs, {skipped} already "
                            f"finished, {len(self.slots)} side by side on cores "
                            f"{', '.join(str(s.cores) for s in self.slots)}; folder {self.out}")
-        with Live(self._table(), console=self.console, refresh_per_second=1, transient=False) as live:
-            while (queue or self._busy()) and not self.stop.is_set():
-                for slot in self.slots:
-                    if slot.process is not None and slot.process.poll() is not None:
-                        self._finished(slot)
-                    if slot.process is None and queue and not self.stop.is_set():
-                        self._start(slot, queue.pop(0))
+        try:
+            with Live(self._table(), console=self.console, refresh_per_second=1, transient=False) as live:
+                while (queue or self._busy()) and not self.stopping:
+                    for slot in self.slots:
+                        if slot.process is not None and slot.process.poll() is not None:
+                            self._finished(slot)
+                        if slot.process is None and queue and not self.stopping:
+                            self._start(slot, queue.pop(0))
+                    live.update(self._table())
+                    time.sleep(1.0)
                 live.update(self._table())
-                self.stop.wait(1.0)
-            if self.stop.is_set():
-                self._stop_all()
-            live.update(self._table())
+        finally:  # a signal, or the runner's own failure: no run goes on unsupervised
+            self._stop_all()
         failed = [n for n, s in self.progress.state.items() if s != "done"]
-        if self.stop.is_set():
+        if self.stopping:
             self.console.print(f"stopped: {len(failed)} runs unfinished; the same command resumes them")
             return 130
         if failed:
@@ -157,7 +190,13 @@ class ExperimentRunner:
 
     def _start(self, slot: Slot, run: PlannedRun) -> None:
         directory = run_dir(self.out, run)
-        command = _command(run, directory, self.plan.spec.mode, f"tcp/127.0.0.1:{_free_port()}")
+        try:
+            command = _command(run, directory, self.plan.spec.mode, f"tcp/127.0.0.1:{_free_port()}")
+        except RunDirLocked as exc:  # its pdo run is alive (another runner's, or one left over): leave it be
+            self.console.print(f"{time.strftime('%H:%M:%S')} skip {run.name}: {exc}")
+            self.progress.state[run.name] = "failed"
+            self.progress.save(self.out / STATUS_FILE)
+            return
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
         slot.log = (self.out / "logs" / f"{run.name}.log").open("ab")
         # its own process group: a Ctrl-C in the terminal reaches the runner, which stops each run in order
@@ -175,7 +214,12 @@ class ExperimentRunner:
     def _finished(self, slot: Slot) -> None:
         run, code = slot.run, slot.process.returncode
         state = run_state(run_dir(self.out, run))
-        self.progress.state[run.name] = "done" if code == 0 and state == "done" else ("failed" if code else state)
+        if code == 0 and state == "done":
+            self.progress.state[run.name] = "done"
+        elif self.stopping or code < 0:  # stopped by us or killed by a signal: not a failure of the run
+            self.progress.state[run.name] = "interrupted"
+        else:
+            self.progress.state[run.name] = "failed" if code else state
         self.progress.exits.setdefault(run.name, []).append(code)
         # a line per event, so that a log (no terminal: no live table) shows the experiment's course
         self.console.print(f"{time.strftime('%H:%M:%S')} {self.progress.state[run.name]} {run.name} (exit {code})")
@@ -194,8 +238,10 @@ class ExperimentRunner:
             try:
                 slot.process.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                os.killpg(slot.process.pid, signal.SIGKILL)
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(slot.process.pid, signal.SIGKILL)
                 slot.process.wait()
+                _kill_workers(run_dir(self.out, slot.run))
             self._finished(slot)
 
     def _table(self) -> Table:
@@ -218,10 +264,13 @@ def prepare(spec_path: Path, out: Path | None) -> tuple[Plan, Path]:
     out = out or Path("runs") / "experiments" / the_plan.spec.name
     existing = out / PLAN_FILE
     if existing.exists():
-        old = Plan.from_json(existing.read_text())
-        if old.runs != the_plan.runs:
-            raise ConfigError(f"{out} holds another plan of experiment {old.spec.name!r} (its runs differ): give "
-                              "another --out, or remove the folder")
+        try:
+            old = Plan.from_json(existing.read_text())
+        except (ValueError, TypeError, KeyError) as exc:
+            raise ConfigError(f"{existing} does not read ({exc}): give another --out, or remove the folder") from None
+        if old.runs != the_plan.runs or old.spec.mode != the_plan.spec.mode:
+            raise ConfigError(f"{out} holds another plan of experiment {old.spec.name!r} (its runs or mode differ): "
+                              "give another --out, or remove the folder")
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(existing, the_plan.to_json().encode())
     return the_plan, out
@@ -249,10 +298,21 @@ def command(args: argparse.Namespace) -> int:
         the_plan, out = prepare(args.spec, args.out)
     except ConfigError as exc:
         raise SystemExit(f"pdo experiment: {exc}") from None
+    try:  # one runner per experiment folder
+        lock = RunLock(out / LOCK_FILE, "pdo experiment")
+    except RunDirLocked as exc:
+        raise SystemExit(f"pdo experiment: {exc}") from None
     runner = ExperimentRunner(the_plan, out, args.jobs)
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: runner.stop.set())
-    return runner.run()
+
+    def stop(*_) -> None:
+        runner.stopping = True
+
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, stop)
+    try:
+        return runner.run()
+    finally:
+        lock.release()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -185,7 +185,9 @@ def table1_section(ctx: Context, task: str) -> str:
     if unmapped:
         lines += [f"No column in the paper's table for: {', '.join(unmapped)}.", ""]
     checks = check_claims(DOGFIGHT_TABLE1.claims, ctx.results, task, ctx.entries, canonical, ctx.values, table)
-    lines += ["### The paper's claims, checked", "", *_claims_block(checks, "Table I's text"), ""]
+    where = ("Table I's text" if ctx.env_id(task) == DOGFIGHT_ID
+             else f"Table I's text, a claim about the dogfight checked here on {task}")
+    lines += ["### The paper's claims, checked", "", *_claims_block(checks, where), ""]
     return "\n".join(lines)
 
 

@@ -32,7 +32,7 @@ from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.config_loader import save_config
 from pdo.keys import RunKeys
 from pdo.protocol import ActorInfo, Command, JoinReply, JoinRequest, LearnerStatus, RunStatus
-from pdo.run_lock import RunLock
+from pdo.run_lock import COORDINATOR_LOCK, RunLock
 from pdo.runlog import RunLog, read_rows
 from pdo.summary import Summary
 from pdo.transport import ZenohBus, open_router
@@ -44,7 +44,6 @@ from .round_keeper import EVENTS, RoundKeeper, write_event
 from .supervisor import Supervisor
 
 log = logging.getLogger(__name__)
-COORDINATOR_LOCK = ".coordinator.lock"
 METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "mean_fitness",
            "min_fitness", "num_submissions", "num_inserted", "min_learner_steps", "rounds", "exploitations",
            "diversity_phases", "lambda", "bandit_reward")

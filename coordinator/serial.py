@@ -28,13 +28,13 @@ from pdo.diversifier.worker import DiversifierWorker
 from pdo.keys import RunKeys
 from pdo.learner.worker import LearnerWorker
 from pdo.protocol import ActorInfo, JoinReply, RunStatus
-from pdo.run_lock import RunLock
+from pdo.run_lock import COORDINATOR_LOCK, RunLock
 from pdo.runlog import RunLog
 from pdo.summary import Summary
 from pdo.wiring import connect
 
 from .round_keeper import EVENTS, RoundKeeper, write_event
-from .run import COORDINATOR_LOCK, finish_figures, metrics_row, open_metrics, summary_table
+from .run import finish_figures, metrics_row, open_metrics, summary_table
 
 
 def algorithm_1(learners: list[LearnerWorker], archive: ArchiveService, diversifier: DiversifierWorker | None,

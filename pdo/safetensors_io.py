@@ -19,6 +19,7 @@ tensors only) and refuses anything else with the reason. Nothing here unpickles.
 from __future__ import annotations
 
 import json
+import re
 import struct
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -126,7 +127,7 @@ def agent_metadata(kind: str, config: RunConfig | None = None, info: Mapping[str
             if value is not None:
                 metadata[key] = str(value)
         elif key in INFO_JSON:
-            metadata[key] = json.dumps(value)
+            metadata[key] = json.dumps(value, allow_nan=False)  # strict JSON: other tools read it too
         else:
             raise ValueError(f"unknown agent info {key!r}; known: {', '.join(INFO_TEXT + INFO_JSON)}")
     return metadata
@@ -155,7 +156,7 @@ def load_agent(path: str | Path) -> SavedAgent:
             raise AgentFileError(f"{path}: a safetensors file, but not a PDO agent (its metadata has no "
                                  f"format {FORMAT!r})")
         version = metadata.get("format_version", "")
-        if not version.isdigit() or int(version) > FORMAT_VERSION:
+        if not re.fullmatch(r"[0-9]{1,6}", version) or int(version) > FORMAT_VERSION:  # ASCII digits only
             raise AgentFileError(f"{path}: PDO agent format version {version!r}; this pdo reads up to "
                                  f"{FORMAT_VERSION} (a newer pdo wrote it)")
         if metadata.get("kind") not in KINDS:

@@ -138,7 +138,7 @@ def test_an_interrupted_experiment_resumes_without_repeating_finished_runs(tmp_p
     assert "the same command resumes them" in output
     finished = done.stat().st_mtime_ns, done.read_text()
     status = json.loads((out / "status.json").read_text())
-    assert status["pendulum-pdo-s0"]["state"] == "done" and status["pendulum-pdo-s1"]["state"] != "done"
+    assert status["pendulum-pdo-s0"]["state"] == "done" and status["pendulum-pdo-s1"]["state"] == "interrupted"
 
     second = subprocess.run(_pdo_experiment(str(spec), "--out", str(out), "--jobs", "1"), capture_output=True,
                             text=True, timeout=120)
@@ -148,8 +148,9 @@ def test_an_interrupted_experiment_resumes_without_repeating_finished_runs(tmp_p
     for name in ("pendulum-pdo-s0", "pendulum-pdo-s1"):
         summary = Summary.load(out / "runs" / name)
         assert summary.complete and summary.learner_env_steps == [256, 256] and summary.run_id == name
-    status = json.loads((out / "status.json").read_text())
-    assert status["pendulum-pdo-s0"]["attempts"] == 0 and status["pendulum-pdo-s1"]["state"] == "done"
+    status = json.loads((out / "status.json").read_text())  # the history of both sessions
+    assert status["pendulum-pdo-s0"]["attempts"] == 1 and status["pendulum-pdo-s0"]["exits"] == [0]
+    assert status["pendulum-pdo-s1"]["state"] == "done" and status["pendulum-pdo-s1"]["attempts"] == 2
 
 
 def test_a_bad_spec_starts_nothing(tmp_path):
@@ -178,9 +179,9 @@ EXPERIMENTS = ROOT / "configs" / "experiments"
 
 
 @pytest.mark.parametrize(("name", "runs", "budget", "population"), [
-    ("dogfight-table1", 30, 3_000_000, 5), ("dogfight-table1-small", 18, 61_440, 5),
-    ("mujoco-curves", 120, 1_000_000, 5), ("mujoco-curves-small", 18, 81_920, 5),
-    ("dogfight-ablation", 25, 3_000_000, 5), ("dogfight-ablation-small", 9, 102_400, 5),
+    ("dogfight-table1", 30, 3_000_000, 5), ("dogfight-table1-small", 18, 61_440, 3),
+    ("mujoco-curves", 120, 1_000_000, 5), ("mujoco-curves-small", 18, 81_920, 3),
+    ("dogfight-ablation", 25, 3_000_000, 5), ("dogfight-ablation-small", 9, 102_400, 3),
 ])
 def test_every_experiment_file_plans_at_its_budget(name, runs, budget, population):
     the_plan = plan(load_spec(EXPERIMENTS / f"{name}.yaml"), EXPERIMENTS)
@@ -192,3 +193,27 @@ def test_every_experiment_file_plans_at_its_budget(name, runs, budget, populatio
     if the_plan.spec.report == "ablation":
         for run, config in zip(the_plan.runs, configs, strict=True):  # each entry's x is what it runs
             assert run.value == (config.diversity.epochs if config.diversity.enabled else 0)
+
+
+def test_a_torn_metrics_row_reads_as_blanks_in_the_live_table(tmp_path):
+    from pdo.coordinator.experiment import _number, _tail
+
+    (tmp_path / "metrics.csv").write_text("elapsed_s,min_learner_steps,max_fitness\n1.0,128,-5.0\n2.0,25")  # torn
+    row = _tail(tmp_path)
+    assert _number(row, "max_fitness") == "" and _number(row, "elapsed_s") == "2.0"
+    assert _tail(tmp_path / "missing") == {}
+
+
+def test_a_second_runner_on_the_same_folder_is_refused(tmp_path):
+    from pdo.run_lock import RunLock
+
+    spec, out = _experiment(tmp_path), tmp_path / "out"
+    out.mkdir()
+    held = RunLock(out / ".experiment.lock", "pdo experiment")
+    try:
+        result = subprocess.run(_pdo_experiment(str(spec), "--out", str(out)), capture_output=True, text=True,
+                                timeout=60)
+    finally:
+        held.release()
+    assert result.returncode != 0 and "pdo experiment:" in result.stderr
+    assert not (out / "runs").exists()

@@ -238,3 +238,21 @@ def test_acmi_records_each_dogfight_episode(tmp_path, capsys, hopper_checkpoint)
         assert sum(line.startswith("101,T=") for line in lines) == 13  # red, each frame
     with pytest.raises(SystemExit, match="--acmi records dogfight episodes"):
         cli.main(["evaluate", str(hopper_checkpoint), "--acmi", str(tmp_path / "hopper.acmi")])
+
+
+def test_a_files_own_config_imports_nothing_unless_trusted(run, capsys, tmp_path):
+    """An agent file from elsewhere whose embedded config names modules to import is refused; the
+    user's --trust-config or --config lets it run."""
+    from pdo.safetensors_io import save_agent
+
+    run_dir, _ = run
+    config = load_config(run_dir / "config.yaml")
+    sneaky = config.model_copy(update={"env": config.env.model_copy(update={"packages": ["json"]})})
+    agent = load_agent(next(run_dir.glob("learners/0/last.safetensors")))
+    path = save_agent(tmp_path / "elsewhere.safetensors", agent.state, "elite", sneaky)
+    with pytest.raises(SystemExit, match="imports json; pass --trust-config"):
+        cli.main(["evaluate", str(path), "--episodes", "1"])
+    assert _json(capsys, "evaluate", str(path), "--episodes", "1", "--trust-config", "--json")["episodes"] == 1
+    own = tmp_path / "own.yaml"
+    own.write_text((run_dir / "config.yaml").read_text())
+    assert _json(capsys, "evaluate", str(path), "--episodes", "1", "--config", str(own), "--json")["episodes"] == 1

@@ -1,15 +1,17 @@
 # The ablation's twin for a 2-core machine, under 90 minutes: 0, 5 and 20 diversity epochs, 3 seeds,
-# M = 5, 102,400 steps per learner (about 60 minutes at the rates of docs/experiments.md), with
+# M = 3 (the paper: 5), 102,400 steps per learner (about 55 minutes, scaled from the measured wall
+# times of docs/experiments.md), with
 # the scaled rhythm of dogfight-table1-small.yaml (a round every 20,480 steps).
 name: dogfight-ablation-small
 description: >-
-  The diversity-epochs ablation at a 2-core budget (0, 5, 20 epochs; M = 5; 3 seeds; 102,400 steps
+  The diversity-epochs ablation at a 2-core budget (0, 5, 20 epochs; M = 3; 3 seeds; 102,400 steps
   per learner).
 report: ablation
 ablation: diversity epochs
 tasks: [dogfight]
 seeds: [0, 1, 2]
 set:
+  - population=3
   - budget.env_steps_per_learner=102400
   - learner.eval_interval=5
   - exploitation.start_steps=40960
