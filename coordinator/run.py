@@ -61,7 +61,7 @@ def previous_elapsed(metrics_csv: Path) -> float:
     rows = read_rows(metrics_csv)
     try:
         return max(0.0, float(rows[-1]["elapsed_s"])) if rows else 0.0
-    except (KeyError, ValueError):
+    except (KeyError, ValueError, TypeError):  # TypeError: a torn last row reads None
         return 0.0
 
 
