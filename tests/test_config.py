@@ -12,6 +12,7 @@ from pdo.config_loader import ConfigError, deep_merge, dump_config, load_config,
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 EXPERIMENTS = sorted(
     p for p in CONFIGS.rglob("*") if p.suffix in (".yaml", ".toml") and not p.name.startswith("_")
+    and "experiments" not in p.parts  # experiment specs, not run configs: tests/test_experiment.py plans them
     and p.parent.name != "methods"
 )
 

@@ -3,8 +3,6 @@ folders (known numbers in their summary.json, submissions.csv, metrics.csv), and
 dogfight experiment run by the runner, reported with its archive and four flown agents."""
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -330,15 +328,20 @@ TINY_DOGFIGHT = ["population=2", "env.num_envs=1", "env.eval_episodes=1", "env.k
 
 
 @pytest.mark.slow
-def test_a_tiny_dogfight_experiment_run_by_the_runner_and_reported(tmp_path):
+def test_a_tiny_dogfight_experiment_reported(tmp_path):
+    """The folder the runner makes (tests/test_experiment.py runs the runner itself), its runs run
+    here in this process: the runner's subprocesses would double this test's time."""
+    import pdo
+    from pdo.coordinator.experiment import prepare
+
     spec, out = tmp_path / "dog.yaml", tmp_path / "out"
     sets = ", ".join(f'"{s}"' for s in TINY_DOGFIGHT)
     spec.write_text(f"name: dog\ndescription: a tiny dogfight\nreport: table1\nmode: serial\ntasks: [dogfight]\n"
                     f"seeds: [0, 1]\nmethods: [{{name: pdo, config: {ROOT / 'configs/dogfight/pdo.yaml'}}}]\n"
                     f"set: [{sets}]\n")
-    runner = subprocess.run([sys.executable, "-m", "pdo.coordinator.experiment", str(spec), "--out", str(out)],
-                            capture_output=True, text=True, timeout=180)
-    assert runner.returncode == 0, runner.stdout[-3000:] + runner.stderr[-3000:]
+    the_plan, out = prepare(spec, out)
+    for run in the_plan.runs:
+        pdo.run(run.config, mode="serial", run_dir=run_dir(out, run), overrides=list(run.overrides))
 
     assert report.main([str(out), "--no-trajectories"]) == 0
     text = (out / "report.md").read_text()
