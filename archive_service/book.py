@@ -43,7 +43,7 @@ from .persistence import IncrementalEncoder, load_archive
 from .priority import PriorityArchive
 
 if TYPE_CHECKING:
-    from pdo.learner.schema import AgentSchema
+    from pdo.agent_schema import AgentSchema
 
 log = logging.getLogger(__name__)
 SNAPSHOT_NAME = "archive.pdoa"

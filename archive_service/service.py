@@ -8,10 +8,10 @@ import time
 from pathlib import Path
 
 from pdo import protocol
+from pdo.agent_schema import AgentSchema
 from pdo.bus import Bus
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
-from pdo.learner.schema import AgentSchema
 from pdo.run_lock import RunLock
 from pdo.wiring import connect
 

@@ -28,10 +28,10 @@ from rich.console import Console
 from rich.table import Table
 
 from pdo import protocol
+from pdo.agent_schema import AgentSchema
 from pdo.archive_service.book import ArchiveBook
 from pdo.config_loader import load_config, save_config
 from pdo.keys import RunKeys
-from pdo.learner.schema import AgentSchema
 from pdo.protocol import AgentSubmission, EliteInfo, SubmitReply
 from pdo.transport import TransportError, open_client, open_router, request, request_json
 

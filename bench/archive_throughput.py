@@ -37,10 +37,10 @@ from rich.console import Console
 from rich.table import Table
 
 from pdo import protocol
+from pdo.agent_schema import AgentSchema
 from pdo.config import RunConfig
 from pdo.config_loader import save_config
 from pdo.keys import RunKeys
-from pdo.learner.schema import AgentSchema
 from pdo.protocol import AgentSubmission, ArchiveStatsReply, EliteInfo, SubmitReply
 from pdo.transport import TransportError, open_client, open_router, request
 

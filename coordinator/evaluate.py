@@ -192,9 +192,9 @@ def evaluate_state(config, state: dict[str, np.ndarray], episodes: int | None = 
     episodes from ``seed`` (default the run's evaluation seed), observation statistics frozen."""
     import torch
 
+    from pdo.agent_schema import AgentSchema
     from pdo.diversifier.phase import policy_from_state
     from pdo.learner.evaluation import evaluate_policy
-    from pdo.learner.schema import AgentSchema
 
     obs_space, action_space, _ = _spaces(config)
     policy_part = {k: v for k, v in state.items() if k.startswith(("policy.", "obs_norm."))}

@@ -39,7 +39,6 @@ from pdo.transport import ZenohBus, open_router
 from pdo.wiring import connect
 
 from .figures import archive_heatmap, metric_curves
-from .lockstep_hub import HubThread
 from .round_keeper import EVENTS, RoundKeeper, write_event
 from .supervisor import Supervisor
 
@@ -163,8 +162,13 @@ class Coordinator:
             # and the summary's wall time counts each session once
             self.started -= previous_elapsed(run_dir / "metrics.csv")
         self.metrics = open_metrics(config, run_dir)
-        # the DvD methods' minibatch lockstep, in this process (docs/methods/dvd.md)
-        self.hub = HubThread(config, self.bus, run_dir).start() if config.method in BANDIT_METHODS else None
+        # the DvD methods' minibatch lockstep, in this process (docs/methods/dvd.md); imported here
+        # because its joint gradient needs torch, which the other methods' coordinator does not load
+        self.hub = None
+        if config.method in BANDIT_METHODS:
+            from .lockstep_hub import HubThread
+
+            self.hub = HubThread(config, self.bus, run_dir).start()
 
     @property
     def population(self) -> int:

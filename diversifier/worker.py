@@ -27,11 +27,11 @@ import numpy as np
 
 import pdo.envs  # noqa: F401  (registers the dogfight)
 from pdo import protocol
+from pdo.agent_schema import AgentSchema
 from pdo.bus import Bus, RefusedError, TransportError
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
 from pdo.learner.evaluation import evaluate_policy
-from pdo.learner.schema import AgentSchema
 from pdo.process import run_worker, worker_arguments
 from pdo.protocol import AgentSubmission, DiversifierStatus, EliteInfo, SelectRequest
 from pdo.runlog import RunLog, read_rows

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from pdo import protocol
+from pdo.agent_schema import AgentSchema
 from pdo.bus import Bus, RefusedError, TransportError
 from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.files import atomic_write_bytes
@@ -43,7 +44,6 @@ from pdo.wiring import connect
 
 from .factory import make_learner
 from .joint_term import JointTerm
-from .schema import AgentSchema
 from .state import checkpoint_file, learner_state, load_checkpoint, load_learner_state, save_checkpoint
 
 log = logging.getLogger(__name__)

@@ -41,9 +41,9 @@ class RunLog:
         self._scalars, self._prefix = tuple(scalars), tb_prefix
         self._tb = None
         if tensorboard_dir is not None:
-            from torch.utils.tensorboard import SummaryWriter
+            from .tb_scalars import ScalarWriter
 
-            self._tb = SummaryWriter(str(tensorboard_dir))
+            self._tb = ScalarWriter(tensorboard_dir)
 
     def _append(self) -> None:
         data = self._text.getvalue().encode()

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from pdo import codec, protocol
+from pdo.agent_schema import AgentSchema
 from pdo.archive_service.book import ArchiveBook
 from pdo.archive_service.priority import PriorityArchive
 from pdo.archive_service.service import ArchiveService
@@ -15,7 +16,6 @@ from pdo.archive_service.stats import compute_stats
 from pdo.bus import LocalBus, RefusedError
 from pdo.config import PriorityArchiveConfig, RunConfig
 from pdo.keys import RunKeys
-from pdo.learner.schema import AgentSchema
 from pdo.protocol import AgentSubmission, EliteInfo, ProtocolError, SubmitReply
 from pdo.run_lock import RunDirLocked
 

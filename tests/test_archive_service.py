@@ -7,10 +7,10 @@ import time
 import pytest
 
 from pdo import protocol
+from pdo.agent_schema import AgentSchema
 from pdo.archive_service.service import serve_archive
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
-from pdo.learner.schema import AgentSchema
 from pdo.protocol import AgentSubmission, EliteInfo, SubmitReply
 from pdo.transport import RefusedError, TransportError, ZenohBus, open_client, open_router, request, request_json
 

@@ -14,13 +14,13 @@ from hypothesis import strategies as st
 from rich.console import Console
 
 from pdo import codec, protocol
+from pdo.agent_schema import AgentSchema
 from pdo.archive_service.service import serve_archive
 from pdo.config import ZenohConfig
 from pdo.config_loader import load_config
 from pdo.coordinator.lockstep_hub import HubThread
 from pdo.coordinator.run import Coordinator
 from pdo.keys import RunKeys
-from pdo.learner.schema import AgentSchema
 from pdo.protocol import AgentSubmission, EliteInfo, LockstepObs, SubmitReply, WireTensor
 from pdo.transport import ZenohBus, open_client, request, request_json
 from pdo.wiring import WIRING

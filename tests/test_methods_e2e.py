@@ -49,8 +49,10 @@ def test_every_method_runs_from_its_smoke_config_and_fills_the_archive(method, t
     assert {e.origin for e in record.archive} == {"reward"}  # no method but pdo has a diversity phase
     if method in ("dvd", "dse_ucb", "edo_cs"):
         steps = read_rows(run / "lockstep.csv")
-        # 3 iterations x 2 epochs x 4 minibatches of 32, every one a step of both learners
-        assert len(steps) == 24 and all(s["answered"] == "0 1" for s in steps)
+        # 3 iterations x 2 epochs x 4 minibatches of 32 per learner, each answered by every member
+        # (a learner that starts late steps its first minibatches alone: members, not a count)
+        assert all(s["answered"] == s["members"] for s in steps)
+        assert [sum(str(i) in s["answered"].split() for s in steps) for i in (0, 1)] == [24, 24]
         assert [s["weight"] for s in steps[:8]] == ["0.0"] * 8  # lambda is 0 until the second round
         rounds = read_rows(run / "rounds.csv")
         assert rounds[0]["lambda"] == "0.0" and all(r["lambda"] in ("0.0", "0.5") for r in rounds)

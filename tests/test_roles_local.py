@@ -11,13 +11,13 @@ import pytest
 import torch
 
 from pdo import protocol
+from pdo.agent_schema import AgentSchema
 from pdo.archive_service.service import ArchiveService
 from pdo.bus import LocalBus, RefusedError
 from pdo.config import RunConfig
 from pdo.coordinator.round_keeper import RoundKeeper
 from pdo.diversifier.worker import DiversifierWorker
 from pdo.keys import RunKeys
-from pdo.learner.schema import AgentSchema
 from pdo.learner.worker import LearnerWorker
 from pdo.protocol import (
     AgentSubmission,

@@ -1,9 +1,13 @@
 """The run's agent schema: every tensor name, shape and dtype a learner state of this run may hold.
 
-Built from the run's config and its spaces by making the learner's networks and statistics (no
-env is stepped). The archive checks each submission against it and refuses the rest with a
-reason; the diversifier and the learners check what they load, so an agent of another run, or
-a forged one, is skipped instead of crashing ``load_state_dict`` for the rest of the run.
+Built from the run's config and its spaces by computing the shapes the learner's networks
+(:mod:`pdo.nets`) and statistics give, without torch: the archive and the coordinator do not load
+it (about 2.5 s of CPU at each process start). ``tests/test_agent_schema.py`` checks the layout
+against the real networks' ``state_dict`` and ``parameters()`` for every config under configs/.
+
+The archive checks each submission against it and refuses the rest with a reason; the
+diversifier and the learners check what they load, so an agent of another run, or a forged one,
+is skipped instead of crashing ``load_state_dict`` for the rest of the run.
 
 Layout (``learner/state.py``): exact names for ``policy.*``, ``value.*``, ``obs_norm.*``,
 ``reward_norm.*``, ``counters.*`` and ``rng.numpy``; optimiser slots ``<optim>.<i>.<key>`` for
@@ -23,11 +27,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from pdo.config import RunConfig
-from pdo.nets import ValueNet
-
-from .normalization import ObservationNormalizer, RewardScaler
-from .ppo import build_policy
+from .config import RunConfig
 
 POLICY_PREFIXES = ("policy.", "obs_norm.")
 ADAM_SLOTS = ("exp_avg", "exp_avg_sq", "step")
@@ -43,21 +43,21 @@ class AgentSchema:
     @classmethod
     def build(cls, config: RunConfig, obs_space: gym.Space, action_space: gym.Space) -> AgentSchema:
         ppo = config.learner.ppo
-        policy = build_policy(config, obs_space, action_space, aux_value=config.learner.algo == "ppg")
-        value = ValueNet(int(np.prod(obs_space.shape)), ppo.hidden_sizes, ppo.activation)
+        obs_dim = int(np.prod(obs_space.shape))
+        policy = policy_layout(obs_dim, action_space, ppo.hidden_sizes, aux_value=config.learner.algo == "ppg")
+        value = mlp_layout("net", obs_dim, ppo.hidden_sizes, 1)
         exact: dict[str, tuple[tuple[int, ...], str]] = {}
-        for prefix, module in (("policy", policy), ("value", value)):
-            for name, tensor in module.state_dict().items():
-                exact[f"{prefix}.{name}"] = (tuple(tensor.shape), str(tensor.dtype).removeprefix("torch."))
-        normalizers = (("obs_norm", ObservationNormalizer(obs_space.shape, ppo.obs_clip, True).stats),
-                       ("reward_norm", RewardScaler(config.env.num_envs, ppo.gamma, ppo.reward_clip, True).stats))
-        for prefix, stats in normalizers:
-            for key, array in stats.state_dict().items():
-                exact[f"{prefix}.{key}"] = (np.shape(array), "float64")
+        for prefix, layout in (("policy", policy), ("value", value)):
+            for name, shape in layout:
+                exact[f"{prefix}.{name}"] = (shape, "float32")
+        for prefix, shape in (("obs_norm", tuple(obs_space.shape)), ("reward_norm", ())):
+            # RunningMeanStd.state_dict() of learner/normalization.py
+            exact.update({f"{prefix}.mean": (shape, "float64"), f"{prefix}.var": (shape, "float64"),
+                          f"{prefix}.count": ((), "float64")})
         exact["reward_norm.returns"] = ((config.env.num_envs,), "float64")
         exact["counters.env_steps"] = exact["counters.iteration"] = ((), "int64")
         exact["rng.numpy"] = ((37,), "uint8")
-        parameters = tuple(tuple(p.shape) for p in [*policy.parameters(), *value.parameters()])
+        parameters = tuple(shape for _, shape in [*policy, *value])
         optimizers = ("optim", "aux_optim") if config.learner.algo == "ppg" else ("optim",)
         for optimizer in optimizers:  # one parameter group each
             exact[f"{optimizer}.lr"] = ((1,), "float64")
@@ -125,3 +125,32 @@ class AgentSchema:
 def _names_differ(given: set[str], wanted: set[str]) -> str:
     extra, missing = sorted(given - wanted)[:5], sorted(wanted - given)[:5]
     return f"the agent's tensors do not match this run's: unexpected {extra}, missing {missing}"
+
+
+Layout = list[tuple[str, tuple[int, ...]]]  # (state_dict name, shape), in parameters() order
+
+
+def mlp_layout(prefix: str, in_dim: int, hidden_sizes, out_dim: int) -> Layout:
+    """:func:`pdo.nets.mlp`: an ``nn.Sequential`` whose Linear layers sit at the even indices."""
+    layout, width = [], in_dim
+    for index, units in enumerate([*hidden_sizes, out_dim]):
+        layout += [(f"{prefix}.{2 * index}.weight", (units, width)), (f"{prefix}.{2 * index}.bias", (units,))]
+        width = units
+    return layout
+
+
+def policy_layout(obs_dim: int, action_space: gym.Space, hidden_sizes, aux_value: bool) -> Layout:
+    """:class:`pdo.nets.GaussianPolicy` / :class:`pdo.nets.CategoricalPolicy`: a module's own
+    parameters (the log std) come before its children's, in both ``state_dict`` and ``parameters()``."""
+    hidden_sizes = list(hidden_sizes)
+    trunk = mlp_layout("trunk", obs_dim, hidden_sizes[:-1], hidden_sizes[-1])
+    features = hidden_sizes[-1]
+    if isinstance(action_space, gym.spaces.Discrete):
+        own, head, outputs = [], "logits_head", int(action_space.n)
+    else:
+        outputs = int(np.prod(action_space.shape))
+        own, head = [("log_std", (outputs,))], "mean_head"
+    layout = [*own, *trunk, (f"{head}.weight", (outputs, features)), (f"{head}.bias", (outputs,))]
+    if aux_value:
+        layout += [("aux_head.weight", (1, features)), ("aux_head.bias", (1,))]
+    return layout
