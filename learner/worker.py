@@ -254,6 +254,12 @@ class LearnerWorker:
             for path in sorted((self.dir / "pending").glob("*.msg")):
                 try:
                     submission = protocol.decode(path.read_bytes(), AgentSubmission)
+                except protocol.ProtocolError as exc:  # another build's file (docs/protocol.md)
+                    log.error("learner %d: pending submission %s cannot be read: %s", self.index, path.stem, exc)
+                    (self.dir / "refused").mkdir(exist_ok=True)
+                    path.replace(self.dir / "refused" / path.name)
+                    continue
+                try:
                     reply = self.ports.ask("submit", submission, timeout=10.0)
                     path.unlink()
                     self._record_outcome(submission, reply)

@@ -56,7 +56,9 @@ def tensor_view(dtype: Any, shape: Any, data: Any, *, name: str = "tensor", max_
     # bool is an int to Python (True would be a dimension of 1); a float dimension is a malformed sender
     if not isinstance(shape, list | tuple) or not all(type(d) is int and d >= 0 for d in shape):
         raise CodecError(f"{name}: shape must be a list of non-negative ints, got {shape!r}")
-    if not isinstance(data, bytes | bytearray):
+    if isinstance(data, memoryview) and not (data.contiguous and data.format == "B" and data.ndim == 1):
+        raise CodecError(f"{name}: data must be a flat byte buffer")
+    if not isinstance(data, bytes | bytearray | memoryview):
         raise CodecError(f"{name}: data must be bytes")
     np_dtype = np.dtype(dtype).newbyteorder("<")
     expected = math.prod(shape) * np_dtype.itemsize
@@ -194,6 +196,11 @@ def pack(obj: Any) -> bytes:
     packer = msgpack.Packer(use_bin_type=True)
     parts = _spliced(obj, packer, 0)
     return packer.pack(obj) if parts is None else b"".join(parts)
+
+
+def pack_small(obj: Any) -> bytes:
+    """msgpack-encode a value without large byte strings (a frame's header): no splicing walk."""
+    return msgpack.packb(obj, use_bin_type=True)
 
 
 def unpack(data: bytes, *, max_bytes: int = MAX_MESSAGE_BYTES) -> Any:

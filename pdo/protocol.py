@@ -1,13 +1,15 @@
 """Versioned wire messages: every value that crosses a process boundary is one of these.
 
-A message is a pydantic model encoded with msgpack as a map that carries its ``type`` and its
-``schema_version``. Tensors (weights, optimiser state, normaliser statistics, observations) are
-:class:`WireTensor`: dtype, shape and little-endian raw bytes, validated on decode (allowed
-dtype, byte count, size limit, finiteness). Nothing here unpickles. Replies meant for any Zenoh
-client (``stats``, ``elites``, ``status``) also have a JSON form (:func:`to_json`).
+A message is a pydantic model encoded as a frame (:mod:`pdo.frame`): a msgpack header, a map that
+carries its ``type`` and its ``schema_version``, then the raw bytes of its tensors at aligned
+offsets, which the receiver reads in place. Tensors (weights, optimiser state, normaliser
+statistics, observations) are :class:`WireTensor`: dtype, shape and little-endian raw bytes,
+validated on decode (allowed dtype, byte count, size limit, finiteness). Nothing here unpickles.
+Replies meant for any Zenoh client (``stats``, ``elites``, ``status``) also have a JSON form (:func:`to_json`).
 
-Compatibility rule: a decoder accepts messages of its own schema version or older; a field
-added later must have a default, so older senders stay readable.
+Compatibility rule: a decoder accepts framed messages of its own schema version or older; a field
+added later must have a default, so older senders stay readable. Messages of versions 1-4 were one
+msgpack map, with tensors inside it; they are refused with both versions named.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from pydantic import (
     model_validator,
 )
 
-from . import codec
+from . import codec, frame
 from .keys import key_safe
 
 #: 2 (2026-12-15): rounds (learner_status.evaluations, round_status, exploit_report, command.round),
@@ -37,7 +39,9 @@ from .keys import key_safe
 #: 3: agent_submission.state_version removed (it was stored, never read); older senders' value is dropped.
 #: 4: the DvD lockstep (lockstep_obs, lockstep_states, lockstep_outputs, lockstep_grads) and the
 #: learner_status lockstep counters
-SCHEMA_VERSION = 4
+#: 5: framed (pdo/frame.py): tensors out of the msgpack, read in place; unframed payloads refused
+SCHEMA_VERSION = 5
+FIRST_FRAMED_VERSION = 5
 #: fields a version no longer has: ``(type, field) -> last version that had it``, dropped on decode
 _REMOVED_FIELDS = {("agent_submission", "state_version"): 2}
 MAX_TENSORS_PER_DICT = 4096
@@ -65,11 +69,12 @@ Id = Annotated[str, Field(min_length=1, max_length=128), AfterValidator(key_safe
 class WireTensor(BaseModel):
     """One tensor: dtype name, shape and raw little-endian bytes, checked on construction."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
 
     dtype: str
     shape: list[StrictInt]  # no 2.0 or True for a dimension
-    data: bytes = Field(strict=True)
+    # bytes, or a read-only view into a received frame (no copy of a large state on decode)
+    data: Annotated[bytes, Field(strict=True)] | memoryview
 
     @model_validator(mode="wrap")
     @classmethod
@@ -546,10 +551,10 @@ def message_types() -> dict[str, type[Message]]:
 
 
 def encode(message: Message) -> bytes:
-    """Message -> msgpack bytes (``type`` and ``schema_version`` included)."""
+    """Message -> frame bytes (``type`` and ``schema_version`` in the header)."""
     if not message.TYPE:
         raise TypeError(f"{type(message).__name__} is not a concrete message")
-    return codec.pack({"type": message.TYPE, **message.model_dump(mode="python")})
+    return frame.write_frame({"type": message.TYPE, **message.model_dump(mode="python")})
 
 
 def to_json(message: Message) -> str:
@@ -585,12 +590,33 @@ def _validate(obj: Any, expected: type[M] | None) -> M:
 
 
 def decode(data: bytes, expected: type[M] | None = None, *, max_bytes: int = codec.MAX_MESSAGE_BYTES) -> M:
-    """msgpack bytes -> validated message; anything else raises :class:`ProtocolError`."""
+    """Frame bytes -> validated message, its tensors views into ``data``; anything else raises
+    :class:`ProtocolError`."""
+    if isinstance(data, bytearray | memoryview):
+        data = bytes(data)  # the views must not see the caller's later writes
+    if not isinstance(data, bytes):
+        raise ProtocolError(f"expected bytes, got {type(data).__name__}")
+    if not frame.is_frame(data):
+        raise ProtocolError(_unframed(data, max_bytes))
+    try:
+        obj = frame.read_frame(data, max_bytes=max_bytes)
+    except frame.FrameError as exc:
+        raise ProtocolError(str(exc)) from None
+    return _validate(obj, expected)
+
+
+def _unframed(data: bytes, max_bytes: int) -> str:
+    """Why a payload that is not a frame is refused: an older build's message names its version."""
     try:
         obj = codec.unpack(data, max_bytes=max_bytes)
     except codec.CodecError as exc:
-        raise ProtocolError(str(exc)) from None
-    return _validate(obj, expected)
+        return f"not a PDO frame ({exc})"
+    if isinstance(obj, dict) and isinstance(obj.get("type"), str):
+        version = obj.get("schema_version")
+        return (f"{obj['type']} message of schema_version {version!r}, an unframed msgpack message of an "
+                f"older build; this build reads framed messages, schema_version {FIRST_FRAMED_VERSION} to "
+                f"{SCHEMA_VERSION}: run the same PDO version on every host")
+    return "not a PDO frame (a msgpack value that is not a message)"
 
 
 def from_json(text: str | bytes, expected: type[M] | None = None) -> M:

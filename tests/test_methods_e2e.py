@@ -20,9 +20,11 @@ from pdo.transport import TransportError, open_client, request_json
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke"
 pytestmark = pytest.mark.slow
-# three iterations of 2 x 64 steps: four evaluations per learner (one before training), so that an
-# exploitation ordered at round 2 is carried out before the last iteration
-SHORT = ["budget.env_steps_per_learner=384"]
+# iterations of 2 x 64 steps, one evaluation before training and one after each: three for the
+# single learners; four for the population methods, so that an exploitation ordered at round 2 is
+# carried out before the last iteration even when a loaded machine delays the order by one
+STEPS = {"ppo": 384, "ppg": 384, "ddes": 384}
+POPULATION_STEPS = 512
 METHODS = {
     "ppo": SMOKE / "ppo-pendulum.yaml",
     "ppg": SMOKE / "ppg-pendulum.yaml",
@@ -37,23 +39,24 @@ METHODS = {
 @pytest.mark.parametrize("method", sorted(METHODS))
 def test_every_method_runs_from_its_smoke_config_and_fills_the_archive(method, tmp_path, free_port):
     run = tmp_path / method
-    overrides = [*SHORT, f"zenoh.listen=[tcp/127.0.0.1:{free_port}]", "exploitation.start_steps=0"]
-    if method in ("ppo", "ppg", "ddes"):
-        overrides.remove("exploitation.start_steps=0")
+    steps = STEPS.get(method, POPULATION_STEPS)
+    overrides = [f"budget.env_steps_per_learner={steps}", f"zenoh.listen=[tcp/127.0.0.1:{free_port}]"]
+    if method not in STEPS:
+        overrides.append("exploitation.start_steps=0")
     summary = pdo.run(METHODS[method], mode="processes", overrides=overrides, run_dir=run)
     record = pdo.load_run(run)
     assert summary.method == method and record.config.method == method
-    assert summary.learner_env_steps == [384] * record.config.population
+    assert summary.learner_env_steps == [steps] * record.config.population
     assert summary.stats.num_elites >= 1 and summary.stats.num_submissions >= 3 * record.config.population
     assert len(record.archive) == summary.stats.num_elites
     assert {e.origin for e in record.archive} == {"reward"}  # no method but pdo has a diversity phase
     if method in ("dvd", "dse_ucb", "edo_cs"):
-        steps = read_rows(run / "lockstep.csv")
-        # 3 iterations x 2 epochs x 4 minibatches of 32 per learner, each answered by every member
+        lockstep = read_rows(run / "lockstep.csv")
+        # 4 iterations x 2 epochs x 4 minibatches of 32 per learner, each answered by every member
         # (a learner that starts late steps its first minibatches alone: members, not a count)
-        assert all(s["answered"] == s["members"] for s in steps)
-        assert [sum(str(i) in s["answered"].split() for s in steps) for i in (0, 1)] == [24, 24]
-        assert [s["weight"] for s in steps[:8]] == ["0.0"] * 8  # lambda is 0 until the second round
+        assert all(s["answered"] == s["members"] for s in lockstep)
+        assert [sum(str(i) in s["answered"].split() for s in lockstep) for i in (0, 1)] == [32, 32]
+        assert [s["weight"] for s in lockstep[:8]] == ["0.0"] * 8  # lambda is 0 until the second round
         rounds = read_rows(run / "rounds.csv")
         assert rounds[0]["lambda"] == "0.0" and all(r["lambda"] in ("0.0", "0.5") for r in rounds)
     if method in ("pbt", "dvd", "dse_ucb", "edo_cs"):

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import array_shapes, arrays
 from pydantic import BaseModel
 
-from pdo import codec, protocol
+from pdo import codec, frame, protocol
 from pdo.keys import RunKeys
 from pdo.protocol import (
     AgentSubmission,
@@ -163,16 +163,21 @@ def test_garbled_messages_are_rejected():
     assert refused > 100
     with pytest.raises(ProtocolError, match="empty"):
         decode(b"")
-    with pytest.raises(ProtocolError, match="map"):
+    with pytest.raises(ProtocolError, match="not a PDO frame"):
         decode(msgpack.packb([1, 2, 3]))
     with pytest.raises(ProtocolError, match="unknown message type"):
-        decode(msgpack.packb({"type": "evil"}))
+        decode(frame.write_frame({"type": "evil"}))
     with pytest.raises(ProtocolError, match="extension type"):
         decode(msgpack.packb(msgpack.ExtType(1, b"x")))
 
 
 def _raw(message):
-    return msgpack.unpackb(encode(message), raw=False)
+    """The message's dump as the frame carries it, tensors' data as bytes (to edit and reframe)."""
+    def plain(value):
+        if isinstance(value, dict):
+            return {k: plain(v) for k, v in value.items()}
+        return bytes(value) if isinstance(value, memoryview) else value
+    return plain(frame.read_frame(encode(message)))
 
 
 def test_bad_tensors_are_rejected_with_the_reason():
@@ -187,8 +192,8 @@ def test_bad_tensors_are_rejected_with_the_reason():
         broken = _raw(_submission())
         mutate(broken["state"]["policy.w"])
         with pytest.raises(ProtocolError, match=reason):
-            decode(msgpack.packb(broken, use_bin_type=True))
-    assert decode(msgpack.packb(raw, use_bin_type=True)) == _submission()
+            decode(frame.write_frame(broken))
+    assert decode(frame.write_frame(raw)) == _submission()
 
 
 def test_size_limits():
@@ -197,20 +202,20 @@ def test_size_limits():
     raw = _raw(_submission())
     raw["state"]["huge"] = {"dtype": "float64", "shape": [2**40], "data": b""}
     with pytest.raises(ProtocolError, match="exceeds the limit of 536870912"):
-        decode(msgpack.packb(raw, use_bin_type=True))
+        decode(frame.write_frame(raw))
 
 
 def test_newer_schema_and_wrong_type_are_refused():
     raw = _raw(_submission())
     raw["schema_version"] = protocol.SCHEMA_VERSION + 1
     with pytest.raises(ProtocolError, match="schema_version"):
-        decode(msgpack.packb(raw, use_bin_type=True))
+        decode(frame.write_frame(raw))
     with pytest.raises(ProtocolError, match="expected a state_sample"):
         decode(encode(_submission()), StateSample)
     raw = _raw(_submission())
     raw["unexpected"] = 1
     with pytest.raises(ProtocolError, match="unexpected"):
-        decode(msgpack.packb(raw, use_bin_type=True))
+        decode(frame.write_frame(raw))
 
 
 def test_state_sample_must_be_two_dimensional():
@@ -269,10 +274,10 @@ def test_large_states_round_trip_through_the_spliced_encoder():
               "small": np.arange(5, dtype=np.int64), "empty": np.zeros((0, 3), np.float32)}
     message = AgentSubmission(request_id="r", info=EliteInfo(id="r", fitness=1.0), state=protocol.tensor_dict(arrays))
     data = encode(message)
-    assert data == msgpack.packb({"type": message.TYPE, **message.model_dump(mode="python")}, use_bin_type=True)
     back = decode(data, AgentSubmission)
     for name, array in arrays.items():
         np.testing.assert_array_equal(back.state[name].to_numpy(), array)
+        assert back.state[name].data.obj is data  # read in place: a view of the payload, no copy
 
 
 def test_tensors_are_checked_once_and_bad_data_still_refused(monkeypatch):
