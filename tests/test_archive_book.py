@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pdo import codec, protocol
+from pdo import frame, protocol
 from pdo.archive_service.book import ArchiveBook
 from pdo.config import GridArchiveConfig, PriorityArchiveConfig
 from pdo.protocol import AgentSubmission, EliteInfo, ErrorReply, SelectRequest
@@ -100,9 +100,9 @@ def test_stats_reply_carries_the_raw_and_the_offset_qd_score(tmp_path):
     assert (reply.qd_score, reply.qd_score_raw, reply.qd_offset) == (4009.0, 7.0, -2001.0)
     shown = protocol.from_json(protocol.to_json(reply), protocol.ArchiveStatsReply)
     assert (shown.qd_score_raw, shown.qd_offset) == (7.0, -2001.0)
-    # a reply from a sender that predates the raw score still decodes; the unknowns are None
-    old = codec.unpack(protocol.encode(reply))
+    # a reply without the fields added later (a sender of an older version) decodes; they are None
+    old = frame.read_frame(protocol.encode(reply))
     del old["qd_score_raw"], old["qd_offset"]
-    legacy = protocol.decode(codec.pack(old), protocol.ArchiveStatsReply)
+    legacy = protocol.decode(frame.write_frame(old), protocol.ArchiveStatsReply)
     assert (legacy.qd_score, legacy.qd_score_raw, legacy.qd_offset) == (4009.0, None, None)
     book.close()
