@@ -20,7 +20,7 @@ from pdo.transport import open_client, request_json
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
-BUDGET = 4096
+BUDGET = 2048  # the kill comes after 6 elites (about 3 rounds), the resumed session runs the rest
 pytestmark = pytest.mark.slow
 
 
