@@ -9,13 +9,18 @@ from pdo.learner.worker import LearnerWorker
 from pdo.transport import ZenohBus, open_router
 
 
-def test_a_resumed_learner_already_at_its_budget_submits_nothing_again(tmp_path, free_port):
-    config = RunConfig(
+def _config(port: int, steps: int) -> RunConfig:
+    """One tiny PBT learner on Pendulum with a router of its own."""
+    return RunConfig(
         method="pbt", population=1, diversity={"enabled": False},
         env={"id": "Pendulum-v1", "num_envs": 2, "eval_episodes": 1},
         learner={"eval_interval": 10, "ppo": {"num_steps": 32, "minibatch_size": 32, "hidden_sizes": [8]}},
-        budget={"env_steps_per_learner": 128}, zenoh={"listen": [f"tcp/127.0.0.1:{free_port}"]},
+        budget={"env_steps_per_learner": steps}, zenoh={"listen": [f"tcp/127.0.0.1:{port}"]},
     )
+
+
+def test_a_resumed_learner_already_at_its_budget_submits_nothing_again(tmp_path, free_port):
+    config = _config(free_port, 128)
     session = open_router(config.zenoh)
     pending = tmp_path / "learners" / "0" / "pending"
     try:
@@ -39,12 +44,7 @@ def test_a_resumed_learner_already_at_its_budget_submits_nothing_again(tmp_path,
 
 
 def test_an_unreadable_pending_submission_is_set_aside_and_the_rest_goes_on(tmp_path, free_port):
-    config = RunConfig(
-        method="pbt", population=1, diversity={"enabled": False},
-        env={"id": "Pendulum-v1", "num_envs": 2, "eval_episodes": 1},
-        learner={"eval_interval": 10, "ppo": {"num_steps": 32, "minibatch_size": 32, "hidden_sizes": [8]}},
-        budget={"env_steps_per_learner": 64}, zenoh={"listen": [f"tcp/127.0.0.1:{free_port}"]},
-    )
+    config = _config(free_port, 64)
     session = open_router(config.zenoh)
     pending = tmp_path / "learners" / "0" / "pending"
     try:
