@@ -124,6 +124,7 @@ def _pdo_experiment(*args: str) -> list[str]:
 
 
 @pytest.mark.slow
+@pytest.mark.long
 def test_an_interrupted_experiment_resumes_without_repeating_finished_runs(tmp_path):
     spec, out = _experiment(tmp_path), tmp_path / "out"
     first = subprocess.Popen(_pdo_experiment(str(spec), "--out", str(out), "--jobs", "1"),

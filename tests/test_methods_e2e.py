@@ -84,6 +84,7 @@ def _status(session, keys: RunKeys) -> dict | None:
         return None
 
 
+@pytest.mark.long
 def test_a_dvd_learner_killed_mid_run_rejoins_the_lockstep(tmp_path, free_port):
     run = tmp_path / "run"
     run_id = f"dvd-kill-{free_port}"

@@ -21,7 +21,7 @@ from pdo.transport import open_client, request_json
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
 BUDGET = 2048  # the kill comes after 6 elites (about 3 rounds), the resumed session runs the rest
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.long]
 
 
 def test_a_killed_coordinator_resumes_and_loses_no_acknowledged_elite(tmp_path, free_port):

@@ -249,6 +249,7 @@ def _running(pid: int) -> bool:
 
 
 @pytest.mark.slow
+@pytest.mark.long
 def test_no_worker_outlives_a_killed_coordinator(tmp_path, free_port):
     """SIGKILL the coordinator (the router too): its workers, in sessions of their own, stop by
     themselves after ``zenoh.coordinator_timeout_s`` and save their state on the way out."""
