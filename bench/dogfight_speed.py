@@ -4,7 +4,8 @@
 
 Bare: the same number of paired (red + blue) JSBSim ``run()`` calls, nothing else. Env: full
 ``step`` with random red actions and the expert flying blue, at decimation 6. Target: the env
-reaches at least 0.6 of (bare paired rate / decimation).
+reaches at least 0.85 of (bare paired rate / decimation). A reset builds two JSBSim FDMs (an FDM
+reset in place does not replay bit for bit), so the table also shows the rate without them.
 """
 
 from __future__ import annotations
@@ -30,19 +31,23 @@ def bare_paired_rate(calls: int) -> float:
     return calls / (time.perf_counter() - start)
 
 
-def env_rate(steps: int, decimation: int) -> tuple[float, int]:
+def env_rate(steps: int, decimation: int) -> tuple[float, float, int]:
+    """Env steps per second with and without the time spent in ``reset`` (each builds two FDMs)."""
     env = DogfightEnv(decimation=decimation)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1.0, 1.0, (steps, 4))
     env.reset(seed=0)
-    resets = 0
+    resets, in_reset = 0, 0.0
     start = time.perf_counter()
     for action in actions:
         _, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
+            before = time.perf_counter()
             env.reset()
+            in_reset += time.perf_counter() - before
             resets += 1
-    return steps / (time.perf_counter() - start), resets
+    elapsed = time.perf_counter() - start
+    return steps / elapsed, steps / (elapsed - in_reset), resets, in_reset
 
 
 def main() -> None:
@@ -53,7 +58,7 @@ def main() -> None:
     args = parser.parse_args()
     bare = max(bare_paired_rate(args.steps * args.decimation) for _ in range(args.repeats))
     runs = [env_rate(args.steps, args.decimation) for _ in range(args.repeats)]
-    rate, resets = max(runs)
+    rate, rate_stepping, resets, in_reset = max(runs)
     limit = bare / args.decimation
     table = Table(title=f"Dogfight: {args.steps} steps, decimation {args.decimation}, best of {args.repeats}")
     for column in ("measure", "per second", "ratio to bare / decimation", "target"):
@@ -61,7 +66,10 @@ def main() -> None:
     table.add_row("bare paired JSBSim run() calls (baseline)", f"{bare:.0f}", "", "")
     table.add_row("bare / decimation (the physical limit)", f"{limit:.0f}", "1.00", "")
     table.add_row(f"env steps, random red, expert blue ({resets} resets)", f"{rate:.0f}", f"{rate / limit:.2f}",
-                  ">= 0.6")
+                  ">= 0.85")
+    table.add_row("the same, without the time in reset", f"{rate_stepping:.0f}", f"{rate_stepping / limit:.2f}", "")
+    table.add_row(f"reset: ms each ({resets}), share of the time", f"{1e3 * in_reset / max(resets, 1):.1f}",
+                  f"{in_reset * rate / args.steps:.2f}", "")
     Console().print(table)
 
 
