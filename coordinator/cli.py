@@ -435,6 +435,8 @@ SUBCOMMANDS = (
                "diversifier, drive the rounds", _add_run),
     Subcommand("worker", "join a running run from this host as one role (archive, learner or diversifier)",
                _add_worker),
+    Subcommand("router", "a Zenoh router for this host, peered with the run's (one router per host)",
+               module="pdo.coordinator.router"),
     Subcommand("status", "list the live actors of a running run", _add_status),
     Subcommand("archive", "read a run's archive, live or from its files: stats, elites, or export every elite",
                _add_archive),

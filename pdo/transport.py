@@ -61,9 +61,11 @@ def session_config(mode: str, zconfig: ZenohConfig, listen: list[str] | None = N
     return config
 
 
-def open_router(zconfig: ZenohConfig, access: RouterAccess | None = None) -> zenoh.Session:
-    """The coordinator's session: it *is* the router other processes connect to (enforcing ``access``)."""
-    return zenoh.open(session_config("router", zconfig, listen=zconfig.listen, access=access))
+def open_router(zconfig: ZenohConfig, access: RouterAccess | None = None,
+                connect: list[str] | None = None) -> zenoh.Session:
+    """The coordinator's session: it *is* the router other processes connect to (enforcing ``access``).
+    ``connect``: other routers to peer with (``pdo router``: one router per host)."""
+    return zenoh.open(session_config("router", zconfig, listen=zconfig.listen, connect=connect, access=access))
 
 
 def open_client(zconfig: ZenohConfig, connect: list[str] | None = None, login: Login | None = None) -> zenoh.Session:
