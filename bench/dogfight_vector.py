@@ -1,0 +1,80 @@
+"""Why the dogfight's vector env is slower than one env: the learner's SyncVectorEnv (same-step
+autoreset) at N = 1 to 32 envs against a single env, same random red actions, in the same run;
+each N also without the per-step infos (a wrapper that drops them) to see what merging them costs.
+
+    python bench/dogfight_vector.py [--steps 2400 --repeats 3]
+
+Each env holds two JSBSim FDMs: if the rate falls as N grows while the infos cost little, the
+vector env loses to the cache, not to Python.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+import pdo.envs  # noqa: F401  (registers pdo/Dogfight-v0)
+
+
+class StepInfoDropped(gym.Wrapper):
+    def step(self, action):
+        obs, reward, terminated, truncated, _ = self.env.step(action)
+        return obs, reward, terminated, truncated, {}
+
+
+def single_rate(actions: np.ndarray) -> float:
+    env = gym.make("pdo/Dogfight-v0")
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    rate = len(actions) / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def vector_rate(n: int, actions: np.ndarray, drop_infos: bool) -> float:
+    def make():
+        env = gym.make("pdo/Dogfight-v0")
+        return StepInfoDropped(env) if drop_infos else env
+
+    env = gym.vector.SyncVectorEnv([make for _ in range(n)], autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    env.reset(seed=0)
+    batches = actions[: len(actions) // n * n].reshape(-1, n, 4)
+    start = time.perf_counter()
+    for batch in batches:
+        env.step(batch)
+    rate = batches.shape[0] * n / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=2400)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8, 16, 32])
+    args = parser.parse_args()
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, (args.steps, 4))
+    single = max(single_rate(actions) for _ in range(args.repeats))
+    table = Table(title=f"Dogfight vector env, {args.steps} env steps, random red, best of {args.repeats}")
+    for column in ("envs", "steps/s", "ratio to one env", "steps/s without step infos", "ratio"):
+        table.add_column(column, justify="right")
+    table.add_row("one env, no vector (baseline)", f"{single:.0f}", "1.00", "", "")
+    for n in args.sizes:
+        with_infos = max(vector_rate(n, actions, False) for _ in range(args.repeats))
+        without = max(vector_rate(n, actions, True) for _ in range(args.repeats))
+        table.add_row(f"SyncVectorEnv x {n}", f"{with_infos:.0f}", f"{with_infos / single:.2f}", f"{without:.0f}",
+                      f"{without / single:.2f}")
+    Console().print(table)
+
+
+if __name__ == "__main__":
+    main()
