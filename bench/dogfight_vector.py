@@ -4,8 +4,9 @@ each N also without the per-step infos (a wrapper that drops them) to see what m
 
     python bench/dogfight_vector.py [--steps 2400 --repeats 3]
 
-Each env holds two JSBSim FDMs: if the rate falls as N grows while the infos cost little, the
-vector env loses to the cache, not to Python.
+Each env holds two JSBSim FDMs. The last column steps N bare FDM pairs in turn, nothing else: if
+it falls with N as the env rate does, the vector env loses to the memory of more FDMs (the cache),
+not to Python.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from rich.console import Console
 from rich.table import Table
 
 import pdo.envs  # noqa: F401  (registers pdo/Dogfight-v0)
+from pdo.envs.dogfight.aircraft import Aircraft, InitialCondition
 
 
 class StepInfoDropped(gym.Wrapper):
@@ -56,6 +58,22 @@ def vector_rate(n: int, actions: np.ndarray, drop_infos: bool) -> float:
     return rate
 
 
+def bare_rate(n: int, calls: int) -> float:
+    """Paired JSBSim run() calls per second for n (red, blue) pairs stepped in turn, as n envs are:
+    the flight dynamics alone, so a fall with n is the memory of more FDMs, not Python."""
+    pairs = [(Aircraft(InitialCondition(0.0, 0.0, 6000.0, 0.0, 250.0), (0.0, 0.0)),
+              Aircraft(InitialCondition(3000.0, 0.0, 6000.0, 180.0, 250.0), (0.0, 0.0))) for _ in range(n)]
+    runs = [(red.fdm.run, blue.fdm.run) for red, blue in pairs]
+    rounds = max(1, calls // (6 * n))
+    start = time.perf_counter()
+    for _ in range(rounds):
+        for red_run, blue_run in runs:  # one env step of each: decimation 6
+            for _ in range(6):
+                red_run()
+                blue_run()
+    return rounds * 6 * n / (time.perf_counter() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2400)
@@ -64,15 +82,18 @@ def main() -> None:
     args = parser.parse_args()
     actions = np.random.default_rng(0).uniform(-1.0, 1.0, (args.steps, 4))
     single = max(single_rate(actions) for _ in range(args.repeats))
+    bare_one = max(bare_rate(1, 6 * args.steps) for _ in range(args.repeats))
     table = Table(title=f"Dogfight vector env, {args.steps} env steps, random red, best of {args.repeats}")
-    for column in ("envs", "steps/s", "ratio to one env", "steps/s without step infos", "ratio"):
+    for column in ("envs", "steps/s", "ratio to one env", "steps/s without step infos", "ratio",
+                   "bare JSBSim pairs in turn: ratio to one pair"):
         table.add_column(column, justify="right")
-    table.add_row("one env, no vector (baseline)", f"{single:.0f}", "1.00", "", "")
+    table.add_row("one env, no vector (baseline)", f"{single:.0f}", "1.00", "", "", "1.00")
     for n in args.sizes:
         with_infos = max(vector_rate(n, actions, False) for _ in range(args.repeats))
         without = max(vector_rate(n, actions, True) for _ in range(args.repeats))
+        bare = max(bare_rate(n, 6 * args.steps) for _ in range(args.repeats))
         table.add_row(f"SyncVectorEnv x {n}", f"{with_infos:.0f}", f"{with_infos / single:.2f}", f"{without:.0f}",
-                      f"{without / single:.2f}")
+                      f"{without / single:.2f}", f"{bare / bare_one:.2f}")
     Console().print(table)
 
 
