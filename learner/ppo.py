@@ -29,9 +29,19 @@ from .normalization import ObservationNormalizer, RewardScaler
 DIAGNOSTICS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")
 
 
+class StepInfoDropped(gym.Wrapper):
+    """Training reads no step info (the vector env adds ``final_obs`` itself), and merging every
+    env's info dict into the vector env's costs more than a dogfight step's own Python: about a
+    sixth of the vector env's rate with 16 envs (bench/dogfight_vector.py)."""
+
+    def step(self, action):
+        obs, reward, terminated, truncated, _ = self.env.step(action)
+        return obs, reward, terminated, truncated, {}
+
+
 def make_vector_env(config: RunConfig, num_envs: int, seed: int) -> gym.vector.SyncVectorEnv:
     """Same-step autoreset, so the final observation of a truncated episode is at hand."""
-    fns = [lambda: gym.make(config.env.id, **config.env.kwargs) for _ in range(num_envs)]
+    fns = [lambda: StepInfoDropped(gym.make(config.env.id, **config.env.kwargs)) for _ in range(num_envs)]
     env = gym.vector.SyncVectorEnv(fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
     env.action_space.seed(seed)
     return env
