@@ -31,8 +31,8 @@ DIAGNOSTICS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fracti
 
 class StepInfoDropped(gym.Wrapper):
     """Training reads no step info (the vector env adds ``final_obs`` itself), and merging every
-    env's info dict into the vector env's costs more than a dogfight step's own Python: about a
-    sixth of the vector env's rate with 16 envs (bench/dogfight_vector.py)."""
+    env's info dict into the vector env's dicts costs the dogfight about 15% of its vector env's
+    rate (bench/dogfight_vector.py, docs/benchmarks.md)."""
 
     def step(self, action):
         obs, reward, terminated, truncated, _ = self.env.step(action)
