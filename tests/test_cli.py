@@ -21,7 +21,7 @@ from pdo.coordinator.defaults import default_config
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
 BIN = Path(sys.executable).parent
-SUBCOMMANDS = ("run", "worker", "status", "archive", "evaluate", "train", "demo", "dogfight-replay", "config",
+SUBCOMMANDS = ("run", "worker", "router", "status", "archive", "evaluate", "train", "demo", "dogfight-replay", "config",
                "experiment", "report")
 SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
 

@@ -21,10 +21,12 @@ ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke"
 pytestmark = pytest.mark.slow
 # iterations of 2 x 64 steps, one evaluation before training and one after each: three for the
-# single learners; four for the population methods, so that an exploitation ordered at round 2 is
-# carried out before the last iteration even when a loaded machine delays the order by one
+# single learners; six for the population methods, so that an exploitation ordered at round 2 is
+# carried out before the last iteration both when a loaded machine delays the order and when an
+# idle one runs the learners' last iterations before it arrives (four were too few for the latter)
 STEPS = {"ppo": 384, "ppg": 384, "ddes": 384}
-POPULATION_STEPS = 512
+POPULATION_STEPS = 768
+POPULATION_ITERATIONS = POPULATION_STEPS // 128
 METHODS = {
     "ppo": SMOKE / "ppo-pendulum.yaml",
     "ppg": SMOKE / "ppg-pendulum.yaml",
@@ -52,10 +54,11 @@ def test_every_method_runs_from_its_smoke_config_and_fills_the_archive(method, t
     assert {e.origin for e in record.archive} == {"reward"}  # no method but pdo has a diversity phase
     if method in ("dvd", "dse_ucb", "edo_cs"):
         lockstep = read_rows(run / "lockstep.csv")
-        # 4 iterations x 2 epochs x 4 minibatches of 32 per learner, each answered by every member
+        # iterations x 2 epochs x 4 minibatches of 32 per learner, each answered by every member
         # (a learner that starts late steps its first minibatches alone: members, not a count)
         assert all(s["answered"] == s["members"] for s in lockstep)
-        assert [sum(str(i) in s["answered"].split() for s in lockstep) for i in (0, 1)] == [32, 32]
+        per_learner = POPULATION_ITERATIONS * 2 * 4
+        assert [sum(str(i) in s["answered"].split() for s in lockstep) for i in (0, 1)] == [per_learner] * 2
         assert [s["weight"] for s in lockstep[:8]] == ["0.0"] * 8  # lambda is 0 until the second round
         rounds = read_rows(run / "rounds.csv")
         assert rounds[0]["lambda"] == "0.0" and all(r["lambda"] in ("0.0", "0.5") for r in rounds)
