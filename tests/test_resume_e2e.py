@@ -20,7 +20,10 @@ from pdo.transport import open_client, request_json
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
-BUDGET = 2048  # the kill comes after 6 elites (about 3 rounds), the resumed session runs the rest
+# the kill comes after 6 elites (about 3 rounds); the learners outlive it by zenoh.coordinator_timeout_s
+# (3 s) and must not reach their budget in that time, or the resumed session has no round left to count
+# (2048 and 4096 steps were too few on an idle machine)
+BUDGET = 8192
 pytestmark = [pytest.mark.slow, pytest.mark.long]
 
 
