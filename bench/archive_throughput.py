@@ -15,7 +15,7 @@ journals (fsync) and answers. The archive is a priority queue of 10 with random 
 most submissions are rejected on merit, as in a long run. The sides alternate for ``--rounds``
 rounds (order flipped every round, so drift on a shared machine cancels); the median is reported.
 A third side shows what senders that encode every submission in full (``protocol.encode``, as a
-learner does) get from the archive on this shared 2-core machine. Target: archive >= 0.5 x bare.
+learner does) get from the archive on this shared 2-core machine. Target: archive >= 0.8 x bare (issue 14; 0.5 before).
 """
 
 from __future__ import annotations
@@ -104,8 +104,10 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def _senders(config: RunConfig, count: int, seconds: float, send) -> float:
-    sessions = [open_client(config.zenoh) for _ in range(count)]
+def senders(open_session, count: int, seconds: float, send) -> float:
+    """Requests per second of ``count`` threads, each with its own session from ``open_session()``,
+    calling ``send(session, index)`` in a loop for ``seconds``."""
+    sessions = [open_session() for _ in range(count)]
     done = [0] * count
     deadline = time.monotonic() + seconds
 
@@ -192,7 +194,7 @@ def main() -> None:
                 for side in order:
                     send, pid = sides[side]
                     cpu_before = (_cpu_seconds(os.getpid()), _cpu_seconds(pid))
-                    rate = _senders(config, args.learners, args.seconds, send)
+                    rate = senders(lambda: open_client(config.zenoh), args.learners, args.seconds, send)
                     messages = rate * args.seconds
                     row[side] = (rate, *((_cpu_seconds(p) - c) / messages * 1e3
                                          for p, c in zip((os.getpid(), pid), cpu_before, strict=True)))
@@ -213,14 +215,14 @@ def main() -> None:
     for index, row in enumerate(rows):
         (bare_rate, *bare_cpu), (archive_rate, *archive_cpu) = row["bare"], row["archive"]
         ratios.append(archive_rate / bare_rate)
-        table.add_row(str(index + 1), f"{bare_rate:.0f}", f"{archive_rate:.0f}", f"{ratios[-1]:.2f}", ">= 0.5",
+        table.add_row(str(index + 1), f"{bare_rate:.0f}", f"{archive_rate:.0f}", f"{ratios[-1]:.2f}", ">= 0.8",
                       "{:.2f} + {:.2f}".format(*bare_cpu), "{:.2f} + {:.2f}".format(*archive_cpu),
                       f"{row['encoding'][0]:.0f}")
     def median(side: str, column: int) -> float:
         return statistics.median(row[side][column] for row in rows)
 
     table.add_row("median", f"{median('bare', 0):.0f}", f"{median('archive', 0):.0f}",
-                  f"{statistics.median(ratios):.2f}", ">= 0.5",
+                  f"{statistics.median(ratios):.2f}", ">= 0.8",
                   f"{median('bare', 1):.2f} + {median('bare', 2):.2f}",
                   f"{median('archive', 1):.2f} + {median('archive', 2):.2f}", f"{median('encoding', 0):.0f}")
     Console(width=140).print(table)

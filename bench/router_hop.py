@@ -15,32 +15,20 @@ the routers' own work (a copy and a re-send of every message), not a network's l
 from __future__ import annotations
 
 import argparse
-import socket
 import statistics
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
-from archive_throughput import BARE_SERVER
+from archive_throughput import BARE_SERVER, senders
 from rich.console import Console
 from rich.table import Table
 
 from pdo.config import ZenohConfig
-from pdo.transport import open_client, open_router
+from pdo.transport import free_tcp_ports, open_client, open_router
 
 KEY = "bench/hop"
-
-
-def _ports(n: int) -> list[int]:
-    sockets = [socket.socket() for _ in range(n)]
-    for s in sockets:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in sockets]
-    for s in sockets:
-        s.close()
-    return ports
 
 
 def _ask(session, payload: bytes) -> None:
@@ -85,26 +73,9 @@ def latency_ms(endpoint: str, payload: bytes, requests: int) -> tuple[float, flo
     return statistics.median(times), float(np.percentile(times, 90))
 
 
-def throughput(endpoint: str, payload: bytes, senders: int, seconds: float) -> float:
-    sessions = [open_client(ZenohConfig(), [endpoint]) for _ in range(senders)]
-    done = [0] * senders
-    deadline = time.monotonic() + seconds
-
-    def loop(i: int) -> None:
-        while time.monotonic() < deadline:
-            _ask(sessions[i], payload)
-            done[i] += 1
-
-    threads = [threading.Thread(target=loop, args=(i,)) for i in range(senders)]
-    start = time.monotonic()
-    for thread in threads:
-        thread.start()
-    for thread in threads:
-        thread.join()
-    elapsed = time.monotonic() - start
-    for session in sessions:
-        session.close()
-    return sum(done) / elapsed
+def throughput(endpoint: str, payload: bytes, count: int, seconds: float) -> float:
+    return senders(lambda: open_client(ZenohConfig(), [endpoint]), count, seconds,
+                   lambda session, _: _ask(session, payload))
 
 
 def main() -> None:
@@ -115,7 +86,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=4.0)
     args = parser.parse_args()
     payload = np.random.default_rng(0).bytes(int(args.payload_mb * 2**20))
-    first, second, third = _ports(3)
+    first, second, third = free_tcp_ports(3)
     endpoints = [f"tcp/127.0.0.1:{p}" for p in (first, second, third)]
     router = open_router(ZenohConfig(listen=[endpoints[0]]))
     cli = [sys.executable, "-m", "pdo.coordinator.cli", "router"]

@@ -20,7 +20,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -49,6 +48,7 @@ from pdo.experiment import (
 from pdo.files import atomic_write_bytes
 from pdo.run_lock import COORDINATOR_LOCK, RunDirLocked, RunLock
 from pdo.runlog import read_rows
+from pdo.transport import free_tcp_ports
 
 STATUS_FILE = "status.json"
 LOCK_FILE = ".experiment.lock"
@@ -88,12 +88,6 @@ class Progress:
         data = {name: {"state": state, "attempts": self.attempts.get(name, 0), "exits": self.exits.get(name, [])}
                 for name, state in self.state.items()}
         atomic_write_bytes(path, (json.dumps(data, indent=2) + "\n").encode())
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _command(run: PlannedRun, directory: Path, mode: str, endpoint: str) -> list[str]:
@@ -191,7 +185,7 @@ class ExperimentRunner:
     def _start(self, slot: Slot, run: PlannedRun) -> None:
         directory = run_dir(self.out, run)
         try:
-            command = _command(run, directory, self.plan.spec.mode, f"tcp/127.0.0.1:{_free_port()}")
+            command = _command(run, directory, self.plan.spec.mode, f"tcp/127.0.0.1:{free_tcp_ports()[0]}")
         except RunDirLocked as exc:  # its pdo run is alive (another runner's, or one left over): leave it be
             self.console.print(f"{time.strftime('%H:%M:%S')} skip {run.name}: {exc}")
             self.progress.state[run.name] = "failed"

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+import socket
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
@@ -59,6 +60,20 @@ def session_config(mode: str, zconfig: ZenohConfig, listen: list[str] | None = N
         config.insert_json5("transport/auth/usrpwd/user", json.dumps(login[0]))
         config.insert_json5("transport/auth/usrpwd/password", json.dumps(login[1]))
     return config
+
+
+def free_tcp_ports(count: int = 1, host: str = "127.0.0.1") -> list[int]:
+    """``count`` distinct TCP ports on ``host`` that nothing listens on right now (all bound at once,
+    so they differ). Another process may still take one before it is used: for tests, benches and
+    local runs, not for a shared host."""
+    sockets = [socket.socket() for _ in range(count)]
+    try:
+        for s in sockets:
+            s.bind((host, 0))
+        return [s.getsockname()[1] for s in sockets]
+    finally:
+        for s in sockets:
+            s.close()
 
 
 def open_router(zconfig: ZenohConfig, access: RouterAccess | None = None,

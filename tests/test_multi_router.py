@@ -4,7 +4,6 @@ TCP connection is to its own router (checked with ``ss`` while it trains)."""
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 import time
@@ -13,20 +12,11 @@ from pathlib import Path
 import pytest
 
 import pdo
+from pdo.transport import free_tcp_ports
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
 pytestmark = [pytest.mark.slow, pytest.mark.long]
-
-
-def _ports(n: int) -> list[int]:
-    sockets = [socket.socket() for _ in range(n)]
-    for s in sockets:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in sockets]
-    for s in sockets:
-        s.close()
-    return ports
 
 
 def _pdo(*args: str) -> subprocess.Popen:
@@ -41,7 +31,7 @@ def _peer_ports(pid: int) -> set[int]:
 
 
 def test_learners_behind_two_more_routers_run_to_the_budget(tmp_path):
-    first, second, third = _ports(3)
+    first, second, third = free_tcp_ports(3)
     run = tmp_path / "run"
     coordinator = _pdo("run", str(SMOKE), "--run-dir", str(run), "--no-local-learners",
                        f"--set=zenoh.listen=[tcp/127.0.0.1:{first}]", f"--set=run_id=routers-{first}",
