@@ -63,7 +63,7 @@ class PPGLearner(PPOLearner):
         diagnostics = torch.zeros(len(DIAGNOSTICS))
         for _ in range(ppg.epoch_pi):
             for index, batch in enumerate(minibatches(data, ppo.minibatch_size, generator)):
-                loss, measured = self._ppo_loss(batch, with_value=False, diagnose=index == last)
+                loss, measured = self._minibatch_loss(batch, with_value=False, diagnose=index == last)
                 self._policy_step(loss, batch)
                 diagnostics = measured if measured is not None else diagnostics
         for _ in range(ppg.epoch_vf):

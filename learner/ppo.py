@@ -21,6 +21,7 @@ from pdo.config import RunConfig
 from pdo.nets import CategoricalPolicy, GaussianPolicy, ValueNet
 
 from .batches import minibatches
+from .compiled import CompiledOrEager
 from .evaluation import Evaluation, env_action, evaluate_policy
 from .gae import compute_gae
 from .losses import clipped_policy_loss, normalize_advantages, value_loss
@@ -96,6 +97,8 @@ class PPOLearner:
         # fused Adam: one kernel for all tensors; on CPU the per-tensor loop costs a fifth of the update
         self.optimizer = torch.optim.Adam(self._parameters, lr=ppo.learning_rate, eps=1e-5, fused=True,
                                           weight_decay=ppo.weight_decay)
+        # the minibatch loss, through torch.compile when the config asks (learner/compiled.py)
+        self._minibatch_loss = CompiledOrEager(self._ppo_loss, ppo.compile)
         self.obs_normalizer = ObservationNormalizer(obs_space.shape, ppo.obs_clip, ppo.normalize_obs)
         self.reward_scaler = RewardScaler(
             config.env.num_envs, ppo.gamma, ppo.reward_clip, ppo.normalize_reward
@@ -237,7 +240,7 @@ class PPOLearner:
         diagnostics = torch.zeros(len(DIAGNOSTICS))
         for _ in range(ppo.update_epochs):
             for index, batch in enumerate(minibatches(data, ppo.minibatch_size, generator)):
-                loss, measured = self._ppo_loss(batch, diagnose=index == last)
+                loss, measured = self._minibatch_loss(batch, diagnose=index == last)
                 self._policy_step(loss, batch)
                 diagnostics = measured if measured is not None else diagnostics
             if ppo.target_kl is not None and diagnostics[3] > ppo.target_kl:
