@@ -143,7 +143,14 @@ def runs_section(ctx: Context) -> str:
     for key, names in versions.items():
         who = "every run with a summary" if len(versions) == 1 else ", ".join(names)
         lines.append(f"Versions ({who}): " + ", ".join(f"{k} {v}" for k, v in key) + ".")
-    if versions:
+    revisions: dict[str, list[str]] = {}
+    for i in ctx.infos:
+        if i.summary is not None:
+            revisions.setdefault(i.summary.source_revision or "not recorded", []).append(i.run.name)
+    for revision, names in revisions.items():
+        who = "every run with a summary" if len(revisions) == 1 else ", ".join(names)
+        lines.append(f"Source ({who}): `{revision}`.")
+    if versions or revisions:
         lines.append("")
     return "\n".join(lines)
 

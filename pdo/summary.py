@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
+import subprocess
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -46,6 +47,24 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
+def source_revision(root: Path | None = None) -> str:
+    """The git commit of the source tree that ran (``root``: this checkout), with ``-dirty`` when
+    tracked files differ from it; "" where it is not a git checkout (an installed wheel) or git is
+    missing."""
+    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
+    try:
+        def git(*args: str) -> str:
+            return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10,
+                                  check=True).stdout.strip()
+
+        if Path(git("rev-parse", "--show-toplevel")).resolve() != root.resolve():
+            return ""  # root is inside some other repository, not a checkout of its own
+        revision = git("rev-parse", "HEAD")
+        return revision + ("-dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
 class Summary(BaseModel):
     """The end of one run, in either mode; ``stats`` is the archive's last statistics."""
 
@@ -66,6 +85,8 @@ class Summary(BaseModel):
     wall_s: float = Field(0.0, ge=0, description="Seconds the run ran; a resumed run adds its earlier sessions.")
     config_hash: str = Field("", description="sha256 of the resolved config without its id, folder and endpoints.")
     versions: dict[str, str] = Field(default_factory=dict, description="Python and the packages that shape results.")
+    source_revision: str = Field("", description="git commit of the source that ran (-dirty: with uncommitted "
+                                 "changes); empty outside a git checkout.")
     figures: list[str] = Field(default_factory=list)
 
     @classmethod
@@ -75,7 +96,7 @@ class Summary(BaseModel):
         complete = bool(learner_env_steps) and min(learner_env_steps) >= budget
         return cls(run_id=config.run_id, method=config.method, learner_env_steps=learner_env_steps,
                    env_steps=sum(learner_env_steps), complete=complete, config_hash=config_hash(config),
-                   versions=package_versions(), **fields)
+                   versions=package_versions(), source_revision=source_revision(), **fields)
 
     def save(self, run_dir: Path) -> Path:
         path = Path(run_dir) / SUMMARY_FILE

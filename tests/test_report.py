@@ -3,6 +3,7 @@ folders (known numbers in their summary.json, submissions.csv, metrics.csv), and
 dogfight experiment run by the runner, reported with its archive and four flown agents."""
 
 import math
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +32,7 @@ from pdo.coordinator.report_tables import (
 from pdo.experiment import ExperimentSpec, plan, run_dir
 from pdo.paper_results import ABLATION_CLAIMS, DOGFIGHT_TABLE1, canonical_method
 from pdo.protocol import ArchiveStatsReply
-from pdo.summary import Summary
+from pdo.summary import Summary, source_revision
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke"
@@ -235,6 +236,7 @@ def test_table1_of_a_fabricated_experiment(tmp_path):
     assert f"python -m pdo.coordinator.experiment {out / 'reproduce.yaml'} --out {out}" in text
     config_hash = Summary.load(out / "runs" / "pendulum-pbt-s0").config_hash
     assert f"`{config_hash[:12]}`" in text and "torch " in text
+    assert f"Source (every run with a summary): `{source_revision()}`." in text
     assert (out / "figures" / "dynamics-pendulum.png").exists()
     # the reproduce file plans the same runs as plan.json
     from pdo.experiment import Plan, load_spec
@@ -362,3 +364,23 @@ def test_a_tiny_dogfight_experiment_reported(tmp_path):
     rows = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("| (")]
     assert len(rows) == len(acmi) and len({row[2] for row in rows}) > 1  # distinct agents, distinct fitness
     assert all(row[2] == row[3] for row in rows)
+
+
+def test_the_source_revision_is_the_checkouts_commit_and_says_when_it_was_changed(tmp_path):
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    assert source_revision(tmp_path) == ""  # not a checkout
+    git("init", "-q")
+    (tmp_path / "a.py").write_text("x = 1\n")
+    git("add", "a.py")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "one")
+    head = subprocess.run(["git", "-C", str(tmp_path), "rev-parse", "HEAD"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+    assert source_revision(tmp_path) == head and len(head) == 40
+    (tmp_path / "new.py").write_text("untracked\n")
+    assert source_revision(tmp_path) == head  # untracked files are not the source that ran
+    (tmp_path / "a.py").write_text("x = 2\n")
+    assert source_revision(tmp_path) == head + "-dirty"
+    (tmp_path / "sub").mkdir()
+    assert source_revision(tmp_path / "sub") == ""  # inside a repository, not a checkout of its own
