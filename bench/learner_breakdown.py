@@ -3,6 +3,7 @@ the update and the evaluation (amortised over its interval), with the whole loop
 the same hyperparameters in the same run.
 
     python bench/learner_breakdown.py [--config configs/dogfight/ppo.yaml --iterations 10]
+                                      [--set learner.ppo.compile=true]
 
 The learner is the one `pdo train` builds; the parts are timed by wrapping its vector env's
 `step`, its policy's `sample` and its value net's `forward` while it collects (instance
@@ -44,7 +45,7 @@ def timed(function, totals: dict[str, float], name: str):
 def breakdown(config, iterations: int) -> tuple[dict[str, float], int]:
     """Seconds per iteration of each part, and the env steps of one evaluation."""
     learner = make_learner(config, seed=0)
-    learner.train_iteration()  # warm-up
+    learner.train_iteration()  # warm-up (with compile: the compilation)
     totals: dict[str, float] = defaultdict(float)
     learner.envs.step = timed(learner.envs.step, totals, "env")
     learner.policy.sample = timed(learner.policy.sample, totals, "forward")
@@ -85,9 +86,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default=str(ROOT / "configs/dogfight/ppo.yaml"))
     parser.add_argument("--iterations", type=int, default=10)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config field (repeatable); SB3 gets the same hyperparameters")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    config = load_config(args.config, ["budget.env_steps_per_learner=100000000"])
+    config = load_config(args.config, ["budget.env_steps_per_learner=100000000", *args.set])
     parts, eval_steps = breakdown(config, args.iterations)
     sb3 = sb3_rate(config, args.iterations)
     batch = config.rollout_batch_size
