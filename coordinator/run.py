@@ -32,6 +32,7 @@ from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.config_loader import save_config
 from pdo.keys import RunKeys
 from pdo.protocol import ActorInfo, Command, JoinReply, JoinRequest, LearnerStatus, RunStatus
+from pdo.provenance import source_revision
 from pdo.run_lock import COORDINATOR_LOCK, RunLock
 from pdo.runlog import RunLog, read_rows
 from pdo.summary import Summary
@@ -368,7 +369,8 @@ class Coordinator:
             self.config, [steps.get(i, 0) for i in range(self.population)], mode="processes",
             run_dir=str(self.run_dir), stats=self.keeper.stats, rounds=self.keeper.schedule.number,
             exploitations=self.keeper.exploitations, diversity_phases_due=self.keeper.schedule.phases_due,
-            diversity_phases=self._phases(), wall_s=time.time() - self.started, figures=figures)
+            diversity_phases=self._phases(), wall_s=time.time() - self.started, figures=figures,
+            source_revision=source_revision())
         summary.save(self.run_dir)
         self.console.print(summary_table(summary))
         return summary

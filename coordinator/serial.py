@@ -28,6 +28,7 @@ from pdo.diversifier.worker import DiversifierWorker
 from pdo.keys import RunKeys
 from pdo.learner.worker import LearnerWorker
 from pdo.protocol import ActorInfo, JoinReply, RunStatus
+from pdo.provenance import source_revision
 from pdo.run_lock import COORDINATOR_LOCK, RunLock
 from pdo.runlog import RunLog
 from pdo.summary import Summary
@@ -119,7 +120,8 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
             config, [w.learner.env_steps for w in learners], mode="serial", run_dir=str(run_dir), stats=keeper.stats,
             rounds=keeper.schedule.number, exploitations=keeper.exploitations,
             diversity_phases_due=keeper.schedule.phases_due, diversity_phases=diversifier.phase if diversifier else 0,
-            wall_s=time.time() - started, figures=finish_figures(run_dir, listing))
+            wall_s=time.time() - started, figures=finish_figures(run_dir, listing),
+            source_revision=source_revision())
     finally:
         for learner in learners:
             learner.close()

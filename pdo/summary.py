@@ -5,7 +5,6 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
-import subprocess
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -47,24 +46,6 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
-def source_revision(root: Path | None = None) -> str:
-    """The git commit of the source tree that ran (``root``: this checkout), with ``-dirty`` when
-    tracked files differ from it; "" where it is not a git checkout (an installed wheel) or git is
-    missing."""
-    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
-    try:
-        def git(*args: str) -> str:
-            return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10,
-                                  check=True).stdout.strip()
-
-        if Path(git("rev-parse", "--show-toplevel")).resolve() != root.resolve():
-            return ""  # root is inside some other repository, not a checkout of its own
-        revision = git("rev-parse", "HEAD")
-        return revision + ("-dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
-    except (OSError, subprocess.SubprocessError):
-        return ""
-
-
 class Summary(BaseModel):
     """The end of one run, in either mode; ``stats`` is the archive's last statistics."""
 
@@ -91,12 +72,13 @@ class Summary(BaseModel):
 
     @classmethod
     def of_run(cls, config: RunConfig, learner_env_steps: list[int], **fields) -> Summary:
-        """A summary with the derived fields (totals, completeness, hash, versions) filled in."""
+        """A summary with the derived fields (totals, completeness, hash, versions) filled in; the
+        runners pass ``source_revision`` (``pdo.provenance``: it asks git, which a pure module must not)."""
         budget = config.budget.env_steps_per_learner
         complete = bool(learner_env_steps) and min(learner_env_steps) >= budget
         return cls(run_id=config.run_id, method=config.method, learner_env_steps=learner_env_steps,
                    env_steps=sum(learner_env_steps), complete=complete, config_hash=config_hash(config),
-                   versions=package_versions(), source_revision=source_revision(), **fields)
+                   versions=package_versions(), **fields)
 
     def save(self, run_dir: Path) -> Path:
         path = Path(run_dir) / SUMMARY_FILE

@@ -32,7 +32,8 @@ from pdo.coordinator.report_tables import (
 from pdo.experiment import ExperimentSpec, plan, run_dir
 from pdo.paper_results import ABLATION_CLAIMS, DOGFIGHT_TABLE1, canonical_method
 from pdo.protocol import ArchiveStatsReply
-from pdo.summary import Summary, source_revision
+from pdo.provenance import source_revision
+from pdo.summary import Summary
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke"
@@ -167,7 +168,7 @@ def _fabricate(out: Path, spec: dict, runs: dict) -> None:
         budget = config.budget.env_steps_per_learner
         steps = [budget if fields.get("finished", True) else budget // 2] * config.population
         Summary.of_run(config, steps, mode="processes", run_dir=str(directory), stats=fields["stats"], rounds=5,
-                       exploitations=2, wall_s=12.5).save(directory)
+                       exploitations=2, wall_s=12.5, source_revision="0123abcd-dirty").save(directory)
         for i, points in enumerate(fields.get("learners", [])):
             (directory / "learners" / str(i)).mkdir(parents=True)
             lines = ["id,env_steps,fitness,inserted,cell"] + [f"l{i}-{k},{x},{y},0," for k, (x, y) in enumerate(points)]
@@ -236,7 +237,7 @@ def test_table1_of_a_fabricated_experiment(tmp_path):
     assert f"python -m pdo.coordinator.experiment {out / 'reproduce.yaml'} --out {out}" in text
     config_hash = Summary.load(out / "runs" / "pendulum-pbt-s0").config_hash
     assert f"`{config_hash[:12]}`" in text and "torch " in text
-    assert f"Source (every run with a summary): `{source_revision()}`." in text
+    assert "Source (every run with a summary): `0123abcd-dirty`." in text
     assert (out / "figures" / "dynamics-pendulum.png").exists()
     # the reproduce file plans the same runs as plan.json
     from pdo.experiment import Plan, load_spec

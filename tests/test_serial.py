@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import pdo
+from pdo.provenance import source_revision
 from pdo.runlog import read_rows
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,4 +70,6 @@ def test_serial_and_process_modes_give_archives_of_the_same_kind_and_size(tmp_pa
     assert serial.stats.kind == processes.stats.kind == "priority"
     assert serial.stats.num_elites == processes.stats.num_elites == 4
     assert serial.stats.num_submissions > 4 and processes.stats.num_submissions > 4
+    # both runners record the source they ran from (this checkout's commit, "" outside git)
+    assert serial.source_revision == processes.source_revision == source_revision()
     assert len(pdo.load_run(tmp_path / "serial").archive) == len(pdo.load_run(tmp_path / "processes").archive) == 4
