@@ -22,9 +22,9 @@ from collections import defaultdict
 from pathlib import Path
 
 import torch
+from learner_speed import sb3 as sb3_rate
 from rich.console import Console
 from rich.table import Table
-from sb3_reference import make_sb3
 
 from pdo.config_loader import load_config
 from pdo.learner.factory import make_learner
@@ -72,14 +72,6 @@ def breakdown(config, iterations: int) -> tuple[dict[str, float], int]:
         "evaluation (amortised)": totals["evaluation"],
     }
     return {name: seconds / iterations for name, seconds in parts.items()}, sum(evaluation.lengths)
-
-
-def sb3_rate(config, iterations: int) -> float:
-    model = make_sb3(config, seed=0)
-    model.learn(config.rollout_batch_size)  # warm-up
-    start = time.perf_counter()
-    model.learn(iterations * config.rollout_batch_size, reset_num_timesteps=False)
-    return iterations * config.rollout_batch_size / (time.perf_counter() - start)
 
 
 def main() -> None:
