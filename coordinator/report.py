@@ -136,23 +136,28 @@ def runs_section(ctx: Context) -> str:
     missing = [i.run.name for i in ctx.infos if not i.finished]
     if missing:
         lines += [f"Left out of every number and figure (not finished): {', '.join(missing)}.", ""]
-    versions: dict[tuple, list[str]] = {}
-    for i in ctx.infos:
-        if i.summary is not None and i.summary.versions:
-            versions.setdefault(tuple(sorted(i.summary.versions.items())), []).append(i.run.name)
-    for key, names in versions.items():
-        who = "every run with a summary" if len(versions) == 1 else ", ".join(names)
+    summaries = [i for i in ctx.infos if i.summary is not None]
+    versions = _by_value(summaries, lambda s: tuple(sorted(s.versions.items())) if s.versions else None)
+    for key, who in versions:
         lines.append(f"Versions ({who}): " + ", ".join(f"{k} {v}" for k, v in key) + ".")
-    revisions: dict[str, list[str]] = {}
-    for i in ctx.infos:
-        if i.summary is not None:
-            revisions.setdefault(i.summary.source_revision or "not recorded", []).append(i.run.name)
-    for revision, names in revisions.items():
-        who = "every run with a summary" if len(revisions) == 1 else ", ".join(names)
+    revisions = _by_value(summaries, lambda s: s.source_revision or "not recorded")
+    for revision, who in revisions:
         lines.append(f"Source ({who}): `{revision}`.")
     if versions or revisions:
         lines.append("")
     return "\n".join(lines)
+
+
+def _by_value(infos: list, value) -> list[tuple]:
+    """(value, who) for each distinct ``value(summary)`` (None: left out); who is "every run with a
+    summary" when all share one, else the runs' names."""
+    groups: dict = {}
+    for i in infos:
+        key = value(i.summary)
+        if key is not None:
+            groups.setdefault(key, []).append(i.run.name)
+    return [(key, "every run with a summary" if len(groups) == 1 else ", ".join(names))
+            for key, names in groups.items()]
 
 
 def _paper_table(ctx: Context, task: str) -> PaperTable | None:

@@ -103,9 +103,9 @@ class PPOConfig(StrictModel):
         "above 1 is clipped noise; the entropy bonus under normalised advantages drives it there (docs/dogfight.md).")
     compile: bool = Field(
         False, description="Compile the minibatch loss and its backward with torch.compile (inductor; needs a C++ "
-        "compiler, falls back to eager with a warning without one). On CPU it halves a small network's minibatch "
-        "step; the first update of a process compiles for 30-60 s (cached on disk for later processes). Agrees with "
-        "eager to float rounding, not bit for bit.")
+        "compiler, falls back to eager with a warning without one). On CPU it cuts a small network's update by "
+        "about a third (Hopper, docs/benchmarks.md); the first update of a process compiles for 30-60 s (cached "
+        "on disk for later processes). Agrees with eager to float rounding, not bit for bit.")
 
     @field_validator("hidden_sizes")
     @classmethod

@@ -6,19 +6,20 @@ import subprocess
 from pathlib import Path
 
 
+def _git(root: Path, *args: str) -> str:
+    return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10,
+                          check=True).stdout.strip()
+
+
 def source_revision(root: Path | None = None) -> str:
     """The git commit of the source tree that ran (``root``: this checkout), with ``-dirty`` when
     tracked files differ from it; "" where it is not a git checkout (an installed wheel) or git is
     missing."""
     root = Path(__file__).resolve().parents[1] if root is None else Path(root)
     try:
-        def git(*args: str) -> str:
-            return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10,
-                                  check=True).stdout.strip()
-
-        if Path(git("rev-parse", "--show-toplevel")).resolve() != root.resolve():
+        if Path(_git(root, "rev-parse", "--show-toplevel")).resolve() != root.resolve():
             return ""  # root is inside some other repository, not a checkout of its own
-        revision = git("rev-parse", "HEAD")
-        return revision + ("-dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
+        revision = _git(root, "rev-parse", "HEAD")
+        return revision + ("-dirty" if _git(root, "status", "--porcelain", "--untracked-files=no") else "")
     except (OSError, subprocess.SubprocessError):
         return ""
