@@ -80,6 +80,10 @@ def _add_record(archive: Archive, record: dict) -> bool:
     )
 
 
+#: how many rejected request ids the archive remembers for idempotent replies (about 100 bytes each)
+REJECTED_REMEMBERED = 100_000
+
+
 class ArchiveBook:
     def __init__(self, config: ArchiveConfig, directory: str | Path, seed: int = 0,
                  schema: AgentSchema | None = None) -> None:
@@ -88,7 +92,9 @@ class ArchiveBook:
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.rng = np.random.default_rng(seed)
-        self._rejected: set[str] = set()  # request ids answered "not inserted" (idempotent replies)
+        # request ids answered "not inserted", so that a retry gets the same answer: the newest
+        # REJECTED_REMEMBERED of them (a retry comes within seconds; the set must not grow for ever)
+        self._rejected: OrderedDict[str, None] = OrderedDict()
         self._handed_out: OrderedDict[str, dict[str, np.ndarray]] = OrderedDict()
         self.journal: Journal | None = None
         self._encoder = IncrementalEncoder()  # the snapshot writer's: each elite encoded once
@@ -173,13 +179,15 @@ class ArchiveBook:
         replies: a crash before the fsync leaves the batch unacknowledged, and the senders retry
         it after the restart. If the journal cannot be written (a full disk), none of the batch is
         acknowledged and the archive goes back to what the disk holds; queries are served as before."""
-        rejected_before = set(self._rejected)
+        known = {s.request_id for s in submissions if s.request_id in self._rejected}
         try:
             return self._commit(submissions)
         except OSError as exc:
             log.error("archive: %d submission(s) not stored, the journal cannot be written (%s); the archive "
                       "reloads what the disk holds and keeps serving", len(submissions), exc)
-            self._rejected = rejected_before
+            for submission in submissions:  # none of the batch was answered: forget its rejections
+                if submission.request_id not in known:
+                    self._rejected.pop(submission.request_id, None)
             self._load_durable()
             return [ErrorReply(error=f"submission {s.request_id}: not stored: {exc}") for s in submissions]
 
@@ -220,7 +228,9 @@ class ArchiveBook:
                 self.journal.write(record)
                 journaled = self.dirty = True
             else:
-                self._rejected.add(key)
+                self._rejected[key] = None
+                if len(self._rejected) > REJECTED_REMEMBERED:
+                    self._rejected.popitem(last=False)
             replies.append(SubmitReply(request_id=key, elite_id=key, inserted=inserted,
                                        cell=self.archive.get(key).cell if inserted else None))
         if journaled:

@@ -23,6 +23,7 @@ def _torch():
 
 #: dtypes that may cross a process boundary (little-endian numpy names).
 ALLOWED_DTYPES = ("float16", "float32", "float64", "int8", "int16", "int32", "int64", "uint8", "bool")
+_LITTLE_DTYPES = {name: np.dtype(name).newbyteorder("<") for name in ALLOWED_DTYPES}
 #: default upper bound for one tensor and for one whole message (bytes).
 MAX_TENSOR_BYTES = 512 * 1024 * 1024
 MAX_MESSAGE_BYTES = 1024 * 1024 * 1024
@@ -51,23 +52,27 @@ def tensor_view(dtype: Any, shape: Any, data: Any, *, name: str = "tensor", max_
                 check_finite: bool = True) -> np.ndarray:
     """The one validation of a tensor from outside: allowed dtype, non-negative int shape, byte
     count, size limit, finiteness. Returns a read-only little-endian view of ``data``."""
-    if dtype not in ALLOWED_DTYPES:
+    # every received tensor passes here (25 per learner state): plain loops and a dict, no generators
+    np_dtype = _LITTLE_DTYPES.get(dtype) if type(dtype) is str else None
+    if np_dtype is None:
         raise CodecError(f"{name}: dtype {dtype!r} is not allowed")
     # bool is an int to Python (True would be a dimension of 1); a float dimension is a malformed sender
-    if not isinstance(shape, list | tuple) or not all(type(d) is int and d >= 0 for d in shape):
+    if type(shape) is not list and type(shape) is not tuple:
         raise CodecError(f"{name}: shape must be a list of non-negative ints, got {shape!r}")
+    for d in shape:
+        if type(d) is not int or d < 0:
+            raise CodecError(f"{name}: shape must be a list of non-negative ints, got {shape!r}")
     if isinstance(data, memoryview) and not (data.contiguous and data.format == "B" and data.ndim == 1):
         raise CodecError(f"{name}: data must be a flat byte buffer")
     if not isinstance(data, bytes | bytearray | memoryview):
         raise CodecError(f"{name}: data must be bytes")
-    np_dtype = np.dtype(dtype).newbyteorder("<")
     expected = math.prod(shape) * np_dtype.itemsize
     if expected > max_bytes:
         raise CodecError(f"{name}: {expected} bytes exceeds the limit of {max_bytes}")
     if len(data) != expected:
         raise CodecError(f"{name}: shape {list(shape)} of {dtype} needs {expected} bytes, got {len(data)}")
     view = np.frombuffer(data, dtype=np_dtype).reshape(shape)
-    if check_finite and np_dtype.kind == "f" and not np.isfinite(view).all():
+    if check_finite and np_dtype.kind == "f" and np.count_nonzero(np.isfinite(view)) != view.size:
         raise CodecError(f"{name}: contains NaN or infinite values")
     return view
 

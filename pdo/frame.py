@@ -23,6 +23,7 @@ encoding and a hostile one cannot make tensors alias each other or the header.
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from typing import Any
 
 from . import codec
@@ -108,9 +109,18 @@ def is_frame(data: bytes | memoryview) -> bool:
     return bytes(data[:4]) == MAGIC
 
 
-def read_frame(data: bytes, *, max_bytes: int = codec.MAX_MESSAGE_BYTES) -> dict:
-    """Frame bytes -> the message dump, each tensor's ``data`` a read-only memoryview of ``data``.
-    Anything malformed raises :class:`FrameError` naming what."""
+#: what a tensor reference becomes: called with its dtype, shape and read-only data view
+TensorMaker = Callable[[Any, Any, memoryview], Any]
+
+
+def _tensor_parts(dtype: Any, shape: Any, data: memoryview) -> dict:
+    return {"dtype": dtype, "shape": shape, "data": data}
+
+
+def read_frame(data: bytes, *, max_bytes: int = codec.MAX_MESSAGE_BYTES, tensor: TensorMaker = _tensor_parts) -> dict:
+    """Frame bytes -> the message dump, each tensor ``tensor(dtype, shape, data)``: by default
+    ``{"dtype", "shape", "data"}`` with ``data`` a read-only memoryview of ``data``. Anything
+    malformed raises :class:`FrameError` naming what; what ``tensor`` raises goes through."""
     if not isinstance(data, bytes):
         raise FrameError(f"a frame is read from bytes, got {type(data).__name__}")
     if len(data) > max_bytes:
@@ -134,12 +144,12 @@ def read_frame(data: bytes, *, max_bytes: int = codec.MAX_MESSAGE_BYTES) -> dict
         raise FrameError(f"a frame header is a map, got {type(dump).__name__}")
     spans: list[tuple[int, int]] = []
     view = memoryview(data)
-    dump = _resolve(dump, view, spans, 0)
+    dump = _resolve(dump, view, spans, 0, tensor)
     _check_layout(spans, header_end, len(data))
     return dump
 
 
-def _resolve(value: Any, view: memoryview, spans: list, depth: int) -> Any:
+def _resolve(value: Any, view: memoryview, spans: list, depth: int, tensor: TensorMaker) -> Any:
     if depth > 64:
         raise FrameError("frame header nested too deep")
     if type(value) is dict:
@@ -147,19 +157,19 @@ def _resolve(value: Any, view: memoryview, spans: list, depth: int) -> Any:
             if value.keys() != _REF_KEYS:
                 raise FrameError(f"a tensor reference holds exactly {sorted(_REF_KEYS)}, got {sorted(value)}")
             span = value[REF_KEY]
-            if (type(span) is not list or len(span) != 2 or not all(type(x) is int and x >= 0 for x in span)):
+            offset, nbytes = span if type(span) is list and len(span) == 2 else (None, None)
+            if type(offset) is not int or type(nbytes) is not int or offset < 0 or nbytes < 0:
                 raise FrameError(f"a tensor reference is [offset, nbytes] of non-negative ints, got {span!r}")
-            offset, nbytes = span
             if offset % ALIGN:
                 raise FrameError(f"misaligned tensor offset {offset} (a multiple of {ALIGN} is required)")
             if offset + nbytes > len(view):
                 raise FrameError(f"tensor bytes [{offset}, {offset + nbytes}) out of range of a "
                                  f"{len(view)}-byte frame (truncated?)")
             spans.append((offset, nbytes))
-            return {"dtype": value["dtype"], "shape": value["shape"], "data": view[offset:offset + nbytes].toreadonly()}
-        return {k: _resolve(v, view, spans, depth + 1) for k, v in value.items()}
+            return tensor(value["dtype"], value["shape"], view[offset:offset + nbytes].toreadonly())
+        return {k: _resolve(v, view, spans, depth + 1, tensor) if type(v) in _NESTED else v for k, v in value.items()}
     if type(value) is list:
-        return [_resolve(v, view, spans, depth + 1) for v in value]
+        return [_resolve(v, view, spans, depth + 1, tensor) if type(v) in _NESTED else v for v in value]
     return value
 
 

@@ -599,10 +599,21 @@ def decode(data: bytes, expected: type[M] | None = None, *, max_bytes: int = cod
     if not frame.is_frame(data):
         raise ProtocolError(_unframed(data, max_bytes))
     try:
-        obj = frame.read_frame(data, max_bytes=max_bytes)
+        obj = frame.read_frame(data, max_bytes=max_bytes, tensor=_checked_tensor)
     except frame.FrameError as exc:
         raise ProtocolError(str(exc)) from None
+    except codec.CodecError:
+        # a bad tensor: validated again as plain parts, so that the refusal names the field
+        obj = frame.read_frame(data, max_bytes=max_bytes)
     return _validate(obj, expected)
+
+
+def _checked_tensor(dtype: Any, shape: Any, data: memoryview) -> WireTensor:
+    """A frame's tensor checked once, as it is read, by the same ``codec.tensor_view`` that
+    WireTensor's validator calls: the message's validation then takes it as it is (a learner's
+    state is 25 tensors, and their validation was half of the archive's work on a submission)."""
+    codec.tensor_view(dtype, shape, data)
+    return WireTensor.model_construct(dtype=dtype, shape=shape, data=data)
 
 
 def _unframed(data: bytes, max_bytes: int) -> str:

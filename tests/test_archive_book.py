@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from pdo import frame, protocol
+from pdo.archive_service import book as book_module
 from pdo.archive_service.book import ArchiveBook
 from pdo.config import GridArchiveConfig, PriorityArchiveConfig
 from pdo.protocol import AgentSubmission, EliteInfo, ErrorReply, SelectRequest
@@ -44,6 +45,26 @@ def test_retried_submissions_get_the_same_answer_and_count_once(tmp_path):
     again = book.submit_many([best, worse])
     assert [r.inserted for r in first] == [r.inserted for r in again] == [True, False]
     assert len(book.archive) == 1 and book.stats().num_submissions == 2
+    book.close()
+
+
+def test_rejections_are_remembered_up_to_a_bound(tmp_path, monkeypatch):
+    monkeypatch.setattr(book_module, "REJECTED_REMEMBERED", 3)
+    book = ArchiveBook(PriorityArchiveConfig(capacity=1), tmp_path)
+    book.submit_many([_submission("best", 5.0)[0]] + [_submission(f"r{i}", 1.0)[0] for i in range(5)])
+    assert list(book._rejected) == ["r2", "r3", "r4"]  # the newest three; the set does not grow for ever
+    book.close()
+
+
+def test_a_batch_that_cannot_be_journaled_forgets_its_rejections(tmp_path):
+    book = ArchiveBook(PriorityArchiveConfig(capacity=1), tmp_path)
+    real = book.journal._file
+    book.journal._file = open("/dev/full", "ab")  # noqa: SIM115 (a real device that is always full)
+    replies = book.submit_many([_submission("a", 2.0)[0], _submission("b", 1.0)[0]])  # b loses to a
+    real.close()
+    assert all(isinstance(r, ErrorReply) for r in replies) and len(book.archive) == 0
+    # nothing of the batch was acknowledged: b alone is judged afresh, not answered from memory
+    assert book.submit_many([_submission("b", 1.0)[0]])[0].inserted
     book.close()
 
 

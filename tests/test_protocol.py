@@ -191,8 +191,9 @@ def test_bad_tensors_are_rejected_with_the_reason():
     for reason, mutate in cases.items():
         broken = _raw(_submission())
         mutate(broken["state"]["policy.w"])
-        with pytest.raises(ProtocolError, match=reason):
+        with pytest.raises(ProtocolError, match=reason) as refused:
             decode(frame.write_frame(broken))
+        assert "state.policy.w" in str(refused.value)  # the refusal names the field
     assert decode(frame.write_frame(raw)) == _submission()
 
 
@@ -282,9 +283,11 @@ def test_large_states_round_trip_through_the_spliced_encoder():
 
 def test_tensors_are_checked_once_and_bad_data_still_refused(monkeypatch):
     state = protocol.tensor_dict({"w": np.ones(3, np.float32)})
-    checks = []
-    original = WireTensor._view
-    monkeypatch.setattr(WireTensor, "_view", lambda self, *a, **k: checks.append(1) or original(self, *a, **k))
+    checks = []  # the passes over a tensor's bytes (the finiteness check)
+    original = codec.tensor_view
+    monkeypatch.setattr(codec, "tensor_view",
+                        lambda *a, check_finite=True, **k: (checks.append(1) if check_finite else None)
+                        or original(*a, check_finite=check_finite, **k))
     info = EliteInfo(id="a", fitness=1.0)
     AgentSubmission(request_id="a", info=info, state=state)
     assert checks == []  # embedding a built tensor does not re-scan its bytes
