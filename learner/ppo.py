@@ -24,6 +24,7 @@ from .batches import minibatches
 from .compiled import CompiledOrEager
 from .evaluation import Evaluation, env_action, evaluate_policy
 from .gae import compute_gae
+from .gradients import clip_grad_norm
 from .losses import clipped_policy_loss, normalize_advantages, value_loss
 from .normalization import ObservationNormalizer, RewardScaler
 
@@ -205,7 +206,7 @@ class PPOLearner:
 
     def _clip(self) -> None:
         for group in self._clip_groups:
-            torch.nn.utils.clip_grad_norm_(group, self.config.learner.ppo.max_grad_norm, foreach=True)
+            clip_grad_norm(group, self.config.learner.ppo.max_grad_norm)
 
     def _step(self, loss: torch.Tensor, optimizer: torch.optim.Optimizer | None = None) -> None:
         optimizer = optimizer or self.optimizer
