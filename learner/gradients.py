@@ -1,4 +1,4 @@
-"""Gradient-norm clipping at a third of the cost of ``torch.nn.utils.clip_grad_norm_`` on CPU.
+"""Gradient-norm clipping at half the cost of ``torch.nn.utils.clip_grad_norm_`` on CPU.
 
 For small nets the torch function is mostly Python: grouping the tensors by device and dtype,
 grad-mode contexts and checks, about 150 us a call for a 64x64 actor and critic, and PPO calls it

@@ -16,16 +16,13 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
 from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
-import numpy as np
 from pydantic import (
     AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
-    StrictInt,
     ValidationError,
     field_validator,
     model_validator,
@@ -33,6 +30,17 @@ from pydantic import (
 
 from . import codec, frame
 from .keys import key_safe
+
+# the tensor types live in wire_tensor; messages' users import them from here as well
+from .wire_tensor import (  # noqa: F401
+    MAX_TENSORS_PER_DICT,
+    TensorDict,
+    WireTensor,
+    check_tensor_dict,
+    checked_tensor,
+    numpy_dict,
+    tensor_dict,
+)
 
 #: 2 (2026-12-15): rounds (learner_status.evaluations, round_status, exploit_report, command.round),
 #: partial agents (select_request.parts, agent_submission.parent), raw and offset QD-scores.
@@ -44,7 +52,6 @@ SCHEMA_VERSION = 5
 FIRST_FRAMED_VERSION = 5
 #: fields a version no longer has: ``(type, field) -> last version that had it``, dropped on decode
 _REMOVED_FIELDS = {("agent_submission", "state_version"): 2}
-MAX_TENSORS_PER_DICT = 4096
 
 Origin = Literal["reward", "diversity"]
 Role = Literal["coordinator", "archive", "learner", "diversifier"]
@@ -62,67 +69,6 @@ def _finite(value: float | None, what: str) -> float | None:
 
 #: an elite or request id: one key chunk (``archive/elite/<id>``) and a file name (``pdo archive export``)
 Id = Annotated[str, Field(min_length=1, max_length=128), AfterValidator(key_safe)]
-
-#: the allowed dtypes as little-endian numpy dtypes (built once: decoding checks every tensor).
-
-
-class WireTensor(BaseModel):
-    """One tensor: dtype name, shape and raw little-endian bytes, checked on construction."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
-
-    dtype: str
-    shape: list[StrictInt]  # no 2.0 or True for a dimension
-    # bytes, or a read-only view into a received frame (no copy of a large state on decode)
-    data: Annotated[bytes, Field(strict=True)] | memoryview
-
-    @model_validator(mode="wrap")
-    @classmethod
-    def _validate(cls, value: Any, handler: Any) -> WireTensor:
-        if isinstance(value, cls):
-            # already checked when it was built, and frozen since: embedding a tensor in a message
-            # must not pay for a second finiteness pass over megabytes of weights
-            return value
-        tensor = handler(value)
-        try:
-            tensor._view()
-        except codec.CodecError as exc:
-            raise ValueError(str(exc)) from None
-        return tensor
-
-    def _view(self, check_finite: bool = True) -> np.ndarray:
-        return codec.tensor_view(self.dtype, list(self.shape), self.data, check_finite=check_finite)
-
-    @classmethod
-    def from_array(cls, value: Any) -> WireTensor:
-        return cls(**codec.tensor_to_parts(value))
-
-    def to_numpy(self, copy: bool = True) -> np.ndarray:
-        """A native-endian array; ``copy=False`` gives a read-only view of the message's bytes
-        (no second copy of a large state the receiver only stores). Validated on construction."""
-        view = self._view(check_finite=False)
-        return view.astype(np.dtype(self.dtype), copy=True) if copy else view
-
-
-TensorDict = dict[str, WireTensor]
-
-
-def tensor_dict(tensors: Mapping[str, Any]) -> TensorDict:
-    """``{name: array or tensor}`` -> ``{name: WireTensor}``."""
-    return {str(k): WireTensor.from_array(v) for k, v in tensors.items()}
-
-
-def numpy_dict(tensors: Mapping[str, WireTensor], copy: bool = True) -> dict[str, np.ndarray]:
-    return {k: v.to_numpy(copy) for k, v in tensors.items()}
-
-
-def _check_tensor_dict(tensors: TensorDict, what: str) -> TensorDict:
-    if len(tensors) > MAX_TENSORS_PER_DICT:
-        raise ValueError(f"{what} holds {len(tensors)} tensors; the limit is {MAX_TENSORS_PER_DICT}")
-    if any(not k for k in tensors):
-        raise ValueError(f"{what}: tensor names must be non-empty")
-    return tensors
-
 
 class Message(BaseModel):
     """Base of all messages; subclasses set ``TYPE`` and are registered for :func:`decode`."""
@@ -187,7 +133,7 @@ class AgentSubmission(Message):
     @field_validator("state")
     @classmethod
     def _state(cls, value: TensorDict) -> TensorDict:
-        return _check_tensor_dict(value, "state")
+        return check_tensor_dict(value, "state")
 
 
 class SubmitReply(Message):
@@ -264,7 +210,7 @@ class EliteState(BaseModel):
     @field_validator("state")
     @classmethod
     def _state(cls, value: TensorDict) -> TensorDict:
-        return _check_tensor_dict(value, "state")
+        return check_tensor_dict(value, "state")
 
 
 class EliteBatchReply(Message):
@@ -440,7 +386,7 @@ class LockstepOutputs(Message):
     @field_validator("outputs")
     @classmethod
     def _outputs(cls, value: TensorDict) -> TensorDict:
-        _check_tensor_dict(value, "outputs")
+        check_tensor_dict(value, "outputs")
         if not value or any(len(t.shape) != 2 for t in value.values()):
             raise ValueError("outputs must be one or more (states, actions) tensors")
         return value
@@ -463,7 +409,7 @@ class LockstepGrads(Message):
     @field_validator("grads")
     @classmethod
     def _grads(cls, value: TensorDict) -> TensorDict:
-        return _check_tensor_dict(value, "grads")
+        return check_tensor_dict(value, "grads")
 
 
 # ---------------------------------------------------------------- coordinator
@@ -599,21 +545,13 @@ def decode(data: bytes, expected: type[M] | None = None, *, max_bytes: int = cod
     if not frame.is_frame(data):
         raise ProtocolError(_unframed(data, max_bytes))
     try:
-        obj = frame.read_frame(data, max_bytes=max_bytes, tensor=_checked_tensor)
+        obj = frame.read_frame(data, max_bytes=max_bytes, tensor=checked_tensor)
     except frame.FrameError as exc:
         raise ProtocolError(str(exc)) from None
     except codec.CodecError:
         # a bad tensor: validated again as plain parts, so that the refusal names the field
         obj = frame.read_frame(data, max_bytes=max_bytes)
     return _validate(obj, expected)
-
-
-def _checked_tensor(dtype: Any, shape: Any, data: memoryview) -> WireTensor:
-    """A frame's tensor checked once, as it is read, by the same ``codec.tensor_view`` that
-    WireTensor's validator calls: the message's validation then takes it as it is (a learner's
-    state is 25 tensors, and their validation was half of the archive's work on a submission)."""
-    codec.tensor_view(dtype, shape, data)
-    return WireTensor.model_construct(dtype=dtype, shape=shape, data=data)
 
 
 def _unframed(data: bytes, max_bytes: int) -> str:

@@ -11,7 +11,8 @@ SHELLS = {"service.py", "worker.py", "run.py", "serial.py", "cli.py", "superviso
 PURE_FILES = [
     *(ROOT / "pdo" / f for f in ("config.py", "config_loader.py", "diversity.py", "nets.py", "codec.py",
                                   "protocol.py", "keys.py", "files.py", "plots.py", "lockstep.py", "bandits.py",
-                                  "joint_diversity.py", "experiment.py", "summary.py")),
+                                  "joint_diversity.py", "experiment.py", "summary.py",
+                                  "wire_tensor.py")),
     *(p for folder in ("archive_service", "learner", "diversifier", "coordinator", "envs", "envs/dogfight")
       for p in sorted((ROOT / folder).glob("*.py")) if p.name not in SHELLS),
 ]
