@@ -545,12 +545,14 @@ def decode(data: bytes, expected: type[M] | None = None, *, max_bytes: int = cod
     if not frame.is_frame(data):
         raise ProtocolError(_unframed(data, max_bytes))
     try:
-        obj = frame.read_frame(data, max_bytes=max_bytes, tensor=checked_tensor)
+        try:
+            obj = frame.read_frame(data, max_bytes=max_bytes, tensor=checked_tensor)
+        except codec.CodecError:
+            # a bad tensor: read again as plain parts, so that the refusal names the field (or the
+            # frame's own fault further on, which the first read did not reach)
+            obj = frame.read_frame(data, max_bytes=max_bytes)
     except frame.FrameError as exc:
         raise ProtocolError(str(exc)) from None
-    except codec.CodecError:
-        # a bad tensor: validated again as plain parts, so that the refusal names the field
-        obj = frame.read_frame(data, max_bytes=max_bytes)
     return _validate(obj, expected)
 
 

@@ -197,6 +197,17 @@ def test_bad_tensors_are_rejected_with_the_reason():
     assert decode(frame.write_frame(raw)) == _submission()
 
 
+def test_a_bad_tensor_in_a_truncated_frame_is_refused_as_a_protocol_error():
+    """The reproduced defect (found by tests/test_fuzz_ports.py): the first tensor's bad dtype sent
+    decoding to the plain re-read, whose FrameError for the truncated second tensor escaped."""
+    raw = _raw(_submission())
+    raw["state"]["policy.w"]["dtype"] = "floa.32"
+    raw["state"]["z.last"] = {"dtype": "float32", "shape": [8], "data": np.zeros(8, np.float32).tobytes()}
+    truncated = frame.write_frame(raw)[:-4]
+    with pytest.raises(ProtocolError, match="out of range"):
+        decode(truncated)
+
+
 def test_size_limits():
     with pytest.raises(ProtocolError, match="exceeds the limit"):
         decode(encode(_submission()), max_bytes=10)
