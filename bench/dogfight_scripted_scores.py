@@ -8,8 +8,8 @@ expert), every episode here runs in the default env with `reward_mode="eval"`: t
 conditions and rewards (+1 per step red locks blue, -1 per step blue locks red, -1000 for red's
 own exit), exactly what a learner's evaluation measures. Red pilots: straight and level, a
 45-degree turn, uniformly random controls, and the bank-to-turn expert itself flying red (the
-same rule as blue, from red's side: a competent pursuit pilot, so the score an equal opponent
-gets).
+same rule as blue, from red's side, with blue's wall guard or without it: a competent pursuit
+pilot, so the score an equal opponent gets).
 """
 
 from __future__ import annotations
@@ -25,15 +25,18 @@ from pdo.envs.dogfight.env import DogfightEnv
 from pdo.envs.dogfight.expert import ExpertParams, expert_action
 from pdo.envs.dogfight.pilots import constant_bank_turn, straight_and_level, uniform_random
 
-BLUES = {"bank-to-turn (default)": {}, "literal + guards": {"rule": "literal", "literal_guards": True}}
+BLUES = {"bank-to-turn (default)": {}, "bank-to-turn, no wall guard": {"wall_guard_m": 0.0},
+         "literal + guards": {"rule": "literal", "literal_guards": True}}
 REDS = ("straight and level", "constant-bank turn (45 deg)", "uniformly random", "bank-to-turn expert")
 
 
 def red_pilot(name: str, env: DogfightEnv):
     red, _ = env.kinematics()
     if name == "bank-to-turn expert":
-        params = ExpertParams()
-        return lambda rng: expert_action(env.engagement, rng, env.arena.floor_m, env.arena.ceiling_m, params)
+        params = ExpertParams(**env.expert.__dict__) if env.expert.rule == "bank_to_turn" else ExpertParams()
+        arena = env.arena
+        return lambda rng: expert_action(env.engagement, rng, arena.floor_m, arena.ceiling_m, params,
+                                         arena.half_width_m)
     pilot = {"straight and level": straight_and_level(red.altitude),
              "constant-bank turn (45 deg)": constant_bank_turn(red.altitude),
              "uniformly random": uniform_random}[name]

@@ -35,10 +35,27 @@ class Evaluation:
     returns: list[float]
     lengths: list[int]
     endings: list[str] = field(default_factory=list)  # info["termination"] per episode, where the env says
+    #: the mean over the episodes of each integer ``*_count`` of the final info (the dogfight's
+    #: ``red_lock_count`` and ``blue_lock_count``: lock steps), where the env reports them
+    counters: dict[str, float] = field(default_factory=dict)
 
     def ending_counts(self) -> dict[str, int]:
         """How many episodes ended each way (e.g. ``{"time_limit": 3, "red_out_of_bounds": 7}``)."""
         return dict(Counter(self.endings))
+
+
+def episode_counters(final_infos: list[dict]) -> dict[str, float]:
+    """Mean of every integer ``*_count`` entry that all the final infos hold (bools are not counts)."""
+    if not final_infos:
+        return {}
+    names = set.intersection(*(set(info) for info in final_infos))
+    counters = {}
+    for name in sorted(names):
+        values = [info[name] for info in final_infos]
+        if name.endswith("_count") and all(isinstance(v, int | np.integer) and not isinstance(v, bool)
+                                           for v in values):
+            counters[name] = float(np.mean(values))
+    return counters
 
 
 def env_action(action: torch.Tensor, space: gym.Space) -> np.ndarray:
@@ -122,4 +139,5 @@ def evaluate_policy(config: RunConfig, policy, obs_normalizer: ObservationNormal
         descriptor = np.mean([describe(r) for r in records], axis=0)
     returns = [r.total_return for r in records]
     endings = [str(r.final_info["termination"]) for r in records if "termination" in r.final_info]
-    return Evaluation(float(np.mean(returns)), descriptor, returns, [r.length for r in records], endings)
+    return Evaluation(float(np.mean(returns)), descriptor, returns, [r.length for r in records], endings,
+                      episode_counters([r.final_info for r in records]))

@@ -312,3 +312,72 @@ def test_the_energy_terms_of_the_potential_by_hand():
     baseline = DogfightEnv()
     baseline.reset(seed=0, options={"red": _ic(alt=5000.0, speed=250.0), "blue": _ic(north=3000.0, heading=90.0)})
     assert high._phi(high.engagement) == pytest.approx(baseline._phi(baseline.engagement), abs=1e-12)  # none up high
+
+
+DENSE = {"w_attack": 1.0, "w_defend": 0.5, "w_boundary": 2.0}
+
+
+def test_the_dense_terms_by_hand():
+    # red 600 m behind blue, both heading north, red 800 m above the floor: attack at ATA 0 in
+    # lock range pays 1, blue's ATA on red is 180 degrees, the floor is 700 m inside the margin
+    _, reward, _, _, info = _first_step(_ic(alt=1800.0), _ic(north=600.0, alt=1800.0), reward_mode="shaped",
+                                        w_track=0, w_tail=0, w_threat=0, w_range=0, **DENSE)
+    env = DogfightEnv(**DENSE)
+    env.reset(seed=0, options={"red": _ic(alt=1800.0), "blue": _ic(north=600.0, alt=1800.0)})
+    e = env.engagement
+    attack = math.exp(-e.ata / math.radians(30)) * 1.0
+    defend = math.exp(-e.threat_ata / math.radians(30)) * 1.0
+    boundary = 1 - (e.own.altitude - 1000.0) / 1500.0
+    assert env.dense_terms(e) == pytest.approx((attack, defend, boundary))
+    assert e.ata < 0.01 and e.threat_ata > math.radians(179) and boundary == pytest.approx(0.4667, abs=1e-3)
+    # the first step's dense reward is the same formula on the geometry after the step
+    assert info["reward_dense"] == pytest.approx(reward - info["reward_eval"])
+    assert 0.9 - 0.5 * 0.01 - 2 * 0.5 < info["reward_dense"] < 1.0
+
+
+def test_the_dense_terms_stay_out_of_the_eval_reward_and_default_off():
+    red, blue = _ic(), _ic(north=600.0)
+    _, eval_reward, _, _, info = _first_step(red, blue, reward_mode="eval", **DENSE)
+    assert info["reward_dense"] == 0.0 and eval_reward == info["eval_reward"] == 1.0
+    _, _, _, _, default = _first_step(red, blue, reward_mode="shaped")
+    assert default["reward_dense"] == 0.0
+    _, reward, _, _, dense = _first_step(red, blue, reward_mode="shaped", **DENSE)
+    assert dense["reward_dense"] > 0.5 and reward == pytest.approx(dense["reward_eval"] + dense["reward_shaping"])
+    assert dense["eval_reward"] == default["eval_reward"]
+
+
+def test_offensive_starts_put_red_behind_blue_and_leave_the_default_starts_alone():
+    plain, zero = DogfightEnv(), DogfightEnv(offensive_start_share=0.0)
+    for seed in range(5):
+        assert np.array_equal(plain.reset(seed=seed)[0], zero.reset(seed=seed)[0])
+    offensive = DogfightEnv(offensive_start_share=1.0)
+    for seed in range(20):
+        offensive.reset(seed=seed)
+        e = offensive.engagement
+        assert e.ata <= math.radians(30.5) and e.aspect <= math.radians(75.5), seed
+        assert 2000.0 <= e.range_m <= 6000.0 + 600.0
+    with pytest.raises(ValueError, match="offensive_start_share"):
+        DogfightEnv(offensive_start_share=1.5)
+
+
+def _blue_chasing_red_out_of_the_box(**kwargs) -> tuple[str, float, float]:
+    """Red flies straight north out of the box with blue 2 km behind it: how the episode ends,
+    blue's furthest north and its heading (degrees off north) when red leaves."""
+    env = DogfightEnv(**kwargs)
+    env.reset(seed=0, options={"red": _ic(north=10000.0), "blue": _ic(north=8000.0)})
+    pilot, furthest, info = straight_and_level(6000.0), -math.inf, {}
+    for _ in range(1000):
+        _, _, terminated, truncated, info = env.step(pilot(env.kinematics()[0], None))
+        blue = env.kinematics()[1]
+        furthest = max(furthest, blue.position[0])
+        if terminated or truncated:
+            break
+    heading = abs(math.degrees(math.atan2(blue.velocity[1], blue.velocity[0])))
+    return info["termination"], furthest, heading
+
+
+def test_the_expert_breaks_off_before_the_wall_where_red_leads_it_out():
+    ending, furthest, heading = _blue_chasing_red_out_of_the_box()
+    assert ending == "red_out_of_bounds" and furthest < 20000.0 - 4000.0 and heading > 60.0
+    ending, furthest, heading = _blue_chasing_red_out_of_the_box(expert={"wall_guard_m": 0.0})
+    assert ending == "red_out_of_bounds" and furthest > 20000.0 - 3000.0 and heading < 15.0

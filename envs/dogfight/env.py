@@ -70,12 +70,18 @@ class DogfightEnv(gym.Env):
     - w_threat (1 - ATA_blue / pi) + w_range exp(-max(0, range - lock_range) / range_scale)
     - w_floor max(0, 1 - (altitude_red - floor) / floor_margin) - w_stall max(0, 1 - speed_red / stall_margin)``
     (the last two, 0 by default, make red's energy visible before it sinks into the floor).
+    Shaped mode also adds the dense per-step terms of ``_dense`` (``w_attack``, ``w_defend``,
+    ``w_boundary``, 0 by default): they pay every step, so they change what is optimal, and
+    they exist for training only (in ``info["reward_dense"]``, part of ``reward_shaping``).
     ``info["reward_eval"] + info["reward_shaping"] == reward`` always.
 
     ## Starting state
     Without options: red at the arena centre at an altitude drawn from ``start_alt_m``, blue at
     a range drawn from ``start_range_m`` on a uniform bearing, altitude offset within
     ``start_alt_spread_m``, both headings uniform in [0, 360), speeds from ``start_speed_mps``.
+    With ``offensive_start_share`` > 0 that share of the starts puts red behind blue instead
+    (``_offensive_start``; for training: evaluation keeps the share at 0, and at 0 the starts
+    take exactly the draws they always did).
     ``reset(options={"red": {...}, "blue": {...}})`` places either explicitly with
     ``north_m, east_m, alt_m, heading_deg, speed_mps``.
 
@@ -96,7 +102,7 @@ class DogfightEnv(gym.Env):
     ``lock_cone_deg``, ``lock_range_m``, ``lock_limit``, ``lock_counting``, ``floor_m``,
     ``ceiling_m``, ``half_width_m``, the start ranges, ``reward_mode``, ``lock_reward``,
     ``out_of_bounds_penalty``, the shaping weights ``w_*``, ``range_scale_m``, ``floor_margin_m``,
-    ``stall_margin_mps`` and
+    ``stall_margin_mps``, ``dense_ata_scale_deg``, ``boundary_margin_m``, ``offensive_start_share`` and
     ``shaping_gamma``, ``opponent`` (a callable from blue's observation to blue's action, for
     self-play; default the expert), ``expert`` (its ExpertParams), ``origin`` (geodetic
     latitude and longitude of the arena centre), ``fuel_fraction`` (of the F-16's internal
@@ -105,7 +111,9 @@ class DogfightEnv(gym.Env):
 
     ## Version history
     v0: initial version. Changed within v0: red's out-of-bounds penalty is for its own exit only
-    (it was also given when blue left the arena); blue's exit still ends the episode.
+    (it was also given when blue left the arena); blue's exit still ends the episode. The expert
+    got a wall guard (it turns back before leaving the box); the dense terms and offensive starts
+    were added, off by default.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "render_fps": 10}
@@ -139,6 +147,12 @@ class DogfightEnv(gym.Env):
         floor_margin_m: float = 2000.0,
         w_stall: float = 0.0,
         stall_margin_mps: float = 120.0,
+        w_attack: float = 0.0,
+        w_defend: float = 0.0,
+        dense_ata_scale_deg: float = 30.0,
+        w_boundary: float = 0.0,
+        boundary_margin_m: float = 1500.0,
+        offensive_start_share: float = 0.0,
         opponent: Opponent | None = None,
         expert: ExpertParams | dict | None = None,
         origin: tuple[float, float] = (0.0, 0.0),
@@ -153,6 +167,10 @@ class DogfightEnv(gym.Env):
             raise ValueError("decimation, max_steps and lock_limit must be >= 1")
         if not floor_m < ceiling_m:
             raise ValueError("floor_m must lie below ceiling_m")
+        if not 0.0 <= offensive_start_share <= 1.0:
+            raise ValueError(f"offensive_start_share must lie in [0, 1], got {offensive_start_share!r}")
+        if dense_ata_scale_deg <= 0 or boundary_margin_m <= 0:
+            raise ValueError("dense_ata_scale_deg and boundary_margin_m must be > 0")
         self.decimation, self.sim_hz, self.max_steps = decimation, sim_hz, max_steps
         self.lock_cone = math.radians(lock_cone_deg)
         self.lock_range_m, self.lock_limit, self.lock_counting = lock_range_m, lock_limit, lock_counting
@@ -164,6 +182,10 @@ class DogfightEnv(gym.Env):
         self.weights = (w_track, w_tail, w_threat, w_range)
         self.range_scale_m = range_scale_m
         self.energy_weights = (w_floor, floor_margin_m, w_stall, stall_margin_mps)
+        self.dense_weights = (w_attack, w_defend, w_boundary)
+        self.dense_ata_scale = math.radians(dense_ata_scale_deg)
+        self.boundary_margin_m = boundary_margin_m
+        self.offensive_start_share = offensive_start_share
         # a dict from a config file, e.g. {rule: literal}
         self.opponent = opponent
         self.expert = expert if isinstance(expert, ExpertParams) else ExpertParams(**(expert or {}))
@@ -178,12 +200,31 @@ class DogfightEnv(gym.Env):
 
     def _random_start(self) -> tuple[InitialCondition, InitialCondition]:
         rng = self.np_random
+        # drawn only when offensive starts are on, so that the default (and evaluation) starts
+        # take the same draws as before the option existed
+        if self.offensive_start_share > 0 and rng.uniform() < self.offensive_start_share:
+            return self._offensive_start()
         alt = rng.uniform(*self.start_alt_m)
         red = InitialCondition(0.0, 0.0, alt, rng.uniform(0, 360), rng.uniform(*self.start_speed_mps))
         rng_m, bearing = rng.uniform(*self.start_range_m), rng.uniform(0, 2 * math.pi)
         blue = InitialCondition(rng_m * math.cos(bearing), rng_m * math.sin(bearing),
                                 alt + rng.uniform(-self.start_alt_spread_m, self.start_alt_spread_m),
                                 rng.uniform(0, 360), rng.uniform(*self.start_speed_mps))
+        return red, blue
+
+    def _offensive_start(self) -> tuple[InitialCondition, InitialCondition]:
+        """Red behind blue: blue at the start range ahead of red within 30 degrees of red's nose,
+        flying away within 45 degrees of the line of sight (red starts near blue's tail)."""
+        rng = self.np_random
+        alt = rng.uniform(*self.start_alt_m)
+        red_heading = rng.uniform(0, 360)
+        bearing = math.radians(red_heading + rng.uniform(-30, 30))
+        rng_m = rng.uniform(*self.start_range_m)
+        red = InitialCondition(0.0, 0.0, alt, red_heading, rng.uniform(*self.start_speed_mps))
+        blue = InitialCondition(rng_m * math.cos(bearing), rng_m * math.sin(bearing),
+                                alt + rng.uniform(-self.start_alt_spread_m, self.start_alt_spread_m),
+                                (math.degrees(bearing) + rng.uniform(-45, 45)) % 360,
+                                rng.uniform(*self.start_speed_mps))
         return red, blue
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -220,7 +261,8 @@ class DogfightEnv(gym.Env):
     def _blue_action(self, e: Engagement) -> np.ndarray:
         blue_view = e.flipped()
         if self.opponent is None:
-            return expert_action(blue_view, self._expert_rng, self.arena.floor_m, self.arena.ceiling_m, self.expert)
+            return expert_action(blue_view, self._expert_rng, self.arena.floor_m, self.arena.ceiling_m, self.expert,
+                                 self.arena.half_width_m)
         blue_obs = observe(blue_view, self._blue_locks, self._red_locks, self._step, self.arena, self.lock_limit,
                            self.max_steps)
         return np.asarray(self.opponent(blue_obs), np.float64)
@@ -235,6 +277,30 @@ class DogfightEnv(gym.Env):
         return (w_track * (1 - e.ata / math.pi) + w_tail * (1 - e.aspect / math.pi)
                 - w_threat * (1 - e.threat_ata / math.pi) + w_range * math.exp(-excess / self.range_scale_m)
                 - w_floor * low - w_stall * slow)
+
+    def dense_terms(self, e: Engagement) -> tuple[float, float, float]:
+        """Red's dense per-step terms before their weights: (attack, defend, boundary).
+
+        ``attack = o(ATA_red) f(range)``, ``defend = o(ATA_blue) f(range)``, with
+        ``o(ata) = exp(-ata / dense_ata_scale)`` (0.72 at the 10-degree lock cone for the default
+        30 degrees) and ``f(range) = exp(-max(0, range - lock_range) / range_scale)`` (1 inside
+        lock range); ``boundary`` rises from 0 to 1 over the last ``boundary_margin_m`` before
+        red's nearest side of the arena (floor, ceiling or wall)."""
+        reach = math.exp(-max(0.0, e.range_m - self.lock_range_m) / self.range_scale_m)
+        north, east, _ = e.own.position
+        arena = self.arena
+        clearance = min(e.own.altitude - arena.floor_m, arena.ceiling_m - e.own.altitude,
+                        arena.half_width_m - abs(north), arena.half_width_m - abs(east))
+        return (math.exp(-e.ata / self.dense_ata_scale) * reach, math.exp(-e.threat_ata / self.dense_ata_scale) * reach,
+                max(0.0, 1.0 - max(0.0, clearance) / self.boundary_margin_m))
+
+    def _dense(self, e: Engagement) -> float:
+        """The dense reward: ``w_attack attack - w_defend defend - w_boundary boundary``. Not
+        potential-based: it pays while the geometry lasts, so at ``w = 1`` a near-lock pays about
+        what a lock does (docs/dogfight.md measures each term on scripted flights)."""
+        attack, defend, boundary = self.dense_terms(e)
+        w_attack, w_defend, w_boundary = self.dense_weights
+        return w_attack * attack - w_defend * defend - w_boundary * boundary
 
     def step(self, action):
         if self._red is None:
@@ -281,10 +347,13 @@ class DogfightEnv(gym.Env):
             cause = "time_limit"
         potential = 0.0 if terminated else self._phi(e)
         shaping = self.shaping_gamma * potential - self._potential if self.reward_mode == "shaped" else 0.0
+        dense = self._dense(e) if self.reward_mode == "shaped" and any(self.dense_weights) else 0.0
+        shaping += dense
         self._potential = potential
         if self.recording is not None:
             self.recording.add(self._step, red, blue, red_locks, blue_locks)
         info = self._info(e, red_locks, blue_locks, eval_reward, shaping)
+        info["reward_dense"] = dense
         if terminated or truncated:
             info["descriptor"] = np.array(self._action_sum[1:3]) / self._step
             info["termination"] = cause
@@ -293,7 +362,7 @@ class DogfightEnv(gym.Env):
     def _info(self, e: Engagement, red_locks: bool, blue_locks: bool, eval_reward: float,
               shaping: float) -> dict[str, Any]:
         return {
-            "eval_reward": eval_reward, "reward_eval": eval_reward, "reward_shaping": shaping,
+            "eval_reward": eval_reward, "reward_eval": eval_reward, "reward_shaping": shaping, "reward_dense": 0.0,
             "red_locks_blue": bool(red_locks), "blue_locks_red": bool(blue_locks),
             "red_lock_count": self._red_locks, "blue_lock_count": self._blue_locks,
             "range_m": e.range_m, "ata_deg": math.degrees(e.ata), "aa_deg": math.degrees(e.aspect),

@@ -16,7 +16,11 @@ behind its target), so, as documented in docs/dogfight.md:
   (aspect < 30 deg), inside 3 km and closing faster than a closure that shrinks with the range
   (``(range - standoff_m) / closure_time_s``), so that it settles behind red instead of
   overshooting;
-* a low-altitude guard (and a ceiling guard) levels the wings and pulls up (or pushes over).
+* a low-altitude guard (and a ceiling guard) levels the wings and pulls up (or pushes over);
+* a wall guard (given the arena's half-width): heading out of the box within ``wall_guard_m`` of
+  a side, it breaks off and turns back towards the centre at ``wall_bank_deg`` of bank. The
+  paper's expert says nothing of the arena; without this, a red ahead of blue leads it out of the
+  box, which ends the episode at no cost to red (docs/dogfight.md).
 
 ``ExpertParams(rule="literal")`` flies the paper's sentence as written instead (``literal_action``):
 elevator and rudder at +-0.9 towards the line of sight, -0.9 (idle and speedbrake) under the
@@ -54,6 +58,8 @@ class ExpertParams:
     floor_guard_m: float = 1200.0  # start recovering this far above the floor
     ceiling_guard_m: float = 800.0
     max_dive_deg: float = 35.0  # below the floor guard's double, never dive steeper
+    wall_guard_m: float = 7000.0  # turn back this far inside a side while heading out (0: no wall guard)
+    wall_bank_deg: float = 70.0  # the bank of the turn back (a 7 g limit F-16 at 250-350 m/s: 2-4 km radius)
     literal_guards: bool = False  # the literal rule with the floor and ceiling guards
 
     def __post_init__(self) -> None:
@@ -67,10 +73,13 @@ def expert_action(
     floor_m: float,
     ceiling_m: float,
     params: ExpertParams = ExpertParams(),
+    half_width_m: float | None = None,
 ) -> np.ndarray:
-    """The 4-D action (brake-and-throttle, elevator, roll, rudder) for ``e.own`` chasing ``e.other``."""
+    """The 4-D action (brake-and-throttle, elevator, roll, rudder) for ``e.own`` chasing ``e.other``.
+
+    ``half_width_m``: the arena's square half-width, for the wall guard (None: no wall guard)."""
     if params.rule == "literal":
-        return literal_action(e, rng, floor_m, ceiling_m, params)
+        return literal_action(e, rng, floor_m, ceiling_m, params, half_width_m)
     own, c = e.own, params.command
     x, y, z = own.to_body(e.los)
     off_boresight = math.atan2(math.hypot(y, z), x)
@@ -90,16 +99,20 @@ def expert_action(
         if e.closing_mps > wanted_closure:
             throttle = -c
 
-    throttle, elevator, aileron = _guarded(own, (throttle, elevator, aileron), floor_m, ceiling_m, params)
+    throttle, elevator, aileron = _guarded(own, (throttle, elevator, aileron), floor_m, ceiling_m, params,
+                                           half_width_m)
     return np.array([min(c, max(-c, v)) for v in (throttle, elevator, aileron, rudder)])
 
 
 def _guarded(own, commands: tuple[float, float, float], floor_m: float, ceiling_m: float,
-             params: ExpertParams) -> tuple[float, float, float]:
-    """Throttle, elevator and aileron, overridden near the floor (wings level, pull, full power)
-    or the ceiling (push over)."""
+             params: ExpertParams, half_width_m: float | None = None) -> tuple[float, float, float]:
+    """Throttle, elevator and aileron, overridden near the floor (wings level, pull, full power),
+    the ceiling (push over) or, heading out, a side of the box (turn back to the centre). The
+    floor comes first: a turn back at the floor would bank into it."""
     throttle, elevator, aileron = commands
     c = params.command
+    if half_width_m is not None and params.wall_guard_m > 0 and _heading_out(own, half_width_m, params):
+        elevator, aileron = _turn_to_centre(own, params)
     altitude = own.altitude
     climb_angle = -math.asin(max(-1.0, min(1.0, own.velocity[2] / max(own.speed, 1.0))))
     if altitude < floor_m + params.floor_guard_m or (
@@ -113,17 +126,37 @@ def _guarded(own, commands: tuple[float, float, float], floor_m: float, ceiling_
     return throttle, elevator, aileron
 
 
+def _heading_out(own, half_width_m: float, params: ExpertParams) -> bool:
+    """Within ``wall_guard_m`` of a side and flying towards it."""
+    north, east, _ = own.position
+    v_north, v_east, _ = own.velocity
+    return ((abs(north) > half_width_m - params.wall_guard_m and north * v_north > 0)
+            or (abs(east) > half_width_m - params.wall_guard_m and east * v_east > 0))
+
+
+def _turn_to_centre(own, params: ExpertParams) -> tuple[float, float]:
+    """Elevator and aileron of a banked turn towards the arena's centre, on the side it lies."""
+    north, east, _ = own.position
+    _, y, _ = own.to_body((-north, -east, 0.0))
+    bank = math.copysign(math.radians(params.wall_bank_deg), y)
+    aileron = params.roll_gain * (bank - own.roll) - params.roll_damping * own.body_rates[0]
+    # pull once the bank is set, so the lift turns it rather than climbs it
+    elevator = -params.command if abs(bank - own.roll) < math.radians(20) else 0.0
+    return elevator, aileron
+
+
 def _braking(e: Engagement, params: ExpertParams) -> bool:
     return e.aspect < math.radians(params.brake_aspect_deg) and e.range_m < params.brake_range_m
 
 
 def literal_action(e: Engagement, rng: np.random.Generator, floor_m: float, ceiling_m: float,
-                   params: ExpertParams = ExpertParams()) -> np.ndarray:
+                   params: ExpertParams = ExpertParams(), half_width_m: float | None = None) -> np.ndarray:
     """The paper's expert word for word: elevator and rudder at the definite value 0.9, each
     towards the line of sight (shrinking the antenna train angle); decelerate and brake (-0.9)
     when the aspect angle is below 30 degrees inside 3 km; the remaining volumes (throttle
     otherwise, and roll) from U[-0.1, 0.1]. With ``params.literal_guards`` the floor and
-    ceiling guards of the bank-to-turn rule keep it in the arena."""
+    ceiling guards (and, given ``half_width_m``, the wall guard) of the bank-to-turn rule keep it in
+    the arena."""
     c, noise = params.command, params.noise
     _, y, z = e.own.to_body(e.los)
     elevator = -c if z < 0 else c  # line of sight above the nose (body z down): pull
@@ -131,5 +164,6 @@ def literal_action(e: Engagement, rng: np.random.Generator, floor_m: float, ceil
     throttle = -c if _braking(e, params) else rng.uniform(-noise, noise)
     aileron = rng.uniform(-noise, noise)
     if params.literal_guards:
-        throttle, elevator, aileron = _guarded(e.own, (throttle, elevator, aileron), floor_m, ceiling_m, params)
+        throttle, elevator, aileron = _guarded(e.own, (throttle, elevator, aileron), floor_m, ceiling_m, params,
+                                               half_width_m)
     return np.array([min(c, max(-c, v)) for v in (throttle, elevator, aileron, rudder)])

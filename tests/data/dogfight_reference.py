@@ -17,7 +17,7 @@ from pdo.envs.dogfight.pilots import constant_bank_turn
 
 FILE = Path(__file__).with_name("dogfight_reference.npz")
 INFO_KEYS = ("eval_reward", "reward_eval", "reward_shaping", "red_locks_blue", "blue_locks_red",
-             "red_lock_count", "blue_lock_count", "range_m", "ata_deg", "aa_deg")
+             "red_lock_count", "blue_lock_count", "range_m", "ata_deg", "aa_deg", "reward_dense")
 
 
 def _self_play_opponent(obs: np.ndarray) -> np.ndarray:
@@ -29,9 +29,16 @@ def _self_play_opponent(obs: np.ndarray) -> np.ndarray:
 def episodes() -> dict[str, tuple[DogfightEnv, object, int]]:
     """name -> (env, red pilot, seed); the pilot maps (env, step, rng) to red's action."""
     turn = constant_bank_turn(6000.0)
+    dense = {"w_attack": 1.0, "w_defend": 1.0, "w_boundary": 1.0, "offensive_start_share": 0.5}
     return {
         "random_vs_expert": (DogfightEnv(), lambda env, rng: rng.uniform(-1.0, 1.0, 4), 3),
-        "turn_vs_expert": (DogfightEnv(max_steps=1200), lambda env, rng: turn(env.kinematics()[0], rng), 5),
+        # recorded before the expert's wall guard, which this turn meets: without it, the same bits
+        "turn_vs_expert": (DogfightEnv(max_steps=1200, expert={"wall_guard_m": 0.0}),
+                           lambda env, rng: turn(env.kinematics()[0], rng), 5),
+        "turn_vs_expert_wall_guard": (DogfightEnv(max_steps=1200),
+                                      lambda env, rng: turn(env.kinematics()[0], rng), 5),
+        "random_vs_expert_dense_offensive": (DogfightEnv(max_steps=600, **dense),
+                                             lambda env, rng: rng.uniform(-1.0, 1.0, 4), 11),
         "random_vs_self_play": (DogfightEnv(opponent=_self_play_opponent, reward_mode="eval", max_steps=400),
                                 lambda env, rng: rng.uniform(-1.0, 1.0, 4), 7),
     }
