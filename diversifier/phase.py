@@ -5,7 +5,8 @@ determinants". Each agent sees the sampled states through its own observation st
 a fresh Adam (``diversity.learning_rate``) runs ``diversity.epochs`` steps maximising
 ``det(beta K + (1 - beta) I)`` (``diversity.objective``; the paper's J_D and the public code's
 objective) of the configured kernel, each step on a fresh draw of ``states_per_batch`` states
-(with replacement, as the public code draws). Only the policy networks move: an agent here is
+(with replacement, as the public code draws); a bounded log std is projected back to
+``max_log_std`` after each step (pdo/nets.py). Only the policy networks move: an agent here is
 its ``policy.*`` and ``obs_norm.*`` tensors, all the phase reads or changes.
 
 The log-determinant before and after the phase is measured on one draw of states, the same for
@@ -24,7 +25,7 @@ from pdo.config import RunConfig
 from pdo.diversity import population_kernel, surrogate_logdet
 from pdo.learner.normalization import ObservationNormalizer
 from pdo.learner.ppo import build_policy
-from pdo.nets import population_outputs
+from pdo.nets import population_outputs, project_log_std_after_steps
 
 
 @dataclass
@@ -41,6 +42,8 @@ def policy_from_state(config: RunConfig, state: dict[str, np.ndarray], obs_space
     policy = build_policy(config, obs_space, action_space, aux_value=config.learner.algo == "ppg")
     weights = {k[len("policy."):]: torch.as_tensor(v) for k, v in state.items() if k.startswith("policy.")}
     policy.load_state_dict(weights)
+    if hasattr(policy, "project_log_std_"):  # an older agent may sit above max_log_std (pdo/nets.py)
+        policy.project_log_std_()
     normalizer = ObservationNormalizer(obs_space.shape, config.learner.ppo.obs_clip, config.learner.ppo.normalize_obs)
     normalizer.stats.load_state_dict({k: state[f"obs_norm.{k}"] for k in ("mean", "var", "count")})
     return policy, normalizer
@@ -66,6 +69,8 @@ def _break_ties(policies: list, rng: np.random.Generator) -> None:
                 for p in params:
                     scale = COPY_JITTER * (float(p.std()) if p.numel() > 1 else 0.0) + 1e-3
                     p.add_(torch.as_tensor(rng.normal(0.0, scale, size=tuple(p.shape)), dtype=p.dtype))
+            if hasattr(policy, "project_log_std_"):  # the jitter keeps max_log_std too
+                policy.project_log_std_()
         seen.append([p.detach().clone() for p in params])
 
 
@@ -97,6 +102,7 @@ def diversify(config: RunConfig, agents: list[dict[str, np.ndarray]], states: np
     _break_ties(policies, rng)
     parameters = [p for policy in policies for p in policy.parameters()]
     optimizer = torch.optim.Adam(parameters, lr=config.diversity.learning_rate)
+    project_log_std_after_steps(optimizer, *policies)  # max_log_std holds after each step (pdo/nets.py)
     div = config.diversity
 
     def draw() -> np.ndarray:

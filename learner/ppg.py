@@ -15,6 +15,7 @@ import math
 import torch
 
 from pdo.config import RunConfig
+from pdo.nets import project_log_std_after_steps
 
 from .batches import minibatches
 from .losses import ppg_aux_loss
@@ -45,6 +46,7 @@ class PPGLearner(PPOLearner):
         self.aux_optimizer = torch.optim.Adam(
             self._parameters, lr=ppg.aux_learning_rate, eps=1e-5, fused=True
         )
+        project_log_std_after_steps(self.aux_optimizer, self.policy)  # its steps move the log std too
         self._aux_obs: list[torch.Tensor] = []
         self._aux_returns: list[torch.Tensor] = []
 
@@ -66,6 +68,7 @@ class PPGLearner(PPOLearner):
                 loss, measured = self._minibatch_loss(batch, with_value=False, diagnose=index == last)
                 self._policy_step(loss, batch)
                 diagnostics = measured if measured is not None else diagnostics
+        policy_batch = batch
         for _ in range(ppg.epoch_vf):
             for batch in minibatches(data, ppo.minibatch_size, generator):
                 value_loss = self._value_loss(batch)
@@ -76,7 +79,9 @@ class PPGLearner(PPOLearner):
         self._aux_returns.append(data["returns"])
         if (self.iteration + 1) % ppg.n_pi == 0:
             stats.update(self.auxiliary_phase())
-        return stats
+        # on the policy phase's last minibatch, after the whole update; the value phase minimises
+        # the value loss unweighted
+        return stats | self._iteration_measures(policy_batch, value_coef=1.0)
 
     def auxiliary_phase(self) -> dict[str, float]:
         """Distil value into the policy network under a behaviour-cloning constraint."""

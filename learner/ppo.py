@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from pdo.config import RunConfig
-from pdo.nets import CategoricalPolicy, GaussianPolicy, ValueNet
+from pdo.nets import CategoricalPolicy, GaussianPolicy, ValueNet, project_log_std_after_steps
 
 from .batches import minibatches
 from .compiled import CompiledOrEager
@@ -29,6 +29,8 @@ from .losses import clipped_policy_loss, normalize_advantages, value_loss
 from .normalization import ObservationNormalizer, RewardScaler
 
 DIAGNOSTICS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")
+#: per iteration, the gradient norm of each term of the loss on one minibatch (PPOLearner._grad_norms)
+GRAD_NORMS = ("grad_norm_policy", "grad_norm_value", "grad_norm_entropy")
 
 
 class StepInfoDropped(gym.Wrapper):
@@ -98,6 +100,7 @@ class PPOLearner:
         # fused Adam: one kernel for all tensors; on CPU the per-tensor loop costs a fifth of the update
         self.optimizer = torch.optim.Adam(self._parameters, lr=ppo.learning_rate, eps=1e-5, fused=True,
                                           weight_decay=ppo.weight_decay)
+        project_log_std_after_steps(self.optimizer, self.policy)  # max_log_std, after each step (pdo/nets.py)
         # the minibatch loss, through torch.compile when the config asks (learner/compiled.py)
         self._minibatch_loss = CompiledOrEager(self._ppo_loss, ppo.compile)
         self.obs_normalizer = ObservationNormalizer(obs_space.shape, ppo.obs_clip, ppo.normalize_obs)
@@ -177,17 +180,21 @@ class PPOLearner:
         """Minibatch order from the learner's own (state-carried) numpy generator."""
         return torch.Generator().manual_seed(int(self.rng.integers(2**63)))
 
-    def _ppo_loss(
-        self, batch: dict[str, torch.Tensor], with_value: bool = True, diagnose: bool = True
-    ) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """The clipped objective (plus value loss) of one minibatch, and its diagnostics when asked."""
+    def _policy_terms(self, batch: dict[str, torch.Tensor], diagnose: bool):
+        """The clipped objective (with its diagnostics when asked) and the mean entropy of one minibatch."""
         ppo = self.config.learner.ppo
         logprobs, entropy = self.policy.evaluate_actions(batch["obs"], batch["actions"])
         advantages = batch["advantages"]
         if ppo.norm_adv and len(advantages) > 1:
             advantages = normalize_advantages(advantages)
-        pg = clipped_policy_loss(logprobs, batch["logprobs"], advantages, ppo.clip_coef, diagnose)
-        entropy = entropy.mean()
+        return clipped_policy_loss(logprobs, batch["logprobs"], advantages, ppo.clip_coef, diagnose), entropy.mean()
+
+    def _ppo_loss(
+        self, batch: dict[str, torch.Tensor], with_value: bool = True, diagnose: bool = True
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The clipped objective (plus value loss) of one minibatch, and its diagnostics when asked."""
+        ppo = self.config.learner.ppo
+        pg, entropy = self._policy_terms(batch, diagnose)
         loss = pg.loss - ppo.ent_coef * entropy
         v_loss = torch.zeros(())
         if with_value:
@@ -203,6 +210,30 @@ class PPOLearner:
         ppo = self.config.learner.ppo
         clip = ppo.clip_coef if ppo.clip_vloss else None
         return value_loss(self.value(batch["obs"]), batch["values"], batch["returns"], clip)
+
+    def _grad_norms(self, batch: dict[str, torch.Tensor], value_coef: float) -> dict[str, float]:
+        """The L2 norm of the gradient of each term of the loss as it enters the minimised loss (the
+        clipped objective, ``value_coef`` times the value loss, ``-ent_coef`` times the entropy) on
+        ``batch``, before clipping, at the current parameters (eager, whatever ``compile`` says).
+
+        Measured with ``torch.autograd.grad``: no parameter's ``.grad``, no optimiser state and
+        no random stream changes, so the update stays what it is without the measurement. The
+        extra terms of DDES and the DvD lockstep are not among them. Costs one forward and
+        about one backward of a minibatch."""
+        ppo = self.config.learner.ppo
+        pg, entropy = self._policy_terms(batch, diagnose=False)
+        policy, value = list(self.policy.parameters()), list(self.value.parameters())
+        terms = (("grad_norm_policy", pg.loss, policy), ("grad_norm_entropy", -ppo.ent_coef * entropy, policy),
+                 ("grad_norm_value", value_coef * self._value_loss(batch), value))
+        norms = {}
+        for index, (name, term, parameters) in enumerate(terms):
+            grads = torch.autograd.grad(term, parameters, retain_graph=index == 0, allow_unused=True)
+            norms[name] = math.sqrt(sum(float(g.square().sum()) for g in grads if g is not None))
+        return norms
+
+    def mean_log_std(self) -> float | None:
+        """The policy's mean log std (None for a categorical policy, which has none)."""
+        return None if self.discrete else float(self.policy.log_std.detach().mean())
 
     def _clip(self) -> None:
         for group in self._clip_groups:
@@ -233,7 +264,9 @@ class PPOLearner:
         """Clipped PPO epochs over the rollout.
 
         Diagnostics (and the ``target_kl`` early stop) come from the last minibatch of each
-        epoch, as in CleanRL; returns those of the last epoch.
+        epoch, as in CleanRL; returns those of the last epoch, the gradient norms of the loss's
+        terms on the last minibatch after the update (:data:`GRAD_NORMS`) and the policy's mean
+        log std after the update (``log_std``, Gaussian policies only).
         """
         ppo = self.config.learner.ppo
         data, generator = self._training_data(rollout), self._generator()
@@ -246,7 +279,14 @@ class PPOLearner:
                 diagnostics = measured if measured is not None else diagnostics
             if ppo.target_kl is not None and diagnostics[3] > ppo.target_kl:
                 break
-        return dict(zip(DIAGNOSTICS, diagnostics.tolist(), strict=True))
+        stats = dict(zip(DIAGNOSTICS, diagnostics.tolist(), strict=True))
+        return stats | self._iteration_measures(batch, ppo.vf_coef)
+
+    def _iteration_measures(self, batch: dict[str, torch.Tensor], value_coef: float) -> dict[str, float]:
+        """What every update reports besides its diagnostics: gradient norms on ``batch``, the mean log std."""
+        measures = self._grad_norms(batch, value_coef)
+        log_std = self.mean_log_std()
+        return measures if log_std is None else measures | {"log_std": log_std}
 
     def train_iteration(self) -> tuple[Rollout, dict[str, float]]:
         """One policy iteration: anneal, collect, update."""

@@ -118,6 +118,8 @@ def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray], exploi
         optim["state"] = slots
         optimizer_states[prefix] = optim
     learner.policy.load_state_dict(policy)
+    if hasattr(learner.policy, "project_log_std_"):  # an older state may sit above max_log_std (pdo/nets.py)
+        learner.policy.project_log_std_()
     learner.value.load_state_dict(value)
     for prefix, optimizer in learner.optimizers().items():
         optimizer.load_state_dict(optimizer_states[prefix])

@@ -4,10 +4,11 @@
     pdo-train configs/mujoco/hopper-ppo.yaml --resume      # continue from the last checkpoint
 
 The run directory (``logging.output_dir / run_id`` unless ``--run-dir``) holds the resolved
-``config.yaml``, ``metrics.csv`` (env steps, wall time, evaluation return, descriptor),
-TensorBoard scalars under ``tb/``, ``checkpoints/last.safetensors`` and ``best.safetensors``, and
-``learning_curve.png``. A resumed run restores the full learner state; its env copies start
-fresh episodes.
+``config.yaml``, ``metrics.csv`` (env steps, wall time, evaluation return, descriptor, the
+policy's mean log std at each evaluation), TensorBoard scalars under ``tb/`` (each iteration's
+losses, entropy, KL, gradient norms of the loss terms, mean log std, steps per second),
+``checkpoints/last.safetensors`` and ``best.safetensors``, and ``learning_curve.png``. A
+resumed run restores the full learner state; its env copies start fresh episodes.
 """
 
 from __future__ import annotations
@@ -30,7 +31,9 @@ from .factory import make_learner
 from .ppo import PPOLearner
 from .state import checkpoint_file, learner_state, load_checkpoint, load_learner_state, save_checkpoint
 
-CSV_FIELDS = ("env_steps", "iteration", "wall_time", "eval_return", "eval_return_std", "descriptor", "endings")
+#: ``log_std``: the policy's mean log std at the evaluation, empty for a discrete policy
+CSV_FIELDS = ("env_steps", "iteration", "wall_time", "eval_return", "eval_return_std", "descriptor", "endings",
+              "log_std")
 WALL_TIME_KEY = "train.wall_time"
 
 
@@ -91,6 +94,7 @@ def _record(learner: PPOLearner, evaluation, logger: RunLog, checkpoints: Path, 
         "eval_return": f"{evaluation.fitness:.4f}", "eval_return_std": f"{np.std(evaluation.returns):.4f}",
         "descriptor": descriptor,
         "endings": " ".join(f"{cause}:{count}" for cause, count in sorted(evaluation.ending_counts().items())),
+        "log_std": None if (log_std := learner.mean_log_std()) is None else f"{log_std:.6f}",
     })
     logger.scalars({"learner/eval_return": evaluation.fitness}, learner.env_steps)
     state = learner_state(learner) | {WALL_TIME_KEY: np.array(wall)}
@@ -109,10 +113,10 @@ examples:
   pdo train configs/mujoco/hopper-ppo.yaml --resume      continue from the last checkpoint
 
 The run directory (logging.output_dir/run_id unless --run-dir) holds the resolved config.yaml,
-metrics.csv (env steps, wall time, evaluation return, descriptor), TensorBoard scalars under
-tb/, checkpoints/last.safetensors and best.safetensors (pdo evaluate replays them), and
-learning_curve.png. A resumed run restores the full learner state; its env copies start fresh
-episodes."""
+metrics.csv (env steps, wall time, evaluation return, descriptor, mean log std), TensorBoard
+scalars under tb/, checkpoints/last.safetensors and best.safetensors (pdo evaluate replays
+them), and learning_curve.png. A resumed run restores the full learner state; its env copies
+start fresh episodes."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

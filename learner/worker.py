@@ -47,12 +47,14 @@ from .joint_term import JointTerm
 from .state import checkpoint_file, learner_state, load_checkpoint, load_learner_state, save_checkpoint
 
 log = logging.getLogger(__name__)
-SUBMISSIONS = ("id", "env_steps", "fitness", "inserted", "cell")
+#: ``log_std``, here and in PROGRESS: the policy's mean log std (here the submitted agent's, there the
+#: policy's after the iteration); empty for a discrete policy
+SUBMISSIONS = ("id", "env_steps", "fitness", "inserted", "cell", "log_std")
 #: at the end of a run, how long the archive's or the coordinator's liveliness token may be gone
 #: before the learner stops waiting to submit (longer than a supervised restart of the archive;
 #: the unacknowledged submissions stay on disk for the next start)
 GONE_GRACE_S = 5.0
-PROGRESS = ("time", "env_steps", "lockstep_wait_s")  # the wait: DvD methods only (learner/joint_term.py)
+PROGRESS = ("time", "env_steps", "lockstep_wait_s", "log_std")  # the wait: DvD methods only (learner/joint_term.py)
 EXPLOITS = ("time", "env_steps", "elite")
 
 
@@ -145,8 +147,10 @@ class LearnerWorker:
         self._flush_pending()
         self._publish_status()
         term = self.learner.joint_term
+        log_std = self.learner.mean_log_std()
         self.progress.write({"time": f"{time.time():.3f}", "env_steps": self.learner.env_steps,
-                             "lockstep_wait_s": "" if term is None else f"{term.counters.wait_s:.4f}"})
+                             "lockstep_wait_s": "" if term is None else f"{term.counters.wait_s:.4f}",
+                             "log_std": None if log_std is None else f"{log_std:.6f}"})
         return evaluated
 
     def _log_iteration(self, stats: dict[str, float], rollout, steps_per_s: float) -> None:
@@ -281,8 +285,10 @@ class LearnerWorker:
 
     def _record_outcome(self, submission: AgentSubmission, reply: SubmitReply) -> None:
         info = submission.info
+        log_std = submission.state.get("policy.log_std")  # absent for a discrete policy
         self.submissions.write({"id": info.id, "env_steps": info.step, "fitness": f"{info.fitness:.6f}",
-                                "inserted": int(reply.inserted), "cell": reply.cell})
+                                "inserted": int(reply.inserted), "cell": reply.cell,
+                                "log_std": None if log_std is None else f"{float(log_std.to_numpy().mean()):.6f}"})
 
     def close(self) -> None:
         self.lock.release()

@@ -100,7 +100,10 @@ class PPOConfig(StrictModel):
     init_log_std: float = Field(0.0, ge=-10, le=5, description="Initial state-independent log std.")
     max_log_std: float | None = Field(
         None, ge=-10, le=5, description="Upper bound of the log std (None: unbounded). On [-1, 1] actions a std "
-        "above 1 is clipped noise; the entropy bonus under normalised advantages drives it there (docs/dogfight.md).")
+        "above 1 is clipped noise; the entropy bonus under normalised advantages drives it there (docs/dogfight.md). "
+        "Applied as a projection: the parameter is clamped in place after every optimiser step (and on a loaded "
+        "state), not in the forward pass, where a clamp zeroes its gradient above the bound and froze the noise "
+        "there; so the log std can always move down again.")
     compile: bool = Field(
         False, description="Compile the minibatch loss and its backward with torch.compile (inductor; needs a C++ "
         "compiler, falls back to eager with a warning without one). On CPU it cuts a small network's update by "

@@ -44,8 +44,17 @@ class GaussianPolicy(nn.Module):
     """Diagonal Gaussian policy: MLP mean, state-independent log std.
 
     ``aux_value`` adds PPG's auxiliary value head on the policy trunk's output features.
-    ``max_log_std`` (None: unbounded) clamps the log std from above; past the bound its
-    gradient is zero, so an entropy bonus cannot push the noise beyond it.
+
+    ``max_log_std`` (None: unbounded) bounds the log std from above by projection, not in the
+    forward pass: the forward pass always uses the raw ``log_std`` parameter, and
+    :meth:`project_log_std_` clamps the parameter in place after every optimiser step that can
+    move it (:func:`project_log_std_after_steps` registers that on an optimiser), after a loaded
+    state and at construction. A clamp inside the forward pass passes no gradient once the
+    parameter is above the bound, and an upward step from just below the bound lands it there
+    (saved runs hold 0.001-0.002 against 0); then neither the entropy bonus nor the policy gradient could
+    ever lower it again: the noise froze at the bound. With the projection the gradient always
+    reaches the parameter, a step that pushes it down moves it below the bound at once, and a
+    step that pushes it up ends at the bound.
     """
 
     discrete = False
@@ -67,11 +76,18 @@ class GaussianPolicy(nn.Module):
         self.mean_head = _init(nn.Linear(hidden_sizes[-1], action_dim), 0.01)
         self.log_std = nn.Parameter(torch.full((action_dim,), float(init_log_std)))
         self.aux_head = _init(nn.Linear(hidden_sizes[-1], 1), 1.0) if aux_value else None
+        self.project_log_std_()  # an init_log_std above the bound starts at the bound
+
+    @torch.no_grad()
+    def project_log_std_(self) -> None:
+        """Clamp the ``log_std`` parameter in place to at most ``max_log_std`` (a no-op when unbounded)."""
+        if self.max_log_std is not None:
+            self.log_std.clamp_(max=self.max_log_std)
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(..., obs_dim)`` -> means and stds, each ``(..., action_dim)``."""
         mean = self.mean_head(self.trunk(obs))
-        return mean, self._log_std().exp().expand_as(mean)
+        return mean, self.log_std.exp().expand_as(mean)
 
     def distribution(self, obs: torch.Tensor) -> Independent:
         mean, std = self(obs)
@@ -80,20 +96,17 @@ class GaussianPolicy(nn.Module):
     def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Actions and their log-probabilities (closed form: no distribution objects)."""
         mean = self.mean_head(self.trunk(obs))
-        action = mean + self._log_std().exp() * torch.randn_like(mean)
+        action = mean + self.log_std.exp() * torch.randn_like(mean)
         return action, self._log_prob(mean, action)
 
     def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Log-probabilities of ``actions`` and the entropy, both ``(...)``."""
         mean = self.mean_head(self.trunk(obs))
-        entropy = (0.5 * _LOG_2PI_E + self._log_std()).sum().expand(mean.shape[:-1])
+        entropy = (0.5 * _LOG_2PI_E + self.log_std).sum().expand(mean.shape[:-1])
         return self._log_prob(mean, actions), entropy
 
-    def _log_std(self) -> torch.Tensor:
-        return self.log_std if self.max_log_std is None else self.log_std.clamp(max=self.max_log_std)
-
     def _log_prob(self, mean: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        log_std = self._log_std()
+        log_std = self.log_std
         z = (actions - mean) * torch.exp(-log_std)
         return -0.5 * z.square().sum(-1) - log_std.sum() - 0.5 * mean.shape[-1] * _LOG_2PI
 
@@ -166,6 +179,28 @@ class ValueNet(nn.Module):
 
 
 Policy = GaussianPolicy | CategoricalPolicy
+
+
+def project_log_std_after_steps(optimizer: torch.optim.Optimizer, *modules: nn.Module):
+    """Register :meth:`GaussianPolicy.project_log_std_` on ``optimizer``: after each of its steps, every
+    bounded Gaussian policy in ``modules`` (or inside them) whose ``log_std`` the optimiser holds
+    is projected back to its bound. Returns the hook's handle, or None where no such policy is
+    (categorical or unbounded policies, an optimiser without their log std).
+
+    Use it at every optimiser that holds policy parameters; the hook is not part of the
+    optimiser's state dict, so it survives ``load_state_dict``.
+    """
+    held = {id(p) for group in optimizer.param_groups for p in group["params"]}
+    bounded = [m for module in modules for m in module.modules()
+               if isinstance(m, GaussianPolicy) and m.max_log_std is not None and id(m.log_std) in held]
+    if not bounded:
+        return None
+
+    def project(_optimizer, _args, _kwargs) -> None:
+        for policy in bounded:
+            policy.project_log_std_()
+
+    return optimizer.register_step_post_hook(project)
 
 
 def population_outputs(

@@ -13,10 +13,10 @@ from pdo.learner.compiled import CompiledOrEager
 from pdo.learner.ppo import PPOLearner
 
 
-def _config(compile_loss: bool) -> RunConfig:
+def _config(compile_loss: bool, **ppo) -> RunConfig:
     return RunConfig(run_id="compiled", env={"id": "Pendulum-v1", "num_envs": 2},
                      learner={"ppo": {"num_steps": 32, "minibatch_size": 16, "update_epochs": 1,
-                                      "ent_coef": 0.01, "compile": compile_loss}})
+                                      "ent_coef": 0.01, "compile": compile_loss, **ppo}})
 
 
 def _loss_and_grads(learner: PPOLearner, batch: dict, diagnose: bool):
@@ -82,3 +82,31 @@ def test_an_error_of_the_function_itself_still_surfaces():
     wrapped.compiled = function  # the compiled path fails the same way, then eager raises it
     with pytest.raises(ValueError, match="bad input 1"):
         wrapped(1)
+
+
+def test_the_compiled_loss_reads_the_raw_log_std_with_no_clamp_on_it():
+    """max_log_std is a projection after the optimiser step (pdo/nets.py), so the graph torch.compile
+    captures of the minibatch loss uses the log-std parameter as it is: no clamp (which would zero
+    its gradient at the bound) among the parameter's direct users. Captured with a backend that only
+    records the graph, so it needs no C++ compiler."""
+    torch.set_num_threads(1)
+    learner = PPOLearner(_config(False, max_log_std=0.0), seed=3)
+    batch = {key: value[:16] for key, value in learner.collect_rollout().flat().items()}
+    graphs = []
+
+    def record(graph_module, example_inputs):
+        graphs.append(graph_module.graph)
+        return graph_module.forward
+
+    torch._dynamo.reset()
+    try:
+        loss, _ = torch.compile(learner._ppo_loss, backend=record, dynamic=False)(batch, diagnose=True)
+    finally:
+        torch._dynamo.reset()
+    eager, _ = learner._ppo_loss(batch, diagnose=True)
+    torch.testing.assert_close(loss, eager)
+    inputs = [node for graph in graphs for node in graph.nodes if node.op == "placeholder" and "log_std" in node.name]
+    assert len(inputs) == 1, [node.name for graph in graphs for node in graph.nodes]
+    users = {str(getattr(user.target, "__name__", user.target)) for user in inputs[0].users}
+    assert users and not any(name in users for name in ("clamp", "clamp_max", "clip", "minimum")), users
+    learner.close()

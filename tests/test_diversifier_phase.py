@@ -51,3 +51,21 @@ def test_kernel_must_fit_the_action_space():
         diversify(config, agents, states, env.observation_space, env.action_space, np.random.default_rng(0))
     with pytest.raises(ValueError, match="at least two"):
         diversify(config, agents[:1], states, env.observation_space, env.action_space, np.random.default_rng(0))
+
+
+def test_a_phase_keeps_a_bounded_log_std_at_or_below_its_bound():
+    """max_log_std is a projection after each step (pdo/nets.py): an agent loaded with a log std
+    above the bound starts at it, and the phase's Adam steps (include_std: the kernel reads the
+    stds) never leave the policies above it."""
+    config = RunConfig(method="pdo", population=2, env={"id": "Pendulum-v1", "num_envs": 2, "eval_episodes": 1},
+                       learner={"algo": "ppo", "ppo": {"num_steps": 64, "minibatch_size": 32, "hidden_sizes": [16],
+                                                       "max_log_std": -0.5}},
+                       diversity={"epochs": 10, "learning_rate": 0.05, "states_per_batch": 64, "include_std": True})
+    agents, states = _agents(config, (0, 1))
+    for agent in agents:
+        agent["policy.log_std"] = np.full_like(agent["policy.log_std"], -0.4)  # above the bound
+    env = gym.make("Pendulum-v1")
+    result = diversify(config, agents, states, env.observation_space, env.action_space, np.random.default_rng(0))
+    for policy, state in zip(result.policies, result.states, strict=True):
+        assert float(policy.log_std.detach().max()) <= -0.5
+        assert float(state["policy.log_std"].max()) <= -0.5

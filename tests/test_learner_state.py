@@ -123,3 +123,30 @@ def test_ppg_exploitation_drops_the_auxiliary_buffer_of_the_replaced_state():
     torch.testing.assert_close(seen[0], rollout.flat()["obs"], rtol=0, atol=0)
     learner.close()
     elite.close()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ppg"])
+def test_a_loaded_state_above_max_log_std_is_projected_and_every_optimiser_keeps_the_bound(algo):
+    """A state saved under the old in-forward clamp holds a log std a hair above the bound (0.002
+    against 0): loading it brings it to the bound, and after that every optimiser's steps (PPG's
+    auxiliary one too) end at or below it, while the gradient still moves it."""
+    from pdo.learner.factory import make_learner
+
+    config = RunConfig(
+        method=algo, population=1, env={"id": "Pendulum-v1", "num_envs": 2, "eval_episodes": 1},
+        learner={"algo": algo, "ppo": {"num_steps": 32, "minibatch_size": 16, "update_epochs": 2,
+                                       "hidden_sizes": [16], "ent_coef": 0.5, "max_log_std": 0.0},
+                 "ppg": {"n_pi": 1, "epoch_pi": 1, "epoch_vf": 1, "epoch_aux": 1, "aux_minibatch_size": 32}},
+        budget={"env_steps_per_learner": 10_000},
+    )
+    learner = make_learner(config, seed=0)
+    assert all(optimizer._optimizer_step_post_hooks for optimizer in learner.optimizers().values())
+    state = learner_state(learner)
+    state["policy.log_std"] = np.full_like(state["policy.log_std"], 0.002)
+    load_learner_state(learner, state)
+    assert torch.equal(learner.policy.log_std.detach(), torch.zeros(1))
+    for _ in range(3):  # a strong entropy bonus pushes the log std up against the bound
+        _, stats = learner.train_iteration()
+        assert stats["log_std"] <= 0.0 and float(learner.policy.log_std.detach().max()) <= 0.0
+        assert ("aux_kl" in stats) == (algo == "ppg")  # n_pi = 1: PPG's auxiliary Adam stepped too
+    learner.close()

@@ -1,8 +1,12 @@
-"""Closed-form log-probabilities and entropies equal torch.distributions'."""
+"""Closed-form log-probabilities and entropies equal torch.distributions'; a bounded log std is
+projected after the optimiser's step, so its gradient never vanishes at the bound."""
 
+import math
+
+import pytest
 import torch
 
-from pdo.nets import CategoricalPolicy, GaussianPolicy, population_outputs
+from pdo.nets import CategoricalPolicy, GaussianPolicy, population_outputs, project_log_std_after_steps
 
 
 def test_gaussian_fast_paths_match_torch_distributions():
@@ -56,15 +60,94 @@ def test_policy_kl_matches_torch_distributions():
     torch.testing.assert_close(policy_kl(p, q, discrete=True), kl_divergence(Categorical(p), Categorical(q)))
 
 
-def test_a_bounded_log_std_caps_the_noise_and_stops_the_entropy_push():
+def _bounded(raw_log_std: float, bound: float = 0.0, action_dim: int = 2) -> GaussianPolicy:
+    """A policy whose log-std parameter holds ``raw_log_std`` as such, even above ``bound``: what a
+    state saved under the old in-forward clamp holds (0.001-0.002 against a bound of 0)."""
+    policy = GaussianPolicy(3, action_dim, (8,), max_log_std=bound)
+    with torch.no_grad():
+        policy.log_std.fill_(raw_log_std)
+    return policy
+
+
+def test_a_bounded_log_std_starts_at_the_bound_and_keeps_the_noise_there():
     policy = GaussianPolicy(3, 2, (8,), init_log_std=0.5, max_log_std=0.0)
+    assert torch.equal(policy.log_std.detach(), torch.zeros(2))  # projected at construction
     obs, actions = torch.zeros(4, 3), torch.zeros(4, 2)
     _, std = policy(obs)
-    assert torch.allclose(std, torch.ones_like(std))  # exp(min(0.5, 0)) = 1
-    logprob, entropy = policy.evaluate_actions(obs, actions)
+    assert torch.allclose(std, torch.ones_like(std))
+    logprob, _ = policy.evaluate_actions(obs, actions)
     assert torch.allclose(logprob, torch.distributions.Normal(0.0, 1.0).log_prob(torch.zeros(4, 2)).sum(-1), atol=1e-2)
-    (-entropy.mean()).backward()  # an entropy bonus alone
-    assert policy.log_std.grad is not None and torch.all(policy.log_std.grad == 0)
     unbounded = GaussianPolicy(3, 2, (8,), init_log_std=0.5)
-    (-unbounded.evaluate_actions(obs, actions)[1].mean()).backward()
-    assert torch.all(unbounded.log_std.grad < 0)  # it would keep growing
+    assert torch.equal(unbounded.log_std.detach(), torch.full((2,), 0.5))
+
+
+@pytest.mark.parametrize("above", [0.0, 0.002])
+def test_the_log_std_gradient_reaches_the_parameter_at_and_above_the_bound(above):
+    """The old forward clamped the log std, whose gradient is zero above the bound: the noise froze.
+    Autograd against the closed forms: d(mean entropy)/d(log_std_i) = 1 and
+    d(mean log-prob)/d(log_std_i) = mean_n(z_ni^2) - 1, z = (a - mu) exp(-log_std)."""
+    torch.manual_seed(0)
+    policy = _bounded(above)
+    obs, actions = torch.randn(6, 3), torch.randn(6, 2)
+    logprob, entropy = policy.evaluate_actions(obs, actions)
+    (entropy_grad,) = torch.autograd.grad(entropy.mean(), policy.log_std)
+    (logprob_grad,) = torch.autograd.grad(logprob.mean(), policy.log_std)
+    torch.testing.assert_close(entropy_grad, torch.ones(2))
+    with torch.no_grad():
+        mean = policy.deterministic_action(obs)
+        z = (actions - mean) * torch.exp(-torch.full((2,), above))
+    torch.testing.assert_close(logprob_grad, z.square().mean(0) - 1.0)
+    assert torch.all(logprob_grad != 0)
+    _, std = policy(obs)
+    (std_grad,) = torch.autograd.grad(std.sum(), policy.log_std)  # d exp(s)/ds = exp(s), per state
+    torch.testing.assert_close(std_grad, torch.full((2,), 6 * math.exp(above)))
+
+
+@pytest.mark.parametrize("fused", [False, True])
+def test_an_adam_step_pushing_the_log_std_up_ends_at_the_bound(fused):
+    for start in (0.0, -0.001, 0.002):
+        policy = _bounded(start, bound=0.0)
+        optimizer = torch.optim.Adam(policy.parameters(), lr=0.01, fused=fused)
+        assert project_log_std_after_steps(optimizer, policy) is not None
+        for _ in range(3):
+            optimizer.zero_grad()
+            (-policy.evaluate_actions(torch.zeros(4, 3), torch.zeros(4, 2))[1].mean()).backward()  # entropy bonus
+            assert torch.all(policy.log_std.grad < 0)  # the gradient wants more noise
+            optimizer.step()
+            assert torch.all(policy.log_std.detach() <= 0.0)
+        assert torch.equal(policy.log_std.detach(), torch.zeros(2))
+
+
+def test_a_step_pushing_the_log_std_down_leaves_the_bound_at_once():
+    """The frozen-noise defect: a saved 0.002 against a bound of 0 and a gradient towards less noise.
+    Under the old clamp the gradient was zero and the parameter stayed at 0.002 for ever."""
+    lr = 0.01
+    policy = _bounded(0.002, bound=0.0)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=lr)
+    project_log_std_after_steps(optimizer, policy)
+    obs = torch.randn(5, 3)
+    with torch.no_grad():
+        actions = policy.deterministic_action(obs)  # at the mean: the log-prob gains from less noise
+    optimizer.zero_grad()
+    (-policy.evaluate_actions(obs, actions)[0].mean()).backward()
+    torch.testing.assert_close(policy.log_std.grad, torch.ones(2))  # -(0 - 1): closed form at z = 0
+    optimizer.step()
+    # Adam's first step moves each coordinate by lr (sign of the gradient) against it
+    torch.testing.assert_close(policy.log_std.detach(), torch.full((2,), 0.002 - lr))
+    assert torch.all(policy.log_std.detach() < 0.0)
+
+
+def test_the_projection_registers_only_where_it_has_a_bounded_log_std_to_project():
+    bounded, unbounded, categorical = _bounded(0.0), GaussianPolicy(3, 2, (8,)), CategoricalPolicy(3, 4, (8,))
+    assert project_log_std_after_steps(torch.optim.Adam(unbounded.parameters()), unbounded) is None
+    assert project_log_std_after_steps(torch.optim.Adam(categorical.parameters()), categorical) is None
+    only_trunk = torch.optim.Adam(bounded.trunk.parameters())
+    assert project_log_std_after_steps(only_trunk, bounded) is None
+    wrapper = torch.nn.ModuleList([bounded])  # found inside modules too
+    optimizer = torch.optim.Adam(wrapper.parameters(), lr=0.1)
+    assert project_log_std_after_steps(optimizer, wrapper) is not None
+    with torch.no_grad():
+        bounded.log_std.fill_(0.3)
+    optimizer.load_state_dict(optimizer.state_dict())  # the hook is not part of the state
+    optimizer.step()  # no gradients: nothing moves but the projection
+    assert torch.equal(bounded.log_std.detach(), torch.zeros(2))

@@ -1,7 +1,9 @@
 """A run's learners and diversifier write TensorBoard scalars: the learners' keyed by their env
-steps (losses, entropy, KL, steps per second, evaluation return), the diversifier's log-determinants
-keyed by the round each phase answers. Checked against the run's own CSV files."""
+steps (losses, entropy, KL, gradient norms of the loss terms, mean log std, steps per second,
+evaluation return), the diversifier's log-determinants keyed by the round each phase answers.
+Checked against the run's own CSV files."""
 
+import math
 from pathlib import Path
 
 import pytest
@@ -41,6 +43,25 @@ def test_learner_scalars_are_keyed_by_env_steps(run):
         # every evaluation, at its own env steps (the event file holds float32)
         assert [s for s, _ in evaluated] == [s for s, _ in submitted]
         assert [v for _, v in evaluated] == pytest.approx([v for _, v in submitted], abs=1e-2)
+
+
+def test_learner_log_std_and_gradient_norms_each_iteration(run):
+    """Every policy iteration logs the policy's mean log std and the gradient norm of each PPO loss
+    term (finite); progress.csv has the log std of each iteration, submissions.csv that of each
+    submitted agent."""
+    for index in (0, 1):
+        directory = run / "learners" / str(index)
+        scalars = _scalars(directory / "tb")
+        for tag in ("learner/log_std", "learner/grad_norm_policy", "learner/grad_norm_value",
+                    "learner/grad_norm_entropy"):
+            assert [step for step, _ in scalars.get(tag, [])] == [128, 256, 384], (tag, sorted(scalars))
+            assert all(math.isfinite(value) for _, value in scalars[tag]), (tag, scalars[tag])
+        assert all(value > 0 for _, value in scalars["learner/grad_norm_policy"])
+        progress = read_rows(directory / "progress.csv")
+        assert [float(r["log_std"]) for r in progress] == pytest.approx(
+            [value for _, value in scalars["learner/log_std"]], abs=1e-6)
+        submitted = read_rows(directory / "submissions.csv")
+        assert submitted and all(math.isfinite(float(r["log_std"])) for r in submitted)
 
 
 def test_diversifier_log_dets_are_keyed_by_round(run):
