@@ -33,7 +33,7 @@ from .state import checkpoint_file, learner_state, load_checkpoint, load_learner
 
 #: ``log_std``: the policy's mean log std at the evaluation, empty for a discrete policy
 CSV_FIELDS = ("env_steps", "iteration", "wall_time", "eval_return", "eval_return_std", "descriptor", "endings",
-              "log_std")
+              "log_std", "counters")
 WALL_TIME_KEY = "train.wall_time"
 
 
@@ -95,8 +95,11 @@ def _record(learner: PPOLearner, evaluation, logger: RunLog, checkpoints: Path, 
         "descriptor": descriptor,
         "endings": " ".join(f"{cause}:{count}" for cause, count in sorted(evaluation.ending_counts().items())),
         "log_std": None if (log_std := learner.mean_log_std()) is None else f"{log_std:.6f}",
+        # the env's episode counters (the dogfight's lock steps of red and blue), mean per episode
+        "counters": " ".join(f"{name}:{value:g}" for name, value in evaluation.counters.items()),
     })
-    logger.scalars({"learner/eval_return": evaluation.fitness}, learner.env_steps)
+    logger.scalars({"learner/eval_return": evaluation.fitness}
+                   | {f"eval/{name}": value for name, value in evaluation.counters.items()}, learner.env_steps)
     state = learner_state(learner) | {WALL_TIME_KEY: np.array(wall)}
     descriptor = None if evaluation.descriptor is None else [float(d) for d in evaluation.descriptor]
     info = {"fitness": evaluation.fitness, "descriptor": descriptor, "step": learner.env_steps}

@@ -91,3 +91,13 @@ def test_envs_are_closed_even_when_an_episode_raises(monkeypatch):
     with pytest.raises(RuntimeError, match="the simulator died"):
         evaluate_policy(config, policy, normalizer, 4, seed=0)
     assert len(closed) == 4
+
+
+def test_episode_counters_average_the_integer_counts_that_every_final_info_holds():
+    from pdo.learner.evaluation import episode_counters
+
+    infos = [{"red_lock_count": 3, "blue_lock_count": 10, "red_locks_blue": True, "range_m": 5.0, "x_count": 1.5},
+             {"red_lock_count": 0, "blue_lock_count": 4, "red_locks_blue": False, "range_m": 2.0, "x_count": 2.5,
+              "only_here_count": 7}]
+    assert episode_counters(infos) == {"blue_lock_count": 7.0, "red_lock_count": 1.5}
+    assert episode_counters([]) == {}

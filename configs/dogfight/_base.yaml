@@ -9,8 +9,13 @@ seed: 0
 population: 5
 env:
   id: pdo/Dogfight-v0
-  kwargs: {reward_mode: shaped}    # dense potential-based shaping while training
-  eval_kwargs: {reward_mode: eval}  # the paper's reward (+1 lock, -1 locked, -1000 out) for fitness
+  # training: the paper's reward plus the potential-based shaping plus dense per-step terms that
+  # pay as long as red points at blue (attack), blue points at red (defend, negative) and red is
+  # near a side of the arena (boundary, negative), each about a lock's reward at its peak; a
+  # quarter of the starts put red behind blue. Measured per step in docs/dogfight.md (issue 24).
+  kwargs: {reward_mode: shaped, w_attack: 1.0, w_defend: 1.0, w_boundary: 1.0, offensive_start_share: 0.25}
+  # fitness: the paper's reward (+1 lock, -1 locked, -1000 out) from the unchanged seeded starts
+  eval_kwargs: {reward_mode: eval, offensive_start_share: 0.0}
   num_envs: 16
   eval_episodes: 10
   descriptor: dogfight_elevator_roll
@@ -25,12 +30,15 @@ learner:
     minibatch_size: 256
     update_epochs: 10
     clip_coef: 0.2
-    ent_coef: 0.05
+    # the paper leaves the noise open: pbrl's initial log std (-0.5, std 0.61), an entropy bonus of
+    # 0.01 (at 0.05 it holds the std at its bound of 1, with which even the expert leaves the arena
+    # in half its episodes) and a bound of std 1 applied by projection, so it always trains
+    # (docs/dogfight.md, issue 24)
+    ent_coef: 0.01
+    init_log_std: -0.5
+    max_log_std: 0.0
     hidden_sizes: [128, 128]
     activation: tanh
-    # not the authors': without a bound, the entropy bonus under normalised advantages drives the
-    # log std to 8 (std ~3000 on [-1, 1] actions) and the learner collapses (docs/dogfight.md)
-    max_log_std: 0.0
 # qd_offset: the lowest possible eval episode return, -(lock_limit + 1) - 1000, so every agent
 # counts positively in the QD-score (the paper's convention; derivation in docs/dogfight.md)
 archive: {kind: grid, dims: [10, 10], ranges: [[-1.0, 1.0], [-1.0, 1.0]], qd_offset: -2001.0,
