@@ -1,4 +1,5 @@
-# The ablation's twin for a 2-core machine, under 90 minutes: 0, 5 and 20 diversity epochs, 3 seeds,
+# The ablation's twin for a 2-core machine: 0, 5 and 20 diversity epochs (the authors' per-state det), and 20
+# epochs of the pooled log det (issue 25: the ablation reports both objectives), 3 seeds,
 # M = 3 (the paper: 5), 102,400 steps per learner (about 55 minutes, scaled from the measured wall
 # times of docs/experiments.md), with
 # the scaled rhythm of dogfight-table1-small.yaml (a round every 20,480 steps).
@@ -19,3 +20,4 @@ methods:
   - {name: epochs-0, config: ../dogfight/pbt.yaml, value: 0}
   - {name: epochs-5, config: ../dogfight/pdo.yaml, set: [diversity.epochs=5], value: 5}
   - {name: epochs-20, config: ../dogfight/pdo.yaml, set: [diversity.epochs=20], value: 20}
+  - {name: epochs-20-pooled-logdet, config: ../dogfight/pdo.yaml, set: [diversity.epochs=20, diversity.normalization=pooled, diversity.objective=logdet], value: 20}

@@ -14,3 +14,4 @@ methods:
   - {name: epochs-10, config: ../dogfight/pdo.yaml, set: [diversity.epochs=10], value: 10}
   - {name: epochs-20, config: ../dogfight/pdo.yaml, set: [diversity.epochs=20], value: 20}
   - {name: epochs-40, config: ../dogfight/pdo.yaml, set: [diversity.epochs=40], value: 40}
+  - {name: epochs-20-pooled-logdet, config: ../dogfight/pdo.yaml, set: [diversity.epochs=20, diversity.normalization=pooled, diversity.objective=logdet], value: 20}
