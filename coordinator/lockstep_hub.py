@@ -19,13 +19,18 @@ from pdo.bus import Bus
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
 from pdo.lockstep import HubSettings, LockstepHub
-from pdo.protocol import LockstepInfo
+from pdo.protocol import DIAGNOSTICS, LockstepInfo
 from pdo.runlog import RunLog
 from pdo.user_packages import load_user_packages
 from pdo.wiring import connect
 
 log = logging.getLogger(__name__)
-LOCKSTEP = ("step", "time", "members", "answered", "weight", "det", "gather_obs_s", "gather_outputs_s")
+LOCKSTEP = ("step", "time", "members", "answered", "weight", "det", "gather_obs_s", "gather_outputs_s", "logdet",
+            "action_distance", "output_grad_norm", "reward_grad_norm", "diversity_grad_norm")
+
+
+def _cell(value: float | None) -> str:
+    return "" if value is None else f"{value:.6g}"
 
 
 def hub_settings(config: RunConfig) -> HubSettings:
@@ -53,6 +58,7 @@ class HubThread:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="lockstep-hub", daemon=True)
         self.errors = 0
+        self._since: dict[str, list[float]] = {name: [] for name in DIAGNOSTICS}
 
     def start(self) -> HubThread:
         self._thread.start()
@@ -66,6 +72,11 @@ class HubThread:
         return LockstepInfo(steps=self.hub.step, rejected=self.hub.rejected,
                             mean_step_wait_s=float(np.mean(waits)) if waits else None,
                             last_members=last.members if last else [], last_answered=last.answered if last else [])
+
+    def take_diagnostics(self) -> dict[str, float]:
+        """Means over the steps closed since the last call (a name none of them had is left out)."""
+        taken, self._since = self._since, {name: [] for name in DIAGNOSTICS}
+        return {name: float(np.mean(values)) for name, values in taken.items() if values}
 
     def _loop(self) -> None:
         pause = 2e-5
@@ -97,9 +108,15 @@ class HubThread:
             self.log.write({"step": record.step, "time": f"{time.time():.3f}",
                             "members": " ".join(map(str, record.members)),
                             "answered": " ".join(map(str, record.answered)), "weight": record.weight,
-                            "det": "" if record.det is None else f"{record.det:.6g}",
-                            "gather_obs_s": f"{record.gather_obs_s:.4f}",
-                            "gather_outputs_s": f"{record.gather_outputs_s:.4f}"})
+                            "det": _cell(record.det), "gather_obs_s": f"{record.gather_obs_s:.4f}",
+                            "gather_outputs_s": f"{record.gather_outputs_s:.4f}", "logdet": _cell(record.logdet),
+                            "action_distance": _cell(record.action_distance),
+                            "output_grad_norm": _cell(record.output_grad_norm),
+                            "reward_grad_norm": _cell(record.reward_grad_norm),
+                            "diversity_grad_norm": _cell(record.diversity_grad_norm)})
+            for name in DIAGNOSTICS:
+                if getattr(record, name) is not None:
+                    self._since[name].append(getattr(record, name))
         del self.hub.records[:-100]  # the status reads the last hundred; the CSV has them all
         return busy or states is not None or bool(replies)
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import shutil
 import socket
 import threading
@@ -31,7 +32,16 @@ from pdo.bus import TransportError
 from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.config_loader import save_config
 from pdo.keys import RunKeys
-from pdo.protocol import ActorInfo, Command, JoinReply, JoinRequest, LearnerStatus, RunStatus
+from pdo.protocol import (
+    DIAGNOSTICS,
+    ActorInfo,
+    Command,
+    DiversifierStatus,
+    JoinReply,
+    JoinRequest,
+    LearnerStatus,
+    RunStatus,
+)
 from pdo.provenance import source_revision
 from pdo.run_lock import COORDINATOR_LOCK, RunLock
 from pdo.runlog import RunLog, read_rows
@@ -46,7 +56,7 @@ from .supervisor import Supervisor
 log = logging.getLogger(__name__)
 METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "mean_fitness",
            "min_fitness", "num_submissions", "num_inserted", "min_learner_steps", "rounds", "exploitations",
-           "diversity_phases", "lambda", "bandit_reward")
+           "diversity_phases", "lambda", "bandit_reward", *DIAGNOSTICS)
 ARCHIVE_SCALARS = ("num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "mean_fitness", "min_fitness")
 
 
@@ -65,12 +75,27 @@ def previous_elapsed(metrics_csv: Path) -> float:
         return 0.0
 
 
-def metrics_row(started: float, keeper: RoundKeeper, phases: int) -> dict:
+def phase_diagnostics(status: DiversifierStatus | None) -> dict[str, float]:
+    """Issue 25's diagnostic for PDO: the last diversity phase's det, log det (after), action distance
+    (after) and mean gradient norm; PDO has no reward term in its phase, so no reward_grad_norm."""
+    if status is None or status.logdet_after is None:
+        return {}
+    row = {"det": math.exp(status.logdet_after), "logdet": status.logdet_after}
+    if status.distance_after is not None:
+        row["action_distance"] = status.distance_after
+    if status.grad_norm is not None:
+        row["diversity_grad_norm"] = status.grad_norm
+    return row
+
+
+def metrics_row(started: float, keeper: RoundKeeper, phases: int, diagnostics: dict[str, float] | None = None) -> dict:
+    """One row of metrics.csv; ``diagnostics``: the lockstep hub's means since the last row, or the last phase's."""
     steps = keeper.learner_steps()
     return {"elapsed_s": f"{time.time() - started:.3f}", "min_learner_steps": min(steps.values(), default=0),
             "rounds": keeper.schedule.number, "exploitations": keeper.exploitations, "diversity_phases": phases,
             "lambda": "" if keeper.lambdas is None else keeper.weight, "bandit_reward": keeper.bandit_reward,
-            **(keeper.stats.model_dump() if keeper.stats else {})}
+            **(keeper.stats.model_dump() if keeper.stats else {}),
+            **{k: f"{v:.6g}" for k, v in (diagnostics or {}).items()}}
 
 
 def check_free_space(run_dir: Path, min_free_mb: float, console: Console) -> bool:
@@ -286,11 +311,17 @@ class Coordinator:
     def _phases(self) -> int:
         return max((p.phase + 1 for p in self.ports.diversifier.snapshot().values()), default=0)
 
+    def _diagnostics(self) -> dict[str, float]:
+        if self.hub is not None:
+            return self.hub.take_diagnostics()
+        phases = list(self.ports.diversifier.snapshot().values())
+        return phase_diagnostics(max(phases, key=lambda p: p.phase) if phases else None)
+
     def _record_stats(self) -> None:
         if self.keeper.refresh_stats() is None:
             return
         step = min(self.keeper.learner_steps().values(), default=0)
-        self.metrics.write(metrics_row(self.started, self.keeper, self._phases()), step=step)
+        self.metrics.write(metrics_row(self.started, self.keeper, self._phases(), self._diagnostics()), step=step)
         if self.keeper.lambdas is not None:  # the DvD methods' bandit choice
             reward = self.keeper.bandit_reward
             self.metrics.scalars({"bandit/lambda": self.keeper.weight,

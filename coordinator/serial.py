@@ -35,7 +35,7 @@ from pdo.summary import Summary
 from pdo.wiring import connect
 
 from .round_keeper import EVENTS, RoundKeeper, write_event
-from .run import finish_figures, metrics_row, open_metrics, summary_table
+from .run import finish_figures, metrics_row, open_metrics, phase_diagnostics, summary_table
 
 
 def algorithm_1(learners: list[LearnerWorker], archive: ArchiveService, diversifier: DiversifierWorker | None,
@@ -105,7 +105,8 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
             def after_round() -> None:
                 phases = diversifier.phase if diversifier else 0
                 if keeper.refresh_stats() is not None:
-                    metrics.write(metrics_row(started, keeper, phases),
+                    diagnostics = phase_diagnostics(diversifier.last_status if diversifier else None)
+                    metrics.write(metrics_row(started, keeper, phases, diagnostics),
                                   step=min(keeper.learner_steps().values(), default=0))
                 stats = keeper.stats
                 best = "-" if stats is None or stats.max_fitness is None else f"{stats.max_fitness:.1f}"

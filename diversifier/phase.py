@@ -15,14 +15,14 @@ both, so the gain is not mixed with the noise of two different samples.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
 import torch
 
 from pdo.config import RunConfig
-from pdo.diversity import population_kernel, surrogate_logdet
+from pdo.diversity import mean_pairwise_distance, population_kernel, surrogate_logdet
 from pdo.learner.normalization import ObservationNormalizer
 from pdo.learner.ppo import build_policy
 from pdo.nets import population_outputs, project_log_std_after_steps
@@ -36,6 +36,11 @@ class PhaseResult:
     logdets: list[float]  # on each training step's own draw of states, before its update
     logdet_before: float  # on the yardstick draw, before the first step (copies already separated)
     logdet_after: float  # on the same draw, after the last step
+    # issue 25's diagnostic: the objective's gradient norm over every policy weight at each step, and the
+    # mean pairwise distance of the agents' action means (or probabilities) on the yardstick draw
+    grad_norms: list[float] = field(default_factory=list)
+    distance_before: float = float("nan")
+    distance_after: float = float("nan")
 
 
 def policy_from_state(config: RunConfig, state: dict[str, np.ndarray], obs_space, action_space):
@@ -83,9 +88,21 @@ def _kernel(config: RunConfig, outputs, discrete: bool) -> torch.Tensor:
                              normalization=div.normalization)
 
 
-def _logdet(config: RunConfig, policies: list, normalizers: list, batch: np.ndarray, discrete: bool) -> torch.Tensor:
+def _outputs(policies: list, normalizers: list, batch: np.ndarray):
     obs = torch.as_tensor(np.stack([n(batch) for n in normalizers]))  # (M, S, obs_dim), each agent's own view
-    return surrogate_logdet(_kernel(config, population_outputs(policies, obs), discrete), config.diversity.beta)
+    return population_outputs(policies, obs)
+
+
+def _logdet(config: RunConfig, outputs, discrete: bool) -> torch.Tensor:
+    return surrogate_logdet(_kernel(config, outputs, discrete), config.diversity.beta)
+
+
+def _measure(config: RunConfig, policies: list, normalizers: list, batch: np.ndarray, discrete: bool):
+    """log det and the mean pairwise action distance on ``batch``, without a graph."""
+    with torch.no_grad():
+        outputs = _outputs(policies, normalizers, batch)
+        actions = outputs if discrete else outputs[0]
+        return float(_logdet(config, outputs, discrete)), float(mean_pairwise_distance(actions))
 
 
 def diversify(config: RunConfig, agents: list[dict[str, np.ndarray]], states: np.ndarray,
@@ -109,22 +126,22 @@ def diversify(config: RunConfig, agents: list[dict[str, np.ndarray]], states: np
         return states[rng.choice(len(states), size=div.states_per_batch, replace=True)]
 
     yardstick = draw()
-    with torch.no_grad():
-        before = float(_logdet(config, policies, normalizers, yardstick, discrete))
-    logdets = []
+    before, distance_before = _measure(config, policies, normalizers, yardstick, discrete)
+    logdets, grad_norms = [], []
     for _ in range(div.epochs):
-        logdet = _logdet(config, policies, normalizers, draw(), discrete)
+        logdet = _logdet(config, _outputs(policies, normalizers, draw()), discrete)
         logdets.append(float(logdet.detach()))
         objective = logdet.exp() if div.objective == "det" else logdet
         optimizer.zero_grad(set_to_none=True)
         (-objective).backward()
+        grad_norms.append(float(torch.sqrt(sum(p.grad.square().sum() for p in parameters if p.grad is not None))))
         optimizer.step()
-    with torch.no_grad():
-        after = float(_logdet(config, policies, normalizers, yardstick, discrete))
+    after, distance_after = _measure(config, policies, normalizers, yardstick, discrete)
     new_states = []
     for agent, policy in zip(agents, policies, strict=True):
         updated = dict(agent)
         for name, tensor in policy.state_dict().items():
             updated[f"policy.{name}"] = tensor.detach().numpy().copy()
         new_states.append(updated)
-    return PhaseResult(new_states, policies, normalizers, logdets, before, after)
+    return PhaseResult(new_states, policies, normalizers, logdets, before, after, grad_norms, distance_before,
+                       distance_after)

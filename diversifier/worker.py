@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import logging
+import math
 import threading
 import time
 import uuid
@@ -43,7 +44,7 @@ from .schedule import OwedPhase, PhaseLedger
 
 log = logging.getLogger(__name__)
 PHASES_CSV = ("phase", "round", "rounds_skipped", "phases_due", "started_at", "ended_at", "agents", "logdet_before",
-              "logdet_after", "inserted")
+              "logdet_after", "inserted", "det_after", "grad_norm", "distance_before", "distance_after")
 
 
 class DiversifierWorker:
@@ -72,6 +73,7 @@ class DiversifierWorker:
         self.phases = RunLog(self.dir / "phases.csv", PHASES_CSV,
                              self.dir / "tb" if config.logging.tensorboard else None)
         self.stopped = False
+        self.last_status: DiversifierStatus | None = None  # the serial runner's metrics read it
 
     def _drain_states(self) -> None:
         width = int(np.prod(self.spaces[0].shape))
@@ -133,16 +135,25 @@ class DiversifierWorker:
             inserted += self._submit(submission)
             submitted += 1
         ended = time.time()
-        self.ports.status.put(DiversifierStatus(
+        grad_norm = float(np.mean(result.grad_norms)) if result.grad_norms else None  # over the phase's steps
+        self.last_status = DiversifierStatus(
             phase=self.phase, round=owed.round, rounds_skipped=owed.skipped, started_at=started, ended_at=ended,
             agents=[e.info.id for e in elites], logdet_before=result.logdet_before,
-            logdet_after=result.logdet_after, submitted=submitted, inserted=inserted))
+            logdet_after=result.logdet_after, submitted=submitted, inserted=inserted, grad_norm=grad_norm,
+            distance_after=result.distance_after)
+        self.ports.status.put(self.last_status)
         self.phases.write({
             "phase": self.phase, "round": owed.round, "rounds_skipped": owed.skipped, "phases_due": owed.phases_due,
             "started_at": f"{started:.3f}", "ended_at": f"{ended:.3f}", "agents": len(agents),
             "logdet_before": f"{result.logdet_before:.6f}", "logdet_after": f"{result.logdet_after:.6f}",
-            "inserted": inserted})
+            "inserted": inserted, "det_after": f"{math.exp(result.logdet_after):.6g}",
+            "grad_norm": "" if grad_norm is None else f"{grad_norm:.6g}",
+            "distance_before": f"{result.distance_before:.6g}", "distance_after": f"{result.distance_after:.6g}"})
         self.phases.scalars({"diversifier/logdet_before": result.logdet_before,
+                             "diversifier/det_after": math.exp(result.logdet_after),
+                             "diversifier/grad_norm": grad_norm or 0.0,
+                             "diversifier/action_distance_before": result.distance_before,
+                             "diversifier/action_distance_after": result.distance_after,
                              "diversifier/logdet_after": result.logdet_after,
                              "diversifier/logdet_gain": result.logdet_after - result.logdet_before,
                              "diversifier/inserted": float(inserted)}, owed.round)

@@ -12,6 +12,7 @@ counts the step as missed: the lockstep never stalls a learner for ever.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -46,6 +47,24 @@ class LockstepCounters:
     steps: int = 0
     missed: int = 0  # stepped without the joint term
     wait_s: float = 0.0  # waiting for states and gradients
+    # issue 25's diagnostic since the last take_norms: actor-gradient norms of the two terms as stepped
+    reward_norm_sum: float = 0.0
+    diversity_norm_sum: float = 0.0
+    norm_steps: int = 0
+
+    def take_norms(self) -> dict[str, float]:
+        """Means since the last call of |(1 - lambda) grad L_PPO| and |grad of the joint term| over the actor."""
+        if self.norm_steps == 0:
+            return {}
+        reward, diversity = self.reward_norm_sum / self.norm_steps, self.diversity_norm_sum / self.norm_steps
+        self.reward_norm_sum = self.diversity_norm_sum = 0.0
+        self.norm_steps = 0
+        return {"joint_reward_grad_norm": reward, "joint_diversity_grad_norm": diversity,
+                "joint_grad_ratio": diversity / reward if reward > 0 else float("nan")}
+
+
+def _norm(tensors) -> float:
+    return math.sqrt(sum(float(t.square().sum()) for t in tensors))
 
 
 class JointTerm:
@@ -54,11 +73,12 @@ class JointTerm:
         self.weight = 0.0  # the last lambda the hub sent
         self.counters = LockstepCounters()
         self._seq = 0
+        self._last_norms: tuple[float, float] | None = None  # sent with the next observations
 
     def _states(self, raw_obs: np.ndarray) -> LockstepStates | None:
         seq, self._seq = self._seq, self._seq + 1
         self.ports.obs.put(LockstepObs(learner=self.index, seq=seq, obs=WireTensor.from_array(
-            np.asarray(raw_obs, np.float32))))
+            np.asarray(raw_obs, np.float32)), grad_norms=self._last_norms))
         return wait_for(self.ports.states, lambda m: (self.index, seq) in m.members, self.timeout_s)
 
     def _grads(self, step: int, outputs: dict[str, torch.Tensor]) -> LockstepGrads | None:
@@ -90,8 +110,17 @@ class JointTerm:
             grads = None if reply is None else {k: torch.as_tensor(v.to_numpy()) for k, v in reply.grads.items()}
         optimizer.zero_grad(set_to_none=True)
         ((1.0 - self.weight) * loss).backward()
+        actor = list(policy.parameters())
+        reward_grads = [torch.zeros_like(p) if p.grad is None else p.grad.clone() for p in actor]
+        diversity = 0.0
         if grads:
             apply_output_gradient(outputs, grads)
+            # the joint term's share of .grad, by linearity
+            diversity = _norm([g if p.grad is None else p.grad - g for p, g in zip(actor, reward_grads, strict=True)])
+        self._last_norms = (_norm(reward_grads), diversity)
+        self.counters.reward_norm_sum += self._last_norms[0]
+        self.counters.diversity_norm_sum += diversity
+        self.counters.norm_steps += 1
         clip()
         optimizer.step()
         self.counters.steps += 1

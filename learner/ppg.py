@@ -81,7 +81,8 @@ class PPGLearner(PPOLearner):
             stats.update(self.auxiliary_phase())
         # on the policy phase's last minibatch, after the whole update; the value phase minimises
         # the value loss unweighted
-        return stats | self._iteration_measures(policy_batch, value_coef=1.0)
+        joint = {} if self.joint_term is None else self.joint_term.counters.take_norms()  # issue 25's diagnostic
+        return stats | self._iteration_measures(policy_batch, value_coef=1.0) | joint
 
     def auxiliary_phase(self) -> dict[str, float]:
         """Distil value into the policy network under a behaviour-cloning constraint."""

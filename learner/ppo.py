@@ -280,7 +280,8 @@ class PPOLearner:
             if ppo.target_kl is not None and diagnostics[3] > ppo.target_kl:
                 break
         stats = dict(zip(DIAGNOSTICS, diagnostics.tolist(), strict=True))
-        return stats | self._iteration_measures(batch, ppo.vf_coef)
+        joint = {} if self.joint_term is None else self.joint_term.counters.take_norms()  # issue 25's diagnostic
+        return stats | self._iteration_measures(batch, ppo.vf_coef) | joint
 
     def _iteration_measures(self, batch: dict[str, torch.Tensor], value_coef: float) -> dict[str, float]:
         """What every update reports besides its diagnostics: gradient norms on ``batch``, the mean log std."""

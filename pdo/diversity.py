@@ -218,3 +218,15 @@ def population_kernel(
             raise ValueError("the w2 kernel needs action means and stds")
         return kernel_matrix_gaussian(means, stds, include_std=include_std, normalization=normalization)
     raise ValueError(f"unknown kernel {kind!r}; expected 'jsd' or 'w2'")
+
+
+def mean_pairwise_distance(actions: torch.Tensor) -> torch.Tensor:
+    """``(M, S, A)`` action means (or probabilities) -> the mean over pairs ``i < j`` and states of
+    ``||a_i(s) - a_j(s)||_2``: how far apart the policies act, in the action space's own units (a
+    diagnostic next to det, which the per-state normaliser makes scale-free)."""
+    _check_population("actions", actions)
+    count = actions.shape[0]
+    if count < 2:
+        return actions.new_zeros(())
+    rows, cols = torch.triu_indices(count, count, offset=1)
+    return (actions[rows] - actions[cols]).norm(dim=-1).mean()

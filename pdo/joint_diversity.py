@@ -14,11 +14,12 @@ Pure torch: no processes, no transport.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
 
-from .diversity import population_kernel, surrogate_det
+from .diversity import mean_pairwise_distance, population_kernel, surrogate_logdet
 
 OUTPUT_NAMES = {"w2": ("means", "stds"), "jsd": ("probs",)}
 
@@ -27,6 +28,9 @@ OUTPUT_NAMES = {"w2": ("means", "stds"), "jsd": ("probs",)}
 class JointGradients:
     det: float  # det(beta K + (1 - beta) I) of the population on these states
     grads: list[dict[str, torch.Tensor]]  # per learner: d(-weight * det) / d(each output the kernel uses)
+    logdet: float = float("nan")
+    action_distance: float = float("nan")  # mean pairwise distance of the means (W2) or probs (JSD)
+    grad_norm: float = float("nan")  # of ``grads``, all learners and outputs together
 
 
 def joint_output_gradients(kind: str, outputs: list[dict[str, torch.Tensor]], beta: float, weight: float, *,
@@ -48,11 +52,15 @@ def joint_output_gradients(kind: str, outputs: list[dict[str, torch.Tensor]], be
         raise ValueError(f"every output must be one (states, actions) shape; got {sorted(shapes)}")
     stacked = {name: torch.stack([leaf[name] for leaf in leaves]) for name in names}
     kernel = population_kernel(kind, include_std=include_std, normalization=normalization, **stacked)
-    det = surrogate_det(kernel, beta)
+    logdet = surrogate_logdet(kernel, beta)
+    det = torch.exp(logdet)  # surrogate_det, with the log kept (a det near 0 still logs its log)
     (-weight * det).backward()
     # an output the kernel does not use (the stds without include_std) gets no gradient and is not sent
     grads = [{name: leaf[name].grad for name in names if leaf[name].grad is not None} for leaf in leaves]
-    return JointGradients(det=float(det.detach()), grads=grads)
+    distance = mean_pairwise_distance(stacked[names[0]].detach())
+    norm = math.sqrt(sum(float(g.square().sum()) for grad in grads for g in grad.values()))
+    return JointGradients(det=float(det.detach()), grads=grads, logdet=float(logdet.detach()),
+                          action_distance=float(distance), grad_norm=norm)
 
 
 def apply_output_gradient(outputs: dict[str, torch.Tensor], grads: dict[str, torch.Tensor]) -> None:

@@ -66,6 +66,13 @@ class StepRecord:
     det: float | None
     gather_obs_s: float  # from the first observation to the states going out
     gather_outputs_s: float  # from the states going out to the gradients going out
+    logdet: float | None = None
+    action_distance: float | None = None  # mean pairwise distance of the members' actions on the states
+    output_grad_norm: float | None = None  # of d(-lambda det) / d(outputs), all members
+    #: the members' actor-gradient norms of their previous step, as they reported them with these
+    #: observations (LockstepObs.grad_norms): the (1 - lambda) PPO term and the joint term; means over members
+    reward_grad_norm: float | None = None
+    diversity_grad_norm: float | None = None
 
 
 @dataclass
@@ -85,6 +92,7 @@ class LockstepHub:
     _outputs: dict[int, dict[str, torch.Tensor]] = field(default_factory=dict)
     _step_weight: float = 0.0
     _gather_obs_s: float = 0.0
+    _reported: dict[int, tuple[float, float] | None] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ incoming
 
@@ -147,6 +155,7 @@ class LockstepHub:
         pool = np.concatenate([self._pending[i].obs.to_numpy() for i in members])
         states = pool[self.rng.integers(len(pool), size=self.settings.sample_size)]
         self._members = {i: self._pending[i].seq for i in members}
+        self._reported = {i: self._pending[i].grad_norms for i in members}
         self._gather_obs_s = now - self._opened
         self._pending, self._opened, self._outputs = {}, None, {}
         self._states_at, self._step_weight = now, self.weight
@@ -158,7 +167,7 @@ class LockstepHub:
         if set(self._outputs) != set(self._members) and now - self._states_at < self.settings.gather_timeout_s:
             return []
         answered = sorted(self._outputs)
-        det, grads = None, {}
+        det, grads, result = None, {}, None
         if len(answered) >= 2:
             s = self.settings
             result = joint_output_gradients(s.kernel, [self._outputs[i] for i in answered], s.beta, self._step_weight,
@@ -169,8 +178,14 @@ class LockstepHub:
         replies = [(i, LockstepGrads(step=self.step, det=det, members=answered,
                                      grads=tensor_dict(grads[i]) if i in grads else {}))
                    for i in sorted(self._members)]
-        self.records.append(StepRecord(self.step, sorted(self._members), answered, self._step_weight, det,
-                                       self._gather_obs_s, now - self._states_at))
+        reported = [n for n in self._reported.values() if n is not None]
+        self.records.append(StepRecord(
+            self.step, sorted(self._members), answered, self._step_weight, det, self._gather_obs_s,
+            now - self._states_at, logdet=None if result is None else result.logdet,
+            action_distance=None if result is None else result.action_distance,
+            output_grad_norm=None if result is None else result.grad_norm,
+            reward_grad_norm=float(np.mean([r for r, _ in reported])) if reported else None,
+            diversity_grad_norm=float(np.mean([d for _, d in reported])) if reported else None))
         self.step += 1
         self._states_at, self._members, self._outputs = None, {}, {}
         if self._pending:  # requests that came while this step ran open the next one

@@ -328,6 +328,8 @@ class DiversifierStatus(Message):
     logdet_after: float | None = None
     submitted: int = Field(0, ge=0)
     inserted: int = Field(0, ge=0)
+    grad_norm: float | None = Field(None, description="The objective's gradient norm, mean over the phase's steps.")
+    distance_after: float | None = Field(None, description="Mean pairwise action distance after the phase.")
 
 
 # ---------------------------------------------------------------- DvD lockstep
@@ -352,6 +354,16 @@ class LockstepObs(Message):
     learner: int = Field(ge=0, le=1_000_000)
     seq: int = Field(ge=0, description="The learner's own request counter (matches the hub's answer).")
     obs: WireTensor
+    grad_norms: tuple[float, float] | None = Field(
+        None, description="Its previous step's actor-gradient norms: the (1 - lambda) PPO term, the joint term "
+        "(issue 25's diagnostic; None before the first step).")
+
+    @field_validator("grad_norms")
+    @classmethod
+    def _finite_norms(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:
+        if value is not None and not all(math.isfinite(v) and v >= 0 for v in value):
+            raise ValueError("grad_norms must be finite and non-negative")
+        return value
 
     @field_validator("obs")
     @classmethod
@@ -461,6 +473,11 @@ class BanditInfo(BaseModel):
     beta: list[float] = Field(default_factory=list, description="Thompson: Beta posteriors' beta per arm.")
     pulls: list[int] = Field(default_factory=list, description="UCB: updates per arm.")
     rewards: list[int] = Field(default_factory=list, description="UCB: rewards per arm.")
+
+
+#: issue 25's diagnostic columns of metrics.csv: the lockstep hub's means over the steps since the last row
+#: (bandit methods) or the last diversity phase's values (PDO)
+DIAGNOSTICS = ("det", "logdet", "action_distance", "reward_grad_norm", "diversity_grad_norm")
 
 
 class LockstepInfo(BaseModel):

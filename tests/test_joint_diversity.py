@@ -1,5 +1,7 @@
 """The distributed joint term equals autograd of the whole objective in one process."""
 
+import math
+
 import pytest
 import torch
 
@@ -48,6 +50,12 @@ def test_each_learners_share_equals_autograd_of_the_joint_objective(kind, size):
         apply_output_gradient(output, grads)
     got = [q.grad for p in policies for q in p.parameters()]
     assert joint.det == pytest.approx(float(det.detach()), rel=1e-6)
+    assert joint.logdet == pytest.approx(math.log(float(det.detach())), rel=1e-6, abs=1e-9)
+    first = stacked[next(iter(stacked))].detach()  # means (w2) or probs (jsd): the diagnostic's distance, by loop
+    pairs = [(first[i] - first[j]).norm(dim=-1).mean() for i in range(size) for j in range(i + 1, size)]
+    assert joint.action_distance == pytest.approx(float(torch.stack(pairs).mean()), rel=1e-5)
+    assert joint.grad_norm == pytest.approx(math.sqrt(sum(float(g.square().sum()) for grads in joint.grads
+                                                          for g in grads.values())), rel=1e-6)
     assert any(e is not None and e.abs().max() > 1e-6 for e in expected)  # the term does move the actors
     for e, g in zip(expected, got, strict=True):
         if e is None:

@@ -1,6 +1,7 @@
 """A DvD minibatch step across the lockstep (two learners, the hub thread, the in-process bus)
 equals autograd of the whole joint objective in one process."""
 
+import math
 import threading
 from pathlib import Path
 
@@ -24,7 +25,7 @@ WEIGHT = 0.5
 def _loss(learner: PPOLearner, obs: torch.Tensor) -> torch.Tensor:
     """Any differentiable function of both networks stands in for the PPO loss."""
     mean, _ = learner.policy(obs)
-    return mean.square().mean() + learner.value(obs).mean()
+    return mean.sum(-1).mean() + learner.value(obs).mean()  # linear: an actor gradient of the order of the joint term's
 
 
 def test_the_lockstep_step_equals_autograd_of_the_joint_objective(tmp_path):
@@ -59,6 +60,12 @@ def test_the_lockstep_step_equals_autograd_of_the_joint_objective(tmp_path):
     expected = [[torch.zeros_like(p) if p.grad is None else p.grad.detach().clone() for p in learner._parameters]
                 for learner in learners]
     assert any(float(g.abs().sum()) > 0 for g in expected[0][:2])  # the policy's layers get the joint term
+    # issue 25's diagnostic: the PPO term's actor gradient alone, (1 - lambda) scaled
+    ppo_only = []
+    for learner, (_, obs) in zip(learners, batches, strict=True):
+        actor = list(learner.policy.parameters())
+        grads = torch.autograd.grad((1 - WEIGHT) * _loss(learner, obs), actor, allow_unused=True)
+        ppo_only.append([torch.zeros_like(p) if g is None else g for p, g in zip(actor, grads, strict=True)])
 
     # the distributed step: each learner in its own thread, SGD with lr 1 so that the change is the gradient
     errors = []
@@ -81,10 +88,21 @@ def test_the_lockstep_step_equals_autograd_of_the_joint_objective(tmp_path):
     assert not errors, errors
     for index, learner in enumerate(learners):
         assert learner.joint_term.counters.steps == 1 and learner.joint_term.counters.missed == 0
+        actor = {id(p) for p in learner.policy.parameters()}
+        joint_grads = [e for p, e in zip(learner._parameters, expected[index], strict=True) if id(p) in actor]
+        reward, diversity = learner.joint_term._last_norms
+        assert reward == pytest.approx(math.sqrt(sum(float(g.square().sum()) for g in ppo_only[index])), rel=1e-5)
+        assert diversity == pytest.approx(math.sqrt(sum(float((e - g).square().sum()) for e, g in zip(
+            joint_grads, ppo_only[index], strict=True))), rel=1e-3)
+        norms = learner.joint_term.counters.take_norms()
+        assert norms["joint_grad_ratio"] == pytest.approx(diversity / reward)
         for old, new, grad in zip(before[index], learner._parameters, expected[index], strict=True):
             np.testing.assert_allclose((old - new.detach()).numpy(), grad.numpy(), rtol=2e-4, atol=1e-6)
     rows = (tmp_path / "lockstep.csv").read_text().splitlines()
     assert len(rows) == 2 and rows[1].split(",")[2:5] == ["0 1", "0 1", str(WEIGHT)]
+    record = dict(zip(rows[0].split(","), rows[1].split(","), strict=True))
+    assert float(record["logdet"]) == pytest.approx(math.log(float(record["det"])), rel=1e-4)
+    assert float(record["action_distance"]) > 0 and record["reward_grad_norm"] == ""  # norms come with the next step
 
 
 def test_a_learner_with_no_hub_steps_alone_on_its_share_and_counts_a_miss():
