@@ -215,16 +215,25 @@ class DiversityConfig(StrictModel):
     kernel: Literal["w2", "jsd"] = Field("w2", description="w2: Gaussian actions; jsd: discrete actions.")
     include_std: bool = Field(True, description="Include the std term of the 2-Wasserstein distance.")
     normalization: Literal["pooled", "per_state"] = Field(
-        "pooled", description="Variance normaliser of the w2 kernel. pooled: per action dim, the variance of "
-        "the means over all policies and states plus the mean action variance; per_state: the authors' code, "
-        "the variance across policies at each state (scale-free there). See docs/implementation_details.md."
+        "pooled", description="Variance normaliser of the w2 kernel. per_state: the authors' code (pdo/dse.py, "
+        "DSE.wd2), the variance across the M policies at each state (scale-free there); the PDO, DvD, DSE-UCB "
+        "and EDO-CS method configs set it (configs/methods/, issue 25), because under pooled the bandit "
+        "methods' joint term is 5e-8 to 2e-2 of PPO's gradient, below the floor of docs/methods/dvd.md "
+        "('Gradient ratio') until the policies are far apart. pooled: per action dim, the variance of the "
+        "means over all policies and states plus the mean action variance; its log det tells copies from "
+        "separated populations, but its det sits near the bound (~5e-8 at M = 5). It stays the default so "
+        "that configs naming no method file (the smoke configs, pdo demo's embedded one) and the tests written "
+        "against them run as before; it is the ablation's '-pooled-logdet' arm. See "
+        "docs/implementation_details.md ('Variance normalisation')."
     )
     beta: float = Field(0.99, gt=0, lt=1, description="Smoothing of the surrogate det(beta K + (1-beta) I).")
     objective: Literal["det", "logdet"] = Field(
         "logdet", description="What the diversity phase maximises: det(beta K + (1-beta) I), the paper's J_D and "
-        "what the authors' code maximises, or its log (same maximisers, gradient not scaled by det; the default, "
-        "since with pooled normalisation det sits near its bound, ~5e-8 at M = 5, where Adam's epsilon stalls "
-        "the det's steps; see docs/implementation_details.md)."
+        "the authors' code ((-det).backward() in pdo/server.py), which configs/methods/pdo.yaml uses with "
+        "per_state (issue 25); or its log (same maximisers, gradient not scaled by det), the pair of pooled: "
+        "there det sits near its bound, ~5e-8 at M = 5, where Adam's epsilon stalls det's steps (measured, "
+        "docs/implementation_details.md, 'Objective'). The default goes with the default pooled. The bandit "
+        "methods' joint term is always det."
     )
     learning_rate: float = Field(3e-4, gt=0, le=1, description="Adam learning rate of the diversity phase.")
     epochs: int = Field(5, ge=1, description="Gradient steps per auxiliary phase.")
