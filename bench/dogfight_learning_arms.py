@@ -8,11 +8,12 @@ Each arm is the final config (`configs/dogfight/_base.yaml`) with the later chan
 
 | arm | log std | entropy | dense terms | expert's wall guard | offensive starts |
 | --- | --- | --- | --- | --- | --- |
+| logstd | projected, from -0.5 | 0 | off | off | off |
+| dense | as above | 0 | on | off | off |
+| wall | as above | 0 | on | on | off |
+| starts (the final settings) | as above | 0 | on | on | 25% |
 | logstd-ent0.05 | projected, from -0.5 | 0.05 (the authors') | off | off | off |
-| logstd | projected, from -0.5 | 0.01 | off | off | off |
-| dense | as above | 0.01 | on | off | off |
-| wall | as above | 0.01 | on | on | off |
-| starts (the final settings) | as above | 0.01 | on | on | 25% |
+| logstd-ent0.01 | projected, from -0.5 | 0.01 | off | off | off |
 
 "Today's settings" (the clamp at std 1 from log std 0, entropy 0.05, potential shaping only, no wall
 guard) cannot be switched on from here, since the clamp is gone: they ran from the commit before
@@ -34,11 +35,12 @@ NO_DENSE = ["env.kwargs.w_attack=0", "env.kwargs.w_defend=0", "env.kwargs.w_boun
 NO_WALL = ["env.kwargs.expert.wall_guard_m=0"]
 NO_STARTS = ["env.kwargs.offensive_start_share=0"]
 ARMS: dict[str, list[str]] = {
-    "logstd-ent0.05": ["learner.ppo.ent_coef=0.05", *NO_DENSE, *NO_WALL, *NO_STARTS],
     "logstd": [*NO_DENSE, *NO_WALL, *NO_STARTS],
     "dense": [*NO_WALL, *NO_STARTS],
     "wall": NO_STARTS,
     "starts": [],
+    "logstd-ent0.05": ["learner.ppo.ent_coef=0.05", *NO_DENSE, *NO_WALL, *NO_STARTS],
+    "logstd-ent0.01": ["learner.ppo.ent_coef=0.01", *NO_DENSE, *NO_WALL, *NO_STARTS],
 }
 
 

@@ -330,9 +330,10 @@ def test_the_dense_terms_by_hand():
     boundary = 1 - (e.own.altitude - 1000.0) / 1500.0
     assert env.dense_terms(e) == pytest.approx((attack, defend, boundary))
     assert e.ata < 0.01 and e.threat_ata > math.radians(179) and boundary == pytest.approx(0.4667, abs=1e-3)
-    # the first step's dense reward is the same formula on the geometry after the step
+    # the first step's dense reward is the same formula on the geometry after the step:
+    # attack near 1, safety 0.5 * (1 - defend) near 0.5, boundary 2 * 0.47
     assert info["reward_dense"] == pytest.approx(reward - info["reward_eval"])
-    assert 0.9 - 0.5 * 0.01 - 2 * 0.5 < info["reward_dense"] < 1.0
+    assert info["reward_dense"] == pytest.approx(attack + 0.5 * (1 - defend) - 2 * boundary, abs=0.05)
 
 
 def test_the_dense_terms_stay_out_of_the_eval_reward_and_default_off():
@@ -342,8 +343,17 @@ def test_the_dense_terms_stay_out_of_the_eval_reward_and_default_off():
     _, _, _, _, default = _first_step(red, blue, reward_mode="shaped")
     assert default["reward_dense"] == 0.0
     _, reward, _, _, dense = _first_step(red, blue, reward_mode="shaped", **DENSE)
-    assert dense["reward_dense"] > 0.5 and reward == pytest.approx(dense["reward_eval"] + dense["reward_shaping"])
+    assert dense["reward_dense"] > 1.0 and reward == pytest.approx(dense["reward_eval"] + dense["reward_shaping"])
     assert dense["eval_reward"] == default["eval_reward"]
+
+
+def test_a_step_in_the_arena_is_worth_at_least_zero_before_the_boundary_term():
+    # head-on at 800 m: blue points straight at red, red at blue; far from every side
+    env = DogfightEnv(w_attack=0.0, w_defend=1.0, w_boundary=0.0)
+    env.reset(seed=0, options={"red": _ic(), "blue": _ic(north=800.0, heading=180.0)})
+    assert env.dense_terms(env.engagement)[1] > 0.99 and env._dense(env.engagement) >= 0.0
+    env.reset(seed=0, options={"red": _ic(), "blue": _ic(north=5000.0)})  # blue 5 km ahead, flying away
+    assert env._dense(env.engagement) == pytest.approx(1.0, abs=1e-3)
 
 
 def test_offensive_starts_put_red_behind_blue_and_leave_the_default_starts_alone():

@@ -10,9 +10,9 @@ population: 5
 env:
   id: pdo/Dogfight-v0
   # training: the paper's reward plus the potential-based shaping plus dense per-step terms that
-  # pay as long as red points at blue (attack), blue points at red (defend, negative) and red is
-  # near a side of the arena (boundary, negative), each about a lock's reward at its peak; a
-  # quarter of the starts put red behind blue. Measured per step in docs/dogfight.md (issue 24).
+  # pay as long as red points at blue (attack) and blue does not point at red (safety), and charge
+  # for nearing a side of the arena (boundary), each about a lock's reward at its peak; a quarter
+  # of the starts put red behind blue. Measured per step in docs/dogfight.md (issue 24).
   kwargs: {reward_mode: shaped, w_attack: 1.0, w_defend: 1.0, w_boundary: 1.0, offensive_start_share: 0.25}
   # fitness: the paper's reward (+1 lock, -1 locked, -1000 out) from the unchanged seeded starts
   eval_kwargs: {reward_mode: eval, offensive_start_share: 0.0}
@@ -30,11 +30,11 @@ learner:
     minibatch_size: 256
     update_epochs: 10
     clip_coef: 0.2
-    # the paper leaves the noise open: pbrl's initial log std (-0.5, std 0.61), an entropy bonus of
-    # 0.01 (at 0.05 it holds the std at its bound of 1, with which even the expert leaves the arena
-    # in half its episodes) and a bound of std 1 applied by projection, so it always trains
-    # (docs/dogfight.md, issue 24)
-    ent_coef: 0.01
+    # the paper leaves the noise open: pbrl's initial log std (-0.5, std 0.61), no entropy bonus (at
+    # 0.01 the log std rose from -0.5 to the bound of 0 in 0.5M steps; with std-1 noise even the
+    # expert leaves the arena in half its episodes) and a bound of std 1 applied by projection, so
+    # the log std always trains (docs/dogfight.md, issue 24; the authors' config has 0.05)
+    ent_coef: 0.0
     init_log_std: -0.5
     max_log_std: 0.0
     hidden_sizes: [128, 128]

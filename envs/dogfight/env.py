@@ -71,8 +71,10 @@ class DogfightEnv(gym.Env):
     - w_floor max(0, 1 - (altitude_red - floor) / floor_margin) - w_stall max(0, 1 - speed_red / stall_margin)``
     (the last two, 0 by default, make red's energy visible before it sinks into the floor).
     Shaped mode also adds the dense per-step terms of ``_dense`` (``w_attack``, ``w_defend``,
-    ``w_boundary``, 0 by default): they pay every step, so they change what is optimal, and
-    they exist for training only (in ``info["reward_dense"]``, part of ``reward_shaping``).
+    ``w_boundary``, 0 by default): attack pays for pointing at blue near it, safety (``1 -
+    defend``) for not being pointed at, and the boundary charges for nearing a side of the arena.
+    They pay every step, so they change what is optimal, and they exist for training only (in
+    ``info["reward_dense"]``, part of ``reward_shaping``).
     ``info["reward_eval"] + info["reward_shaping"] == reward`` always.
 
     ## Starting state
@@ -295,12 +297,16 @@ class DogfightEnv(gym.Env):
                 max(0.0, 1.0 - max(0.0, clearance) / self.boundary_margin_m))
 
     def _dense(self, e: Engagement) -> float:
-        """The dense reward: ``w_attack attack - w_defend defend - w_boundary boundary``. Not
-        potential-based: it pays while the geometry lasts, so at ``w = 1`` a near-lock pays about
-        what a lock does (docs/dogfight.md measures each term on scripted flights)."""
+        """The dense reward: ``w_attack attack + w_defend (1 - defend) - w_boundary boundary``.
+
+        Not potential-based: it pays while the geometry lasts, so at ``w = 1`` a near-lock pays
+        about what a lock does (docs/dogfight.md measures each term on scripted flights). Safety
+        is paid as ``1 - defend`` rather than charged as ``-defend`` so that a step in the arena
+        is worth at least 0 before the boundary term: charged, a red that blue points at earns
+        more by leaving the arena early than by flying on (measured, docs/dogfight.md)."""
         attack, defend, boundary = self.dense_terms(e)
         w_attack, w_defend, w_boundary = self.dense_weights
-        return w_attack * attack - w_defend * defend - w_boundary * boundary
+        return w_attack * attack + w_defend * (1.0 - defend) - w_boundary * boundary
 
     def step(self, action):
         if self._red is None:
