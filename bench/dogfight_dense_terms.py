@@ -6,7 +6,8 @@ reward it is meant to lead to (issue 24, item 2).
 Each red pilot flies seeded episodes in the default env against the expert; every step records
 the eval reward's lock term, the potential-based shaping (the default weights) and the dense terms
 of ``DogfightEnv.dense_terms`` before their weights: attack (red pointing at blue, near it),
-defend (blue pointing at red, near it) and boundary (red near a side of the arena). The table
+defend (blue pointing at red, near it: the env pays ``1 - defend`` as safety) and boundary (red
+near a side of the arena). The table
 gives each one's mean and mean absolute value per step, its value on the steps where red locks
 blue, and its sum over an episode.
 """
