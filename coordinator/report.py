@@ -10,7 +10,8 @@ figure: the best agent's return against env steps, mean +-1 std over seeds, a pa
 ``ablation`` (final max/min fitness, coverage and QD-score against the entries' values, and the
 same metrics' curves over env steps). Every report has a header (each run's state, env steps,
 wall time, config hash, package versions; the command that reproduces it), the learning dynamics
-(log det before and after each diversity phase, exploitations, the bandit's lambda) and, for the
+(log det before and after each diversity phase, exploitations, the bandit's lambda, and the diversity
+term's det, log det, action distance and gradient norms: report_dynamics) and, for the
 dogfight, four agents from distant archive cells flown for one episode each (a 3-D picture and a
 Tacview file each, in DIR/trajectories/). Unfinished or missing runs are listed and left out.
 The numbers come from pdo.coordinator.report_tables (pure), the pictures from report_figures.
@@ -37,6 +38,7 @@ from pdo.paper_results import (
 from pdo.runlog import read_rows
 
 from .report_archives import archive_seed, archives_section, trajectories_section
+from .report_dynamics import dynamics_section
 from .report_folder import Context, RunInfo, image_link, read_experiment
 from .report_tables import (
     Aggregate,
@@ -46,7 +48,6 @@ from .report_tables import (
     check_claims,
     check_trend,
     claim_sentences,
-    cumulative,
     digits,
     fmt,
     fmt_aggregate,
@@ -290,85 +291,6 @@ def ablation_section(ctx: Context) -> str:
                         f"  - {trend_sentence(check_trend(claim, ctx.results, task, ordered, ctx.values), axis)}"]
         out.append("")
     return "\n".join(out)
-
-
-# ---------------------------------------------------------------------- learning dynamics
-
-
-def _phases(info: RunInfo) -> list[dict]:
-    return read_rows(info.directory / "diversifier" / "phases.csv")
-
-
-def _exploit_curve(info: RunInfo) -> tuple[np.ndarray, np.ndarray]:
-    steps = [number(r.get("env_steps")) for path in sorted((info.directory / "learners").glob("*/exploits.csv"))
-             for r in read_rows(path)]
-    x, y = cumulative(steps)
-    end = max(info.summary.learner_env_steps) if info.summary and info.summary.learner_env_steps else None
-    xs, ys = [0.0, *x.tolist()], [0.0, *y.tolist()]
-    if end is not None and end > xs[-1]:
-        xs.append(float(end))
-        ys.append(ys[-1])
-    return np.asarray(xs), np.asarray(ys)
-
-
-def dynamics_section(ctx: Context, task: str) -> str:
-    from pdo.config import BANDIT_METHODS
-
-    from .report_figures import Line, Panel, panels_figure
-
-    logdets, exploits, lambdas = [], [], []
-    rows = []
-    for e in ctx.entries:
-        infos = [i for i in ctx.task_infos(task) if i.run.method == e and i.finished]
-        if not infos:
-            continue
-        phase_curves: dict[str, list] = {"before": [], "after": []}
-        gains, counts = [], []
-        for i in infos:
-            phases = _phases(i)
-            counts.append(len(phases))
-            for key, curves in phase_curves.items():
-                curves.append(last_per_x([p.get("round") for p in phases], [p.get(f"logdet_{key}") for p in phases]))
-            gains += [number(p.get("logdet_after")) - number(p.get("logdet_before")) for p in phases]
-        for key, curves in phase_curves.items():
-            b = band([c for c in curves if len(c[0])])
-            if len(b.x):
-                logdets.append(Line(f"{ctx.label(e)} {key}", b.x, b.mean, b.std, steps=False, colour_of=e,
-                                    dashed=key == "before"))
-        b = band([_exploit_curve(i) for i in infos])
-        if len(b.x):
-            exploits.append(Line(ctx.label(e), b.x, b.mean, b.std, colour_of=e))
-        bandit = all(i.config is not None and i.config.method in BANDIT_METHODS for i in infos)
-        if bandit:
-            curves = []
-            for i in infos:
-                r = read_rows(i.directory / "rounds.csv")
-                curves.append(last_per_x([x.get("round") for x in r], [x.get("lambda") for x in r]))
-            b = band([c for c in curves if len(c[0])])
-            if len(b.x):
-                lambdas.append(Line(ctx.label(e), b.x, b.mean, b.std, steps=False, colour_of=e))
-        summaries = [i.summary for i in infos if i.summary is not None]
-        rows.append([ctx.label(e), str(len(infos)),
-                     fmt_aggregate(aggregate(s.rounds for s in summaries), 1),
-                     fmt_aggregate(aggregate(counts), 1),
-                     fmt_aggregate(aggregate(gains), 3),
-                     fmt_aggregate(aggregate(s.exploitations for s in summaries), 1),
-                     "yes" if bandit else "no"])
-    panels = [Panel("log det before (dashed) and after each diversity phase", "round", "log det", logdets,
-                    note="no diversity phase"),
-              Panel("exploitations carried out", "env steps per learner", "cumulative", exploits,
-                    note="no exploitation"),
-              Panel("bandit's lambda", "round", "lambda", lambdas, note="no bandit method")]
-    path = panels_figure(panels, ctx.figures / f"dynamics-{task}.png", columns=3,
-                         title=f"{task}: learning dynamics (mean ± 1 std over seeds)")
-    table = markdown_table(["method", "seeds", "rounds", "diversity phases", "log det gain per phase",
-                            "exploitations", "bandit"], rows, [False, True, True, True, True, True, False])
-    return "\n".join([f"## Learning dynamics: {task}", "",
-                      "Not in the paper: the diversity phases' log det of the kernel over the M agents before and "
-                      "after each phase (diversifier/phases.csv), the exploitations the learners carried out "
-                      "(learners/*/exploits.csv, against the exploited learner's env steps) and the bandit's lambda "
-                      "per round (rounds.csv; DvD, DSE-UCB, EDO-CS).", "",
-                      image_link(ctx, path, "learning dynamics"), "", table, ""])
 
 
 # ---------------------------------------------------------------------- the command

@@ -35,6 +35,7 @@ class Panel:
     ylabel: str
     lines: list[Line] = field(default_factory=list)
     note: str = ""  # written in the panel when it has no lines
+    yscale: str = "linear"  # "log" for values that span decades (gradient norms); non-positive values not drawn
 
 
 def _colours(labels: Sequence[str]) -> dict[str, tuple]:
@@ -58,6 +59,8 @@ def panels_figure(panels: Sequence[Panel], path: Path, columns: int = 4, title: 
             if line.std is not None:
                 s = np.asarray(line.std, float)
                 ok = np.isfinite(s)
+                if panel.yscale == "log":  # a band reaching 0 has no place on a log axis: left out there
+                    ok &= y - s > 0
                 if ok.any() and line.steps:
                     ax.fill_between(x, np.where(ok, y - s, np.nan), np.where(ok, y + s, np.nan), color=colour,
                                     alpha=0.2, linewidth=0, step="post")
@@ -65,6 +68,8 @@ def panels_figure(panels: Sequence[Panel], path: Path, columns: int = 4, title: 
                     ax.errorbar(x[ok], y[ok], yerr=s[ok], fmt="none", ecolor=colour, capsize=3, alpha=0.7)
         if not panel.lines and panel.note:
             ax.text(0.5, 0.5, panel.note, ha="center", va="center", transform=ax.transAxes, fontsize=8, wrap=True)
+        if panel.lines and panel.yscale != "linear":
+            ax.set_yscale(panel.yscale, nonpositive="mask")
         ax.set_title(panel.title, fontsize=10)
         ax.set_xlabel(panel.xlabel)
         ax.set_ylabel(panel.ylabel)

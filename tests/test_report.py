@@ -385,3 +385,83 @@ def test_the_source_revision_is_the_checkouts_commit_and_says_when_it_was_change
     assert source_revision(tmp_path) == head + "-dirty"
     (tmp_path / "sub").mkdir()
     assert source_revision(tmp_path / "sub") == ""  # inside a repository, not a checkout of its own
+
+
+# ---------------------------------------------------------------------- the diversity term's diagnostics
+
+def _diagnostic_rows(steps, **columns):
+    """metrics.csv rows: min_learner_steps and each diagnostic column's values ('' where absent)."""
+    return [{"min_learner_steps": x, **{k: v[n] for k, v in columns.items()}} for n, x in enumerate(steps)]
+
+
+DIAGNOSTICS_SPEC = {"name": "fab-diag", "report": "table1", "tasks": ["pendulum"], "seeds": [0, 1],
+                    "methods": [{"name": "pdo", "config": "pdo-pendulum.yaml"},
+                                {"name": "dse-ucb", "config": "dse-ucb-pendulum.yaml"}],
+                    "set": ["budget.env_steps_per_learner=256"]}
+STEPS = [0, 128, 256]
+DIAGNOSTICS_COLUMNS = ("det", "logdet", "action_distance", "reward_grad_norm", "diversity_grad_norm")
+DIAGNOSTICS_METRICS = {  # PDO: the last phase's det, distance and objective norm; no reward term
+    "pendulum-pdo-s0": _diagnostic_rows(STEPS, det=["", 0.2, 0.3], logdet=["", -1.6, -1.2],
+                                        action_distance=["", 0.1, 0.4], diversity_grad_norm=["", 1.0, 3.0]),
+    "pendulum-pdo-s1": _diagnostic_rows(STEPS, det=["", 0.4, 0.5], logdet=["", -0.9, -0.7],
+                                        action_distance=["", 0.3, 0.6], diversity_grad_norm=["", 2.0, 5.0]),
+    # a bandit method whose term vanishes: det at the bound, the joint norm 1e-3 and 1e-4 of PPO's
+    "pendulum-dse-ucb-s0": _diagnostic_rows(STEPS, det=[5e-8, 5e-8, 6e-8], logdet=[-16.8, -16.8, -16.6],
+                                            action_distance=[0.01, 0.01, 0.02], reward_grad_norm=[2.0, 4.0, 0.0],
+                                            diversity_grad_norm=[2e-3, 4e-4, 0.0]),
+    "pendulum-dse-ucb-s1": _diagnostic_rows(STEPS, det=[5e-8, 5e-8, 5e-8], logdet=[-16.8, -16.8, -16.8],
+                                            action_distance=[0.01, 0.02, 0.03], reward_grad_norm=[1.0, "", 1.0],
+                                            diversity_grad_norm=[1e-3, 1e-3, 3e-3]),
+}
+
+
+def test_the_diagnostic_ratio_is_the_mean_of_the_rows_with_both_norms():
+    from pdo.coordinator.report_dynamics import grad_ratio
+
+    # rows 1 and 2: 2e-3 / 2 and 4e-4 / 4; row 3 has reward 0, row 4 no diversity norm: left out
+    rows = _diagnostic_rows([0, 1, 2, 3], reward_grad_norm=[2.0, 4.0, 0.0, 1.0],
+                            diversity_grad_norm=[2e-3, 4e-4, 5.0, ""])
+    assert grad_ratio(rows) == pytest.approx((1e-3 + 1e-4) / 2)
+    assert math.isnan(grad_ratio(_diagnostic_rows([0], diversity_grad_norm=[1.0])))  # PDO: no reward term
+
+
+def test_the_dynamics_figure_draws_the_diversity_terms_diagnostics(tmp_path):
+    from pdo.coordinator.report_dynamics import dynamics_panels
+    from pdo.coordinator.report_folder import Context, read_experiment
+    from pdo.runlog import RunLog
+
+    out = tmp_path / "fab"
+    _fabricate(out, DIAGNOSTICS_SPEC, {name: {"stats": _stats(0.0, 3, 0.0, 0.0)} for name in DIAGNOSTICS_METRICS})
+    for name, rows in DIAGNOSTICS_METRICS.items():
+        log = RunLog(out / "runs" / name / "metrics.csv", ("elapsed_s", "min_learner_steps", *DIAGNOSTICS_COLUMNS))
+        for row in rows:
+            log.write({"elapsed_s": 0, **row})
+        log.close()
+    the_plan, infos = read_experiment(out)
+    panels, rows = dynamics_panels(Context(the_plan, infos, out, out), "pendulum")
+    by_title = {p.title: p for p in panels}
+    det = {line.label: line for line in by_title["det(beta K + (1 - beta) I)"].lines}
+    assert det["pdo"].x.tolist() == [128, 256] and det["pdo"].y.tolist() == pytest.approx([0.3, 0.4])
+    assert det["dse-ucb"].y.tolist() == pytest.approx([5e-8, 5e-8, 5.5e-8])
+    distance = {line.label: line for line in by_title["mean pairwise action distance"].lines}
+    assert distance["pdo"].y.tolist() == pytest.approx([0.2, 0.5])
+    assert {line.label: line.y.tolist() for line in by_title["log det"].lines}["pdo"] == pytest.approx([-1.25, -0.95])
+    norms = by_title["gradient norm: diversity (solid), reward (dashed)"]
+    assert norms.yscale == "log"
+    lines = {line.label: line for line in norms.lines}
+    assert set(lines) == {"pdo diversity", "dse-ucb diversity", "dse-ucb reward"}  # PDO's phase has no reward term
+    assert lines["dse-ucb reward"].dashed and not lines["dse-ucb diversity"].dashed
+    # seed 1's row at 128 has no reward norm: its 1.0 at 0 holds; seed 0's 4.0 -> mean 2.5
+    assert lines["dse-ucb reward"].y.tolist() == pytest.approx([1.5, 2.5, 0.5])
+    table = {row[0]: row for row in rows}
+    # pdo: det run means 0.25 and 0.45, last distances 0.4 and 0.6, no reward term so no ratio
+    assert table["pdo"][7:] == ["0.35 ± 0.14", "0.500 ± 0.141", "–"]
+    # dse-ucb: det run means 5.33e-8 and 5e-8; ratios s0 (1e-3 + 1e-4) / 2 = 5.5e-4 (reward 0 left out),
+    # s1 (1e-3 + 3e-3) / 2 = 2e-3 (the row without a reward norm left out): 1.275e-3 ± 1.03e-3
+    assert table["dse-ucb"][7:] == ["5.2e-08 ± 2.4e-09", "0.025 ± 0.007", "0.0013 ± 0.001"]
+
+    assert report.main([str(out)]) == 0
+    text = (out / "report.md").read_text()
+    assert "| diversity / reward gradient (run mean) |" in text
+    assert (out / "figures" / "dynamics-pendulum.png").stat().st_size > 1000
+
