@@ -43,7 +43,7 @@ def collect_states(env: gym.Env, count: int, seed: int) -> np.ndarray:
 
 def fresh_agent(config: RunConfig, env: gym.Env, states: np.ndarray) -> dict[str, np.ndarray]:
     """A learner-state dict (policy weights and observation statistics) for an untrained agent."""
-    policy = build_policy(config, env.observation_space, env.action_space, aux_value=config.learner.algo == "ppg")
+    policy = build_policy(config, env.observation_space, env.action_space, aux_value=config.learner.phasic)
     normalizer = ObservationNormalizer(env.observation_space.shape, config.learner.ppo.obs_clip)
     normalizer.stats.update(states)
     agent = {f"policy.{k}": v.detach().numpy().copy() for k, v in policy.state_dict().items()}

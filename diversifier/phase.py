@@ -44,7 +44,7 @@ class PhaseResult:
 
 
 def policy_from_state(config: RunConfig, state: dict[str, np.ndarray], obs_space, action_space):
-    policy = build_policy(config, obs_space, action_space, aux_value=config.learner.algo == "ppg")
+    policy = build_policy(config, obs_space, action_space, aux_value=config.learner.phasic)
     weights = {k[len("policy."):]: torch.as_tensor(v) for k, v in state.items() if k.startswith("policy.")}
     policy.load_state_dict(weights)
     if hasattr(policy, "project_log_std_"):  # an older agent may sit above max_log_std (pdo/nets.py)

@@ -1,7 +1,9 @@
-"""DDES (Hong et al. 2018) on PPO: each minibatch loss gains ``-mean_i(alpha_i D(pi, pi'_i))``.
+"""DDES (Hong et al. 2018) on PPO or PPG: each policy minibatch loss gains ``-mean_i(alpha_i D(pi, pi'_i))``.
 
 The rules and their sources are in ``docs/methods/ddes.md``; the pure parts (buffer, distances,
-alpha schedules, loss term) in :mod:`.ddes`.
+alpha schedules, loss term) in :mod:`.ddes`. One mixin, :class:`DDESTerm`, over either base
+(``learner.ddes.base``): both route their clipped-objective minibatches through ``_ppo_loss``, PPG
+in its policy phase only, so its value epochs and auxiliary phase stay PPG's own.
 """
 
 from __future__ import annotations
@@ -14,22 +16,25 @@ import torch
 from pdo.config import RunConfig
 
 from .ddes import DistanceBasedAlpha, PerformanceBasedAlpha, PriorPolicyBuffer, ddes_loss
+from .ppg import PPGLearner
 from .ppo import PPOLearner, Rollout
 
 DDES_DIAGNOSTICS = ("ddes_alpha", "ddes_distance", "ddes_priors")
 
 
-class DDESLearner(PPOLearner):
-    """PPO plus the DDES term over a ring buffer of this learner's recent policies.
+class DDESTerm:
+    """The DDES term over a ring buffer of this learner's recent policies, mixed into a PPO-family
+    learner (first in the bases, so that its ``_ppo_loss`` and ``update`` wrap the learner's).
 
-    One iteration: PPO's epochs, each minibatch loss plus :func:`ddes_loss` once the buffer holds
-    a prior; then distance mode adapts ``alpha`` to the update's mean distance; then the updated
-    policy goes into the buffer (every ``refresh_interval`` iterations) with ``performance``, the
-    mean return of the episodes that ended in the rollout (the last known one when none ended).
+    One iteration: the base's update (PPO's epochs, or PPG's policy phase), each clipped-objective
+    minibatch loss plus :func:`ddes_loss` once the buffer holds a prior; then distance mode adapts
+    ``alpha`` to the update's mean distance; then the updated policy goes into the buffer (every
+    ``refresh_interval`` iterations) with ``performance``, the mean return of the episodes that
+    ended in the rollout (the last known one when none ended).
     Performance modes rank the priors' performances when the next update starts; until an
     episode has ended there is nothing to rank, so they store no prior before that.
 
-    Checkpoints (:func:`~pdo.learner.state.learner_state`) hold PPO's state only, by choice:
+    Checkpoints (:func:`~pdo.learner.state.learner_state`) hold the base's state only, by choice:
     neither the buffer nor ``alpha`` is saved (``learner/state.py`` has no place for entries of
     one learner kind). A resumed learner starts with an empty buffer, which refills over the next
     ``buffer_size * refresh_interval`` iterations, and with ``alpha = initial_alpha``.
@@ -91,3 +96,11 @@ class DDESLearner(PPOLearner):
         stats.update(ddes_alpha=math.nan if alpha is None else float(np.mean(alpha)), ddes_distance=distance,
                      ddes_priors=float(len(self.buffer)))
         return stats
+
+
+class DDESLearner(DDESTerm, PPOLearner):
+    """PPO plus the DDES term (``learner.ddes.base: ppo``)."""
+
+
+class DDESPPGLearner(DDESTerm, PPGLearner):
+    """PPG plus the DDES term in its policy phase (``learner.ddes.base: ppg``, the MuJoCo configs)."""

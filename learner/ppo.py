@@ -91,7 +91,7 @@ class PPOLearner:
         self.envs = make_vector_env(config, config.env.num_envs, seed)
         obs_space, action_space = self.envs.single_observation_space, self.envs.single_action_space
         self.discrete = isinstance(action_space, gym.spaces.Discrete)
-        self.policy = build_policy(config, obs_space, action_space, aux_value=config.learner.algo == "ppg")
+        self.policy = build_policy(config, obs_space, action_space, aux_value=config.learner.phasic)
         self.value = ValueNet(int(np.prod(obs_space.shape)), ppo.hidden_sizes, ppo.activation)
         self._parameters = [*self.policy.parameters(), *self.value.parameters()]
         # clipped as one vector (CleanRL) or each network on its own (the authors' pbrl), see _step

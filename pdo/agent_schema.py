@@ -44,7 +44,7 @@ class AgentSchema:
     def build(cls, config: RunConfig, obs_space: gym.Space, action_space: gym.Space) -> AgentSchema:
         ppo = config.learner.ppo
         obs_dim = int(np.prod(obs_space.shape))
-        policy = policy_layout(obs_dim, action_space, ppo.hidden_sizes, aux_value=config.learner.algo == "ppg")
+        policy = policy_layout(obs_dim, action_space, ppo.hidden_sizes, aux_value=config.learner.phasic)
         value = mlp_layout("net", obs_dim, ppo.hidden_sizes, 1)
         exact: dict[str, tuple[tuple[int, ...], str]] = {}
         for prefix, layout in (("policy", policy), ("value", value)):
@@ -58,7 +58,7 @@ class AgentSchema:
         exact["counters.env_steps"] = exact["counters.iteration"] = ((), "int64")
         exact["rng.numpy"] = ((37,), "uint8")
         parameters = tuple(shape for _, shape in [*policy, *value])
-        optimizers = ("optim", "aux_optim") if config.learner.algo == "ppg" else ("optim",)
+        optimizers = ("optim", "aux_optim") if config.learner.phasic else ("optim",)
         for optimizer in optimizers:  # one parameter group each
             exact[f"{optimizer}.lr"] = ((1,), "float64")
         return cls(exact, parameters, optimizers)

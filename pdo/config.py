@@ -131,8 +131,12 @@ class PPGConfig(StrictModel):
 
 
 class DDESConfig(StrictModel):
-    """DDES (Hong et al. 2018) on PPO: the loss gains -alpha E_{pi' in Pi'}[D(pi, pi')] over recent policies."""
+    """DDES (Hong et al. 2018): the policy loss gains -alpha E_{pi' in Pi'}[D(pi, pi')] over recent policies."""
 
+    base: Literal["ppo", "ppg"] = Field(
+        "ppo", description="The learner the term is added to: PPO's minibatch loss, or PPG's policy phase (its "
+        "value and auxiliary phases unchanged; learner.ppg applies). The MuJoCo configs use ppg, the paper's "
+        "'PPG for all parallel learners'.")
     buffer_size: int = Field(5, ge=1, le=100, description="Prior policies kept (Pi'), oldest evicted first.")
     refresh_interval: int = Field(1, ge=1, description="Policy iterations between copies into the buffer.")
     distance: Literal["kl", "reverse_kl", "mse"] = Field("kl", description="D(pi, pi') on the minibatch states.")
@@ -148,12 +152,17 @@ class DDESConfig(StrictModel):
 
 class LearnerConfig(StrictModel):
     algo: Literal["ppo", "ppg", "ddes"] = Field("ppo", description="Base on-policy algorithm of every learner "
-                                                "(ddes: PPO plus the DDES distance term).")
+                                                "(ddes: learner.ddes.base, PPO or PPG, plus the DDES distance term).")
     ppo: PPOConfig = Field(default_factory=PPOConfig, description="PPO hyperparameters (PPG uses them too).")
     ppg: PPGConfig = Field(default_factory=PPGConfig, description="PPG-only hyperparameters.")
     ddes: DDESConfig = Field(default_factory=DDESConfig, description="DDES-only hyperparameters.")
     eval_interval: int = Field(10, ge=1, description="Policy iterations between evaluations/submissions.")
     torch_threads: int = Field(1, ge=1, description="torch.set_num_threads in worker processes.")
+
+    @property
+    def phasic(self) -> bool:
+        """A PPG learner (plain or under DDES): its policy has the auxiliary value head, its state two Adams."""
+        return self.algo == "ppg" or (self.algo == "ddes" and self.ddes.base == "ppg")
 
 
 class ArchiveBounds(StrictModel):

@@ -36,7 +36,9 @@ def test_the_schema_is_the_networks_layout(path):
     obs_space, action_space = _spaces(config)
     schema = AgentSchema.build(config, obs_space, action_space)
     ppo = config.learner.ppo
-    policy = build_policy(config, obs_space, action_space, aux_value=config.learner.algo == "ppg")
+    learner = config.learner  # PPG, plain or under DDES, has the auxiliary value head
+    policy = build_policy(config, obs_space, action_space,
+                          aux_value=learner.algo == "ppg" or (learner.algo == "ddes" and learner.ddes.base == "ppg"))
     value = ValueNet(int(np.prod(obs_space.shape)), ppo.hidden_sizes, ppo.activation)
     for prefix, module in (("policy", policy), ("value", value)):
         real = {f"{prefix}.{k}": (tuple(t.shape), str(t.dtype).removeprefix("torch."))
@@ -46,9 +48,10 @@ def test_the_schema_is_the_networks_layout(path):
     assert schema.parameters == tuple(tuple(p.shape) for p in [*policy.parameters(), *value.parameters()])
 
 
-@pytest.mark.parametrize("name", ["ppo-pendulum", "ppg-pendulum"])
-def test_a_trained_learners_state_passes_the_schema_exactly(name):
-    config = load_config(ROOT / "configs" / "smoke" / f"{name}.yaml", ["budget.env_steps_per_learner=128"])
+@pytest.mark.parametrize(("name", "sets"), [("ppo-pendulum", []), ("ppg-pendulum", []),
+                                           ("ddes-hopper", ["learner.ddes.base=ppg"])])
+def test_a_trained_learners_state_passes_the_schema_exactly(name, sets):
+    config = load_config(ROOT / "configs" / "smoke" / f"{name}.yaml", ["budget.env_steps_per_learner=128", *sets])
     learner = make_learner(config, seed=0)
     try:
         learner.train_iteration()  # Adam's slots exist after the first step

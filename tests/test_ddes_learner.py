@@ -8,8 +8,11 @@ import torch
 
 import pdo
 from pdo.config import RunConfig
-from pdo.learner.ddes_learner import DDESLearner
+from pdo.config_loader import load_config
+from pdo.learner import ddes_learner
+from pdo.learner.ddes_learner import DDESLearner, DDESPPGLearner
 from pdo.learner.factory import make_learner
+from pdo.learner.ppg import PPGLearner
 from pdo.learner.ppo import DIAGNOSTICS, PPOLearner
 from pdo.learner.state import learner_state, load_checkpoint, load_learner_state, save_checkpoint
 
@@ -26,11 +29,12 @@ def _one_thread():
     torch.set_num_threads(threads)
 
 
-def _config(ddes=None, env="Pendulum-v1", num_envs=2, num_steps=32, minibatch=64, epochs=1, **ppo) -> RunConfig:
+def _config(ddes=None, env="Pendulum-v1", num_envs=2, num_steps=32, minibatch=64, epochs=1, ppg=None,
+            **ppo) -> RunConfig:
     return RunConfig(
         method="ddes", population=1, diversity={"enabled": False},
         env={"id": env, "num_envs": num_envs, "eval_episodes": 1},
-        learner={"algo": "ddes", "ddes": ddes or {},
+        learner={"algo": "ddes", "ddes": ddes or {}, "ppg": ppg or {},
                  "ppo": {"num_steps": num_steps, "minibatch_size": minibatch, "update_epochs": epochs,
                          "hidden_sizes": [16, 16], **ppo}},
         budget={"env_steps_per_learner": 100_000},
@@ -58,7 +62,56 @@ def _params(learner):
 
 def test_factory_builds_a_ddes_learner():
     learner = make_learner(_config(), seed=0)
-    assert isinstance(learner, DDESLearner)
+    assert isinstance(learner, DDESLearner) and not isinstance(learner, PPGLearner)
+    learner.close()
+    on_ppg = make_learner(_config({"base": "ppg"}), seed=0)
+    assert isinstance(on_ppg, DDESPPGLearner) and isinstance(on_ppg, PPGLearner)
+    assert on_ppg.policy.aux_head is not None and set(on_ppg.optimizers()) == {"optim", "aux_optim"}
+    on_ppg.close()
+
+
+@pytest.mark.parametrize("task", ["hopper", "walker2d", "ant", "humanoid"])
+def test_the_mujoco_ddes_configs_train_ppg_as_the_paper(task):
+    """'PPG for all parallel learners': DDES on the MuJoCo base's PPG settings."""
+    config = load_config(ROOT / "configs" / "mujoco" / f"{task}-ddes.yaml")
+    base = load_config(ROOT / "configs" / "mujoco" / f"{task}-pdo.yaml")
+    assert config.learner.algo == "ddes" and config.learner.ddes.base == "ppg" and config.learner.phasic
+    assert config.learner.ppg == base.learner.ppg and config.learner.ppo == base.learner.ppo
+
+
+def test_on_ppg_the_term_joins_the_policy_phase_only(monkeypatch):
+    """PPG's policy phase steps on its clipped objective plus the hand-written KL term; its value
+    epochs and auxiliary phase do not call the term (one call per policy minibatch)."""
+    alpha, epoch_pi = 0.7, 2
+    ppg = {"n_pi": 1, "epoch_pi": epoch_pi, "epoch_vf": 1, "epoch_aux": 1, "aux_minibatch_size": 64}
+    learner = DDESPPGLearner(_config({"initial_alpha": alpha, "base": "ppg"}, ppg=ppg), seed=0)
+    learner.train_iteration()
+    prior = learner.buffer[0].policy
+    _jitter(learner.policy)
+    rollout = learner.collect_rollout()
+    calls, steps = [], []
+    real = ddes_learner.ddes_loss
+    monkeypatch.setattr(ddes_learner, "ddes_loss", lambda *a, **k: calls.append(1) or real(*a, **k))
+
+    def spy(loss, optimizer=None):  # each step's gradient and optimiser; the weights stay as they are
+        steps.append((torch.autograd.grad(loss, _params(learner), allow_unused=True), optimizer))
+
+    learner._step = spy
+    stats = learner.update(rollout)
+    # epoch_pi policy steps (one full-batch minibatch each), one value step, one auxiliary step
+    assert len(calls) == epoch_pi and len(steps) == epoch_pi + 2
+    assert [o is learner.aux_optimizer for _, o in steps] == [False] * (epoch_pi + 1) + [True]
+    data = rollout.flat()
+    policy_loss, _ = PPOLearner._ppo_loss(learner, data, with_value=False)
+    term = -alpha * _kl_by_hand(learner.policy, prior, data["obs"])
+    expected = torch.autograd.grad(policy_loss + term, _params(learner), retain_graph=True, allow_unused=True)
+    for got, want in zip(steps[0][0], expected, strict=True):
+        if want is None:
+            assert got is None or float(got.abs().max()) == 0
+        else:
+            torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-6)
+    assert stats["ddes_distance"] == pytest.approx(float(term.detach()) / -alpha, rel=1e-5)
+    assert "aux_kl" in stats and stats["ddes_priors"] == 2
     learner.close()
 
 
