@@ -48,7 +48,8 @@ class RoundKeeper:
         self._announced = 0.0
         # the DvD methods' lambda, one bandit update per round (pdo/bandits.py); None for the others
         self.lambdas = (LambdaSchedule(make_bandit(config.bandit.algorithm, config.bandit.arms,
-                                                   np.random.default_rng(config.seed_for("bandit"))))
+                                                   np.random.default_rng(config.seed_for("bandit")),
+                                                   config.bandit.ucb_c))
                         if config.method in BANDIT_METHODS else None)
         self.bandit_reward: int | None = None  # the latest round's reward to the bandit
 

@@ -9,8 +9,9 @@ counts the updates, which is what both warm-ups count (not the picks):
   (ties: the lowest index, numpy's argmax).
 * :class:`UCB1` (DSE-UCB, EDO-CS): a warm-up list holding every arm twice, shuffled once at
   construction; the pick after update ``n`` is entry ``n`` of that list while ``n`` < its length,
-  then the argmax of ``mean_reward + sqrt(2 ln n / n_arm)`` (ties: the lowest index). As in the
-  authors' code, entry 0 is never used: the first arm in use is arm 0, before any update.
+  then the argmax of ``mean_reward + c sqrt(2 ln n / n_arm)`` (ties: the lowest index); ``c`` is
+  ``bandit.ucb_c``, 1 in the authors' code (``est = alpha / t + sqrt(2 log(choices) / t)``). As in
+  the authors' code, entry 0 is never used: the first arm in use is arm 0, before any update.
 
 Pure: numpy only, every draw from the ``rng`` given.
 """
@@ -72,6 +73,7 @@ class ThompsonSampling:
 class UCB1:
     arms: list[float]
     rng: np.random.Generator
+    c: float = 1.0  # the exploration bonus's factor (bandit.ucb_c)
     rewards: np.ndarray = field(init=False)
     pulls: np.ndarray = field(init=False)
     warmup_order: list[int] = field(init=False)
@@ -80,6 +82,8 @@ class UCB1:
 
     def __post_init__(self) -> None:
         self.arms = _check_arms(self.arms)
+        if not (math.isfinite(self.c) and self.c > 0):
+            raise ValueError(f"the UCB constant must be finite and positive, got {self.c}")
         self.rewards = np.zeros(len(self.arms), np.int64)
         self.pulls = np.zeros(len(self.arms), np.int64)
         order = np.repeat(np.arange(len(self.arms)), 2)
@@ -96,11 +100,11 @@ class UCB1:
         self.rewards[self.arm] += int(bool(reward))
 
     def scores(self) -> np.ndarray:
-        """mean reward + sqrt(2 ln n / n_arm); an arm never pulled scores +inf."""
+        """mean reward + c sqrt(2 ln n / n_arm); an arm never pulled scores +inf."""
         with np.errstate(divide="ignore", invalid="ignore"):
             means = np.where(self.pulls > 0, self.rewards / np.maximum(self.pulls, 1), 0.0)
-            bonus = np.where(self.pulls > 0, np.sqrt(2 * math.log(max(self.updates, 1)) / np.maximum(self.pulls, 1)),
-                             np.inf)
+            bonus = np.where(self.pulls > 0,
+                             self.c * np.sqrt(2 * math.log(max(self.updates, 1)) / np.maximum(self.pulls, 1)), np.inf)
         return means + bonus
 
     def choose(self) -> float:
@@ -118,11 +122,12 @@ class UCB1:
 Bandit = ThompsonSampling | UCB1
 
 
-def make_bandit(algorithm: str, arms: list[float], rng: np.random.Generator) -> Bandit:
+def make_bandit(algorithm: str, arms: list[float], rng: np.random.Generator, ucb_c: float = 1.0) -> Bandit:
+    """``ucb_c``: UCB's bonus factor (Thompson sampling has none)."""
     if algorithm == "thompson":
         return ThompsonSampling(arms, rng)
     if algorithm == "ucb":
-        return UCB1(arms, rng)
+        return UCB1(arms, rng, ucb_c)
     raise ValueError(f"unknown bandit {algorithm!r}; expected thompson or ucb")
 
 

@@ -277,7 +277,8 @@ class BanditConfig(StrictModel):
 
     algorithm: Literal["thompson", "ucb"] = Field("thompson", description="Bandit over the arms.")
     arms: list[float] = Field([0.0, 0.5], min_length=1, description="Candidate lambda values in [0, 1].")
-    ucb_c: float = Field(1.0, gt=0, description="UCB exploration constant.")
+    ucb_c: float = Field(1.0, gt=0, le=100, description="UCB: the factor c of the exploration bonus, mean reward "
+                         "+ c sqrt(2 ln n / n_arm); 1 is the authors' dse/bandit.py.")
 
     @field_validator("arms")
     @classmethod

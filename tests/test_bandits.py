@@ -73,6 +73,22 @@ def test_ucb_hand_worked_choice_after_the_warm_up():
     assert bandit.choose() == 0.0
 
 
+def test_ucb_c_scales_the_bonus_and_changes_the_choice():
+    """bandit.ucb_c: mean + c sqrt(2 ln n / n_arm); 1 is the authors' (the hand-worked case above)."""
+    arms, rng = [0.0, 0.5], np.random.default_rng(0)
+    for c, choice in ((1.0, 0.0), (0.5, 0.5), (3.0, 0.0)):  # at 1: 1.517 against 1.509
+        bandit = make_bandit("ucb", arms, rng, ucb_c=c)
+        bandit.updates, bandit.pulls[:], bandit.rewards[:] = 10, [2, 8], [0, 6]
+        # means 0 and 0.75; bonuses c sqrt(2 ln 10 / 2) = 1.517 c and c sqrt(2 ln 10 / 8) = 0.759 c
+        expected = [c * math.sqrt(math.log(10)), 0.75 + c * math.sqrt(math.log(10) / 4)]
+        assert bandit.scores() == pytest.approx(expected)
+        assert bandit.choose() == choice, c  # a larger c favours the arm pulled less
+    assert make_bandit("ucb", arms, rng).c == 1.0
+    for bad in (0.0, -1.0, math.inf):
+        with pytest.raises(ValueError, match="UCB constant"):
+            UCB1(arms, rng, bad)
+
+
 def test_lambda_is_zero_until_the_second_round_and_rewarded_by_the_best_fitness_gain():
     schedule = LambdaSchedule(ThompsonSampling([0.0, 0.5], np.random.default_rng(2)))
     assert schedule.round([1.0, 3.0]) == 0.0 and schedule.bandit.updates == 0

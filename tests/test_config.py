@@ -54,6 +54,8 @@ def test_paper_hyperparameters():
     assert hopper.exploitation.start_steps == 200_000 and hopper.exploitation.interval_steps is None
     assert hopper.diversity_selection == "top"
     assert load_config(CONFIGS / "dogfight/dvd.yaml").bandit.algorithm == "thompson"
+    ucb = load_config(CONFIGS / "dogfight/dse-ucb.yaml").bandit
+    assert ucb.algorithm == "ucb" and ucb.ucb_c == 1.0  # the authors' dse/bandit.py: + sqrt(2 ln n / t)
     assert load_config(CONFIGS / "dogfight/edo-cs.yaml").exploitation.selection == "clustered"
 
 
@@ -79,6 +81,7 @@ def _write(tmp_path, text, name="c.yaml"):
         ("method: pbt", "diversity.enabled: false"),
         ("env: {num_envs: 1}\nlearner: {ppo: {num_steps: 8, minibatch_size: 64}}", "minibatch_size"),
         ("bandit: {arms: [0.0, 2.0]}", "bandit.arms"),
+        ("bandit: {ucb_c: 0}", "bandit.ucb_c"),
         ("surprise: 1", "surprise"),
     ],
 )

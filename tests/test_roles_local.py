@@ -256,3 +256,16 @@ def test_agents_of_another_layout_are_refused_and_skipped_where_they_got_in(syst
         diversifier.close()
         for learner in learners:
             learner.close()
+
+
+@pytest.mark.parametrize("c", [1.0, 2.5])
+def test_the_round_keepers_ucb_bandit_takes_the_configs_constant(tmp_path, c):
+    config = RunConfig.model_validate(CONFIG.model_dump() | {"method": "dse_ucb", "diversity": {"enabled": False},
+                                                             "bandit": {"algorithm": "ucb", "ucb_c": c}})
+    bus = LocalBus()
+    try:
+        ports = connect(bus, "coordinator", KEYS, handlers={"status": lambda *_: None, "join": lambda *_: None})
+        keeper = RoundKeeper(config, ports, tmp_path, lambda *args: None)
+        assert keeper.lambdas.bandit.c == c
+    finally:
+        bus.close()
