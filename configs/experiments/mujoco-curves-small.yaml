@@ -1,6 +1,6 @@
 # The MuJoCo curves' twin for a 2-core machine, under 90 minutes: Hopper only, 3 seeds, M = 3 (the
 # paper: 5), 81,920 env steps per learner (the paper: 1e6): about 60 minutes, scaled from the
-# measured wall times of docs/experiments.md. Exploitation from 20,480 steps (the paper's 2e5 scaled
+# measured wall times of docs/experiments.md. Exploitation from 20,480 steps (the public code's 2e5 scaled
 # by a tenth).
 name: mujoco-curves-small
 description: >-

@@ -32,5 +32,7 @@ diversity:
   learning_rate: 3.0e-4
   epochs: 5
   states_per_batch: 256
-exploitation: {start_steps: 200000}  # public code: start_exploit_timestep 2e5, then every round
+# public code: start_exploit_timestep 2e5 (train_pdo_mujoco.py), then every round; the paper's text implies
+# the dogfight's 6e5 (docs/implementation_details.md, "Configs")
+exploitation: {start_steps: 200000}
 budget: {env_steps_per_learner: 1000000}
