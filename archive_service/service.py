@@ -12,6 +12,7 @@ from pdo.agent_schema import AgentSchema
 from pdo.bus import Bus
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
+from pdo.protocol import ArchiveStatsReply
 from pdo.run_lock import RunLock
 from pdo.wiring import connect
 
@@ -40,7 +41,8 @@ class ArchiveService:
             self.lock.release()
             raise
         book = self.book
-        self._stats_json = protocol.to_json(book.stats()).encode()  # before the port that reads it exists
+        self.ports = None
+        self._stats_json = protocol.to_json(self.stats()).encode()  # before the port that reads it exists
         self.ports = connect(bus, "archive", RunKeys(config.run_id), handlers={
             "submit": self._submit,
             "stats": lambda: self._stats_json,  # answered on the transport's thread, never queued
@@ -61,9 +63,14 @@ class ArchiveService:
             log.exception("archive: the stats could not be computed")
         return replies
 
+    def stats(self) -> ArchiveStatsReply:
+        """The book's stats, with the submissions the transport refused for their sender."""
+        refused = self.ports.server.misattributed if self.ports is not None else 0
+        return self.book.stats().model_copy(update={"num_misattributed": refused})
+
     def _refresh_stats(self) -> None:
         """The stats reply as JSON bytes, swapped in whole (the transport's thread reads it)."""
-        self._stats_json = protocol.to_json(self.book.stats()).encode()
+        self._stats_json = protocol.to_json(self.stats()).encode()
 
     def poll(self, timeout: float = 0.0) -> bool:
         """Answer what is queued (waiting up to ``timeout``), then housekeeping; False once told to stop."""
@@ -82,7 +89,9 @@ class ArchiveService:
         if now - self._last_stats >= 1.0:
             self._last_stats = now
             try:
-                self.ports.stats_out.put(self.book.stats())
+                stats = self.stats()
+                self._stats_json = protocol.to_json(stats).encode()  # counts the refusals that changed no elite
+                self.ports.stats_out.put(stats)
             except Exception:
                 log.exception("archive: the stats could not be published")
         return True

@@ -88,7 +88,8 @@ def main() -> None:
                     submission = AgentSubmission(request_id=name, info=EliteInfo(id=name, fitness=0.0, learner=index),
                                                  state=state)
                     try:
-                        if request(session, keys.archive_submit, submission, SubmitReply, timeout=30.0).inserted:
+                        own = keys.archive_submit_from("learner", index)  # the key names the sender
+                        if request(session, own, submission, SubmitReply, timeout=30.0).inserted:
                             acknowledged[index].append(name)
                     except TransportError:
                         refused[0] += 1

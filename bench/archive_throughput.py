@@ -157,14 +157,15 @@ def main() -> None:
     assert protocol.encode(check) == payload  # a spliced payload is exactly what a learner would send
 
     def to_archive(session, i: int) -> None:
-        _send(session, keys.archive_submit, spliced.next()[0])
+        _send(session, keys.archive_submit_from("learner", 0), spliced.next()[0])  # the spliced agent's learner
 
     def to_bare(session, i: int) -> None:
         _send(session, BARE_KEY, spliced.next()[0])
 
     def encoding_to_archive(session, i: int) -> None:
         info = EliteInfo(id=uuid.uuid4().hex, fitness=float(rng.normal()), learner=i)
-        request(session, keys.archive_submit, AgentSubmission(request_id=info.id, info=info, state=state),
+        request(session, keys.archive_submit_from("learner", i), AgentSubmission(request_id=info.id, info=info,
+                                                                                  state=state),
                 SubmitReply, timeout=30.0)
 
     router = open_router(config.zenoh)

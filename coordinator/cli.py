@@ -118,6 +118,9 @@ def status(args: argparse.Namespace) -> int:
             print(f"{actor['role']:<12}{actor['index']:>6}  {actor['host']:<16}{actor['pid']:>8}"
                   f"{alive:>7}{actor['env_steps']:>11}{fitness:>10}{actor['restarts']:>10}{heard:>10}")
         _print_method_state(data)
+        if data.get("misattributed"):
+            print(f"dropped {data['misattributed']} per-learner message(s) whose body named another learner than "
+                  "their key (docs/security.md)")
         return 0
     finally:
         session.close()

@@ -73,6 +73,10 @@ class HubThread:
                             mean_step_wait_s=float(np.mean(waits)) if waits else None,
                             last_members=last.members if last else [], last_answered=last.answered if last else [])
 
+    def misattributed(self) -> int:
+        """Lockstep messages dropped because their body named another learner than their key."""
+        return self.ports.obs.misattributed + self.ports.outputs.misattributed
+
     def take_diagnostics(self) -> dict[str, float]:
         """Means over the steps closed since the last call (a name none of them had is left out)."""
         taken, self._since = self._since, {name: [] for name in DIAGNOSTICS}

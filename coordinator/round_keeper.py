@@ -19,7 +19,8 @@ import numpy as np
 from pdo.bandits import LambdaSchedule, make_bandit
 from pdo.bus import TransportError
 from pdo.config import BANDIT_METHODS, RunConfig
-from pdo.protocol import ArchiveStatsReply, BanditInfo, Command, RoundStatus, SelectRequest
+from pdo.identity import by_learner
+from pdo.protocol import ArchiveStatsReply, BanditInfo, Command, LearnerStatus, RoundStatus, SelectRequest
 from pdo.runlog import RunLog, read_rows
 from pdo.wiring import Ports
 
@@ -80,16 +81,20 @@ class RoundKeeper:
     def population(self) -> int:
         return self.schedule.population
 
+    def statuses(self) -> dict[int, LearnerStatus]:
+        """The newest status per learner, by the index its key names (the login's), never its body's."""
+        return by_learner(self.ports.statuses.snapshot())
+
     def learner_steps(self) -> dict[int, int]:
-        return {s.learner: s.env_steps for s in self.ports.statuses.snapshot().values()}
+        return {index: s.env_steps for index, s in self.statuses().items()}
 
     def update(self, announce_every: float | None = 1.0) -> Round | None:
         """Count a round when every learner has reported a new evaluation; exploit when it says so.
 
         ``RoundStatus`` goes out on a new round, and every ``announce_every`` seconds besides (a
         late subscriber learns it too); None: only on a new round."""
-        reports = {s.learner: LearnerReport(s.evaluations, s.env_steps, s.fitness, s.finished)
-                   for s in self.ports.statuses.snapshot().values()}
+        reports = {index: LearnerReport(s.evaluations, s.env_steps, s.fitness, s.finished)
+                   for index, s in self.statuses().items()}
         # a joiner beyond M counts from its first report on (one that never reports holds no round),
         # and only next to the others: rounds wait for every index below the largest
         while self.schedule.population in reports and self.schedule.population < self.config.max_population:

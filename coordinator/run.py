@@ -31,6 +31,7 @@ from pdo import access
 from pdo.bus import TransportError
 from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.config_loader import save_config
+from pdo.identity import by_learner
 from pdo.keys import RunKeys
 from pdo.protocol import (
     DIAGNOSTICS,
@@ -330,9 +331,8 @@ class Coordinator:
     # ------------------------------------------------------------------ views
 
     def run_status(self) -> RunStatus:
-        statuses = {s.learner: s for s in self.ports.statuses.snapshot().values()}
-        ages = {int(key.split("/")[-2]): age for key, age in self.ports.statuses.ages().items()
-                if key.split("/")[-2].isdigit()}
+        statuses = self.keeper.statuses()  # by the index of their keys, never their bodies'
+        ages = by_learner(self.ports.statuses.ages())
         actors = []
         for (role, index), worker in sorted(self.supervisor.workers.items()):
             status = statuses.get(index) if role == "learner" else None
@@ -348,7 +348,17 @@ class Coordinator:
                                       ages))
         return RunStatus(run_id=self.config.run_id, method=self.config.method, started_at=self.started,
                          elapsed_s=time.time() - self.started, actors=actors, bandit=self.keeper.bandit_info(),
-                         lockstep=self.hub.info() if self.hub is not None else None)
+                         lockstep=self.hub.info() if self.hub is not None else None,
+                         misattributed=self.misattributed())
+
+    def misattributed(self) -> int:
+        """Per-learner messages dropped anywhere in the run because their body named another learner
+        than their key: here, at the lockstep hub, the diversifier (its latest status) and the archive."""
+        phases = self.ports.diversifier.snapshot().values()
+        return (self.ports.statuses.misattributed + self.ports.exploits.misattributed
+                + (self.hub.misattributed() if self.hub is not None else 0)
+                + max((p.misattributed for p in phases), default=0)
+                + (self.keeper.stats.num_misattributed if self.keeper.stats is not None else 0))
 
     def _heard(self, actor: ActorInfo, ages: dict[int, float]) -> ActorInfo:
         """A learner's last-heard age, and a stall flag when it is alive but silent too long."""

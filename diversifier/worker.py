@@ -140,7 +140,7 @@ class DiversifierWorker:
             phase=self.phase, round=owed.round, rounds_skipped=owed.skipped, started_at=started, ended_at=ended,
             agents=[e.info.id for e in elites], logdet_before=result.logdet_before,
             logdet_after=result.logdet_after, submitted=submitted, inserted=inserted, grad_norm=grad_norm,
-            distance_after=result.distance_after)
+            distance_after=result.distance_after, misattributed=self.ports.states.misattributed)
         self.ports.status.put(self.last_status)
         self.phases.write({
             "phase": self.phase, "round": owed.round, "rounds_skipped": owed.skipped, "phases_due": owed.phases_due,

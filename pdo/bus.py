@@ -8,6 +8,10 @@ Two implementations share this interface and its semantics:
   fails with :class:`TransportError`. Messages are encoded on the way in and decoded on the way
   out, as on the wire, so no role ever shares an object with another.
 
+Every receiving port (inbox, latest, batched queryable) drops and counts a message whose body
+names another sender than its key (:mod:`pdo.identity`): the key, which the run's ACL ties to a
+login, is the sender's identity.
+
 Queries are answered on the serving role's own thread (``QueryServer.poll``), so the state behind
 a handler needs no lock. On the in-process bus a query asked from the server's own thread (the
 serial runner: one thread for every role) is answered at once, inline.
@@ -25,7 +29,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable
 from typing import Generic, Protocol, TypeVar
 
-from . import protocol
+from . import identity, protocol
 from .protocol import ErrorReply, Message, ProtocolError
 
 log = logging.getLogger(__name__)
@@ -115,6 +119,7 @@ class QueryServer:
         self._queryables: list[Closeable] = []
         self._entries: list[tuple[str, Handler, bool]] = []
         self._batched: list[tuple[Callable, Callable]] = []
+        self.misattributed = 0  # requests whose body named another sender than their key (pdo/identity.py)
 
     def _declare(self, key: str, tag: tuple[str, int]) -> None:
         self._queryables.append(self._declare_on(key, lambda q: self._queue.put((tag, q))))
@@ -161,12 +166,20 @@ class QueryServer:
             self._answer_batch(queries, *self._batched[index])
         return len(pending)
 
-    @staticmethod
-    def _answer_batch(queries: list[IncomingQuery], decode: Callable, handle: Callable) -> None:
+    def _attributed(self, request: Message | None, key: str) -> Message | None:
+        """``request`` if its body names the sender its key names; ValueError (refused) otherwise."""
+        problem = None if request is None else identity.disagreement(key, request)
+        if problem is not None:
+            self.misattributed += 1
+            log.warning("refused a request: %s", problem)
+            raise ValueError(problem)
+        return request
+
+    def _answer_batch(self, queries: list[IncomingQuery], decode: Callable, handle: Callable) -> None:
         accepted, requests, refused = [], [], []
         for query in queries:
             try:
-                requests.append(decode(query.payload))
+                requests.append(self._attributed(decode(query.payload), query.key))
                 accepted.append(query)
             except (ValueError, ProtocolError) as exc:
                 refused.append((query, ErrorReply(error=str(exc) or type(exc).__name__)))
@@ -209,8 +222,19 @@ class QueryServer:
             query.finish()
 
 
+def _misattributed(key: str, message: Message) -> bool:
+    """Whether ``message`` names another sender than ``key`` does (logged; the caller drops it)."""
+    problem = identity.disagreement(key, message)
+    if problem is not None:
+        log.warning("dropped a message: %s", problem)
+    return problem is not None
+
+
 class Latest(Generic[M]):
-    """The newest decoded message per concrete key of a subscription (a ring of one per key)."""
+    """The newest decoded message per concrete key of a subscription (a ring of one per key).
+
+    A message whose body names another sender than its key is dropped and counted in
+    ``misattributed`` (pdo/identity.py): it neither replaces the key's message nor refreshes its age."""
 
     def __init__(self, expected: type[M]) -> None:
         self._lock = threading.Lock()
@@ -218,12 +242,16 @@ class Latest(Generic[M]):
         self._received: dict[str, float] = {}  # monotonic time of each key's newest message
         self._expected = expected
         self._close: Callable[[], None] = lambda: None
+        self.misattributed = 0
 
     def offer(self, key: str, data: bytes) -> None:
         try:
             message = protocol.decode(data, self._expected)
         except ProtocolError:
             log.warning("dropped a malformed %s on %s", self._expected.TYPE, key)
+            return
+        if _misattributed(key, message):
+            self.misattributed += 1
             return
         with self._lock:
             self._values[key] = message
@@ -244,20 +272,27 @@ class Latest(Generic[M]):
 
 
 class Inbox(Generic[M]):
-    """A FIFO of one message type from a subscription; ``drain()`` returns what arrived, decoded."""
+    """A FIFO of one message type from a subscription; ``drain()`` returns what arrived, decoded.
+    A message whose body names another sender than its key is dropped and counted in ``misattributed``."""
 
     def __init__(self, expected: type[M], receive: Callable[[], tuple[str, bytes] | None],
                  close: Callable[[], None]) -> None:
         self._expected, self._receive, self._close = expected, receive, close
+        self.misattributed = 0
 
     def drain(self) -> list[M]:
         messages = []
         while (item := self._receive()) is not None:
             key, data = item
             try:
-                messages.append(protocol.decode(data, self._expected))
+                message = protocol.decode(data, self._expected)
             except ProtocolError as exc:
                 log.warning("dropped a malformed %s on %s: %s", self._expected.TYPE, key, exc)
+                continue
+            if _misattributed(key, message):
+                self.misattributed += 1
+                continue
+            messages.append(message)
         return messages
 
     def close(self) -> None:

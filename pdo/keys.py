@@ -48,6 +48,18 @@ class RunKeys:
         """Query: AgentSubmission -> SubmitReply (acknowledged, so nothing is lost)."""
         return f"{self.prefix}/archive/submit"
 
+    def archive_submit_from(self, role: str, index: int = 0) -> str:
+        """Query: the submissions of one sender (``learner``, ``diversifier``): the key names the
+        sender, so that the router's ACL proves who submitted (pdo/identity.py)."""
+        if role not in ROLES:
+            raise ValueError(f"unknown role {role!r}; expected one of {', '.join(ROLES)}")
+        return f"{self.archive_submit}/{role}/{_chunk(index, 'index')}"
+
+    @property
+    def archive_submit_any(self) -> str:
+        """The archive's queryable for every sender's key, the bare ``archive_submit`` included."""
+        return f"{self.archive_submit}/**"
+
     @property
     def archive_stats(self) -> str:
         """Query: JSON ArchiveStatsReply; also published after every change."""

@@ -160,6 +160,8 @@ class ArchiveStatsReply(Message):
     mean_fitness: float | None = None
     num_submissions: int = Field(0, ge=0)
     num_inserted: int = Field(0, ge=0)
+    num_misattributed: int = Field(0, ge=0, description="Submissions refused because their body named another "
+                                   "sender than their key (pdo/identity.py).")
     time: float = 0.0
 
     @field_validator("qd_score", "qd_score_raw", "qd_offset", "max_fitness", "min_fitness", "mean_fitness", "time")
@@ -330,6 +332,8 @@ class DiversifierStatus(Message):
     inserted: int = Field(0, ge=0)
     grad_norm: float | None = Field(None, description="The objective's gradient norm, mean over the phase's steps.")
     distance_after: float | None = Field(None, description="Mean pairwise action distance after the phase.")
+    misattributed: int = Field(0, ge=0, description="State samples dropped because their body named another "
+                               "learner than their key (pdo/identity.py).")
 
 
 # ---------------------------------------------------------------- DvD lockstep
@@ -501,6 +505,9 @@ class RunStatus(Message):
     actors: list[ActorInfo] = Field(default_factory=list)
     bandit: BanditInfo | None = None
     lockstep: LockstepInfo | None = None
+    misattributed: int = Field(0, ge=0, description="Per-learner messages (statuses, exploit reports, state "
+                               "samples, submissions, lockstep) dropped because their body named another learner "
+                               "than their key and login (pdo/identity.py).")
 
 
 # ---------------------------------------------------------------- encode / decode

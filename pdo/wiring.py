@@ -19,6 +19,7 @@ Port kinds:
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -72,10 +73,7 @@ def _run(fn: Callable[[RunKeys], str]) -> KeyFn:
     return lambda keys, index, **_: fn(keys)
 
 
-_ASK_ARCHIVE = (
-    Port("submit", "ask", _run(lambda k: k.archive_submit), AgentSubmission, SubmitReply),
-    Port("select", "ask", _run(lambda k: k.archive_select), SelectRequest, EliteBatchReply),
-)
+_SELECT = Port("select", "ask", _run(lambda k: k.archive_select), SelectRequest, EliteBatchReply)
 
 WIRING: dict[str, tuple[Port, ...]] = {
     "learner": (
@@ -83,7 +81,10 @@ WIRING: dict[str, tuple[Port, ...]] = {
         Port("states", "publish", _learner(RunKeys.learner_states), StateSample),
         Port("exploits", "publish", _learner(RunKeys.learner_exploits), ExploitReport),
         Port("commands", "inbox", _learner(RunKeys.learner_command), Command, capacity=64),
-        *_ASK_ARCHIVE,
+        # each sender submits on a key of its own: the key (and the login) is its identity
+        Port("submit", "ask", _learner(lambda k, i: k.archive_submit_from("learner", i)), AgentSubmission,
+             SubmitReply),
+        _SELECT,
         Port("elite", "ask", lambda keys, index, elite_id: keys.archive_elite(elite_id), None, EliteBatchReply),
     ),
     "diversifier": (
@@ -91,10 +92,11 @@ WIRING: dict[str, tuple[Port, ...]] = {
         Port("rounds", "latest", _run(lambda k: k.coordinator_round), RoundStatus),
         Port("status", "publish", _run(lambda k: k.diversifier_status), DiversifierStatus),
         Port("commands", "inbox", _run(lambda k: k.diversifier_command), Command, capacity=16),
-        *_ASK_ARCHIVE,
+        Port("submit", "ask", _run(lambda k: k.archive_submit_from("diversifier")), AgentSubmission, SubmitReply),
+        _SELECT,
     ),
     "archive": (
-        Port("submit", "serve_batched", _run(lambda k: k.archive_submit), AgentSubmission, SubmitReply),
+        Port("submit", "serve_batched", _run(lambda k: k.archive_submit_any), AgentSubmission, SubmitReply),
         Port("stats", "serve_now", _run(lambda k: k.archive_stats), None, ArchiveStatsReply),
         Port("elites", "serve_json", _run(lambda k: k.archive_elites), None, EliteListing),
         Port("elite", "serve", _run(lambda k: k.archive_elite_any), None, EliteBatchReply),
@@ -232,7 +234,7 @@ def table() -> str:
     for role, ports in WIRING.items():
         for port in ports:
             args = {"elite_id": "ID"} if port.name == "elite" and port.kind == "ask" else {}
-            key = port.key(keys, 0, **args).replace("/learner/0/", "/learner/<i>/")
+            key = re.sub(r"/learner/0(?=/|$)", "/learner/<i>", port.key(keys, 0, **args))
             message = port.message.__name__ if port.message else "-"
             reply = port.reply.__name__ if port.reply else ""
             lines.append(f"| {role} | {port.name} | {port.kind} | `{key}` | {message} | {reply} |")

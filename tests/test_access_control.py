@@ -59,7 +59,14 @@ def test_the_acl_gives_each_role_its_own_keys_only():
     assert viewer == {("ingress", "query"), ("egress", "reply")}
     for key in (keys.archive_stats, keys.archive_elites, keys.archive_elite("e1"), keys.coordinator_status):
         assert _allowed(acl, "user viewer", "ingress", "query", key)
-    assert not _allowed(acl, "user viewer", "ingress", "query", keys.archive_submit)
+    for sender in (keys.archive_submit, keys.archive_submit_from("learner", 0)):
+        assert not _allowed(acl, "user viewer", "ingress", "query", sender)
+    # each learner submits on its own key only (the key is its identity, pdo/identity.py)
+    assert _allowed(acl, "user learner-0", "ingress", "query", keys.archive_submit_from("learner", 0))
+    for other in (keys.archive_submit_from("learner", 1), keys.archive_submit_from("diversifier"),
+                  keys.archive_submit):
+        assert not _allowed(acl, "user learner-0", "ingress", "query", other)
+    assert _allowed(acl, "user diversifier", "ingress", "query", keys.archive_submit_from("diversifier"))
     assert _allowed(acl, "user archive", "ingress", "liveliness_token", keys.alive("archive"))
     assert not _allowed(acl, "user archive", "ingress", "liveliness_token", keys.alive("coordinator"))
     assert not _allowed(acl, "user learner-1", "ingress", "liveliness_token", keys.alive("learner", 0))
@@ -122,13 +129,13 @@ def test_a_viewer_may_read_the_archive_but_not_submit_to_it_or_stop_it(run):
         served.append(str(query.key_expr))
         query.reply(query.key_expr, protocol.to_json(STATS).encode())
 
-    queryables = [archive.declare_queryable(key, answer) for key in (keys.archive_stats, keys.archive_submit)]
+    queryables = [archive.declare_queryable(key, answer) for key in (keys.archive_stats, keys.archive_submit_any)]
     commands = archive.declare_subscriber(keys.archive_command, zenoh.handlers.FifoChannel(16))
     viewer, learner = run.client("viewer"), run.client("learner", 0)
     assert _until(lambda: _answers(viewer, keys.archive_stats))  # a viewer reads
-    assert _answers(learner, keys.archive_submit)  # a learner submits
+    assert _answers(learner, keys.archive_submit_from("learner", 0))  # a learner submits
     served.clear()
-    assert not _answers(viewer, keys.archive_submit) and served == []  # never reached the archive
+    assert not _answers(viewer, keys.archive_submit_from("learner", 0)) and served == []  # never reached the archive
     viewer.put(keys.archive_command, protocol.encode(Command(action="stop")))
     time.sleep(0.5)
     assert commands.try_recv() is None
@@ -188,9 +195,9 @@ def test_over_tls_each_roles_certificate_is_its_identity(tmp_path, free_port, mo
     try:
         archive, viewer, learner = client("archive"), client("viewer"), client("learner")
         queryables = [archive.declare_queryable(k, lambda q: q.reply(q.key_expr, protocol.to_json(STATS).encode()))
-                      for k in (keys.archive_stats, keys.archive_submit)]
-        assert _until(lambda: _answers(learner, keys.archive_submit))
-        assert _answers(viewer, keys.archive_stats) and not _answers(viewer, keys.archive_submit)
+                      for k in (keys.archive_stats, keys.archive_submit_any)]
+        assert _until(lambda: _answers(learner, keys.archive_submit_from("learner", 3)))  # a certificate: any index
+        assert _answers(viewer, keys.archive_stats) and not _answers(viewer, keys.archive_submit_from("learner", 0))
         assert not _answers(learner, keys.archive_elites)  # the archive serves no elites here: nobody answers
         for queryable in queryables:
             queryable.undeclare()
