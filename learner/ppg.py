@@ -44,7 +44,7 @@ class PPGLearner(PPOLearner):
         super().__init__(config, seed)
         ppg = config.learner.ppg
         self.aux_optimizer = torch.optim.Adam(
-            self._parameters, lr=ppg.aux_learning_rate, eps=1e-5, fused=True
+            self._parameters, lr=ppg.aux_learning_rate, eps=config.learner.ppo.adam_eps, fused=True
         )
         project_log_std_after_steps(self.aux_optimizer, self.policy)  # its steps move the log std too
         self._aux_obs: list[torch.Tensor] = []

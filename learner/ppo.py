@@ -98,7 +98,7 @@ class PPOLearner:
         self._clip_groups = ([list(self.policy.parameters()), list(self.value.parameters())]
                              if ppo.clip_grad_per_network else [self._parameters])
         # fused Adam: one kernel for all tensors; on CPU the per-tensor loop costs a fifth of the update
-        self.optimizer = torch.optim.Adam(self._parameters, lr=ppo.learning_rate, eps=1e-5, fused=True,
+        self.optimizer = torch.optim.Adam(self._parameters, lr=ppo.learning_rate, eps=ppo.adam_eps, fused=True,
                                           weight_decay=ppo.weight_decay)
         project_log_std_after_steps(self.optimizer, self.policy)  # max_log_std, after each step (pdo/nets.py)
         # the minibatch loss, through torch.compile when the config asks (learner/compiled.py)

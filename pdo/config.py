@@ -88,7 +88,13 @@ class PPOConfig(StrictModel):
         False, description="Clip the policy's and the value net's gradients each to max_grad_norm (the authors' "
         "pbrl) instead of one global norm (CleanRL); with unscaled rewards the value gradient would otherwise "
         "take the whole global norm.")
-    weight_decay: float = Field(0.0, ge=0, description="Adam weight decay (the authors' pbrl: 1e-6).")
+    weight_decay: float = Field(0.0, ge=0, description="Adam weight decay (the authors' pbrl: 0, its default, which "
+                                "neither of their configs changes).")
+    adam_eps: float = Field(
+        1e-5, gt=0, le=1e-2, description="Adam's epsilon, of the learner's optimiser and of PPG's auxiliary one. 1e-5: "
+        "CleanRL's and Stable-Baselines3's PPO (our learner's reference); the authors' pbrl leaves torch's 1e-8, "
+        "which configs/mujoco/_base.yaml follows. On small gradients the larger epsilon shortens steps "
+        "(docs/implementation_details.md, 'Adam epsilon').")
     norm_adv: bool = Field(True, description="Normalise advantages per minibatch.")
     target_kl: float | None = Field(None, gt=0, description="Stop the epoch loop early above this KL.")
     normalize_obs: bool = Field(True, description="Running mean/std observation normalisation.")

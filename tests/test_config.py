@@ -53,6 +53,11 @@ def test_paper_hyperparameters():
     assert hopper.diversity.epochs == 5 and hopper.learner.eval_interval == 10
     assert hopper.exploitation.start_steps == 200_000 and hopper.exploitation.interval_steps is None
     assert hopper.diversity_selection == "top"
+    # Adam's epsilon: pbrl's torch default on MuJoCo; SB3's 1e-5 for the run compared with SB3 and the dogfight
+    assert hopper.learner.ppo.adam_eps == 1e-8
+    assert load_config(CONFIGS / "mujoco/hopper-ddes.yaml").learner.ppo.adam_eps == 1e-8
+    assert load_config(CONFIGS / "mujoco/hopper-ppo.yaml").learner.ppo.adam_eps == 1e-5
+    assert dogfight.learner.ppo.adam_eps == 1e-5
     assert load_config(CONFIGS / "dogfight/dvd.yaml").bandit.algorithm == "thompson"
     ucb = load_config(CONFIGS / "dogfight/dse-ucb.yaml").bandit
     assert ucb.algorithm == "ucb" and ucb.ucb_c == 1.0  # the authors' dse/bandit.py: + sqrt(2 ln n / t)

@@ -150,3 +150,23 @@ def test_a_loaded_state_above_max_log_std_is_projected_and_every_optimiser_keeps
         assert stats["log_std"] <= 0.0 and float(learner.policy.log_std.detach().max()) <= 0.0
         assert ("aux_kl" in stats) == (algo == "ppg")  # n_pi = 1: PPG's auxiliary Adam stepped too
     learner.close()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ppg"])
+@pytest.mark.parametrize("eps", [1e-8, 1e-5])
+def test_every_optimiser_takes_the_configs_adam_epsilon(algo, eps):
+    """learner.ppo.adam_eps: the learner's Adam and PPG's auxiliary one (pbrl: torch's 1e-8, ours by default 1e-5)."""
+    from pdo.learner.factory import make_learner
+
+    config = RunConfig(
+        method=algo, population=1, env={"id": "Pendulum-v1", "num_envs": 2, "eval_episodes": 1},
+        learner={"algo": algo, "ppo": {"num_steps": 32, "minibatch_size": 16, "hidden_sizes": [16], "adam_eps": eps}},
+        budget={"env_steps_per_learner": 10_000},
+    )
+    learner = make_learner(config, seed=0)
+    try:
+        optimizers = learner.optimizers()
+        assert len(optimizers) == (2 if algo == "ppg" else 1)
+        assert all(group["eps"] == eps for o in optimizers.values() for group in o.param_groups)
+    finally:
+        learner.close()

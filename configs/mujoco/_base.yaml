@@ -22,6 +22,7 @@ learner:
     activation: tanh
     normalize_obs: true
     normalize_reward: true
+    adam_eps: 1.0e-8  # pbrl's optimisers leave torch's default (docs/implementation_details.md, "Adam epsilon")
   ppg: {n_pi: 10, epoch_pi: 4, epoch_vf: 4, epoch_aux: 6, beta_clone: 1.0, aux_minibatch_size: 256,
         aux_learning_rate: 3.0e-4}
 archive: {kind: priority, capacity: 10}
