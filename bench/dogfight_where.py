@@ -62,9 +62,11 @@ def main() -> None:
             done = terminated or truncated
         red, blue = env.kinematics()
         north, east = (round(v / 1000, 1) for v in red.position[:2])
+        blue_north, blue_east = (round(v / 1000, 1) for v in blue.position[:2])
         print(f"seed {1000 + episode}: {info['termination']:>18} after {steps:4d} steps, return {total:7.1f}, "
               f"red locks {red_locks:4d}, blue locks {blue_locks:4d}; red at {red.altitude:5.0f} m, "
-              f"({north}, {east}) km, {red.speed:3.0f} m/s; blue at {blue.altitude:5.0f} m")
+              f"({north}, {east}) km, {red.speed:3.0f} m/s; blue at {blue.altitude:5.0f} m, "
+              f"({blue_north}, {blue_east}) km, {blue.speed:3.0f} m/s")
 
 
 if __name__ == "__main__":

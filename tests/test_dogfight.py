@@ -391,3 +391,25 @@ def test_the_expert_breaks_off_before_the_wall_where_red_leads_it_out():
     assert ending == "red_out_of_bounds" and furthest < 20000.0 - 4000.0 and heading > 60.0
     ending, furthest, heading = _blue_chasing_red_out_of_the_box(expert={"wall_guard_m": 0.0})
     assert ending == "red_out_of_bounds" and furthest > 20000.0 - 3000.0 and heading < 15.0
+
+
+def _blue_climbing_after_red_at_the_ceiling(**expert) -> tuple[str | None, float]:
+    """Red flies level 50 m under the ceiling, blue climbs after it from 1 km below: the ending
+    within 90 s and blue's highest altitude."""
+    env = DogfightEnv(expert=expert)
+    env.reset(seed=0, options={"red": _ic(north=-8000.0, alt=11950.0, speed=200.0),
+                               "blue": _ic(north=-11000.0, alt=11000.0, speed=320.0)})
+    pilot, top, info = straight_and_level(11950.0), 0.0, {}
+    for _ in range(900):
+        _, _, terminated, truncated, info = env.step(pilot(env.kinematics()[0], None))
+        top = max(top, env.kinematics()[1].altitude)
+        if terminated or truncated:
+            break
+    return info.get("termination"), top
+
+
+def test_the_expert_looks_ahead_at_the_ceiling_where_red_leads_it_up():
+    ending, top = _blue_climbing_after_red_at_the_ceiling()
+    assert ending is None and top < 12000.0 - 500.0
+    ending, top = _blue_climbing_after_red_at_the_ceiling(ceiling_lookahead_s=0.0)
+    assert ending == "blue_out_of_bounds" and top > 12000.0

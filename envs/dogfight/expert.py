@@ -16,7 +16,8 @@ behind its target), so, as documented in docs/dogfight.md:
   (aspect < 30 deg), inside 3 km and closing faster than a closure that shrinks with the range
   (``(range - standoff_m) / closure_time_s``), so that it settles behind red instead of
   overshooting;
-* a low-altitude guard (and a ceiling guard) levels the wings and pulls up (or pushes over);
+* a low-altitude guard (and a ceiling guard, also where the climb would reach the ceiling
+  within ``ceiling_lookahead_s``) levels the wings and pulls up (or pushes over);
 * a wall guard (given the arena's half-width): heading out of the box within ``wall_guard_m`` of
   a side, it breaks off and turns back towards the centre at ``wall_bank_deg`` of bank. The
   paper's expert says nothing of the arena; without this, a red ahead of blue leads it out of the
@@ -58,6 +59,7 @@ class ExpertParams:
     floor_guard_m: float = 1200.0  # start recovering this far above the floor
     ceiling_guard_m: float = 800.0
     max_dive_deg: float = 35.0  # below the floor guard's double, never dive steeper
+    ceiling_lookahead_s: float = 8.0  # guard too where the climb reaches the guard within this time
     wall_guard_m: float = 7000.0  # turn back this far inside a side while heading out (0: no wall guard)
     wall_bank_deg: float = 70.0  # the bank of the turn back (a 7 g limit F-16 at 250-350 m/s: 2-4 km radius)
     literal_guards: bool = False  # the literal rule with the floor and ceiling guards
@@ -111,7 +113,8 @@ def _guarded(own, commands: tuple[float, float, float], floor_m: float, ceiling_
     floor comes first: a turn back at the floor would bank into it."""
     throttle, elevator, aileron = commands
     c = params.command
-    if half_width_m is not None and params.wall_guard_m > 0 and _heading_out(own, half_width_m, params):
+    turning_back = half_width_m is not None and params.wall_guard_m > 0 and _heading_out(own, half_width_m, params)
+    if turning_back:
         elevator, aileron = _turn_to_centre(own, params)
     altitude = own.altitude
     climb_angle = -math.asin(max(-1.0, min(1.0, own.velocity[2] / max(own.speed, 1.0))))
@@ -121,8 +124,12 @@ def _guarded(own, commands: tuple[float, float, float], floor_m: float, ceiling_
         aileron = -params.roll_gain * own.roll - params.roll_damping * own.body_rates[0]
         elevator = -c if abs(own.roll) < math.radians(60) else 0.0
         throttle = c
-    elif altitude > ceiling_m - params.ceiling_guard_m:
-        elevator = 0.5 * c
+    elif altitude + max(0.0, -own.velocity[2]) * params.ceiling_lookahead_s > ceiling_m - params.ceiling_guard_m:
+        if turning_back:  # keep the turn back, but let the nose fall through it instead of pulling
+            elevator = 0.0
+        else:  # wings level, then push over: at a steep bank a push only turns it
+            aileron = -params.roll_gain * own.roll - params.roll_damping * own.body_rates[0]
+            elevator = 0.5 * c if abs(own.roll) < math.radians(60) else 0.0
     return throttle, elevator, aileron
 
 
