@@ -262,7 +262,7 @@ class ArchiveBook:
         s = self.archive.stats()
         return ArchiveStatsReply(
             kind=self.archive.kind, num_elites=s.num_elites, num_cells=s.num_cells_or_capacity, coverage=s.coverage,
-            qd_score=s.qd_score, qd_score_raw=s.qd_score_raw, qd_offset=s.qd_offset,
+            qd_score=s.qd_score, qd_score_raw=s.qd_score_raw, qd_offset=s.qd_offset, qd_score_min=s.qd_score_min,
             max_fitness=s.max_fitness, min_fitness=s.min_fitness, mean_fitness=s.mean_fitness,
             num_submissions=s.num_adds, num_inserted=s.num_inserted, time=time.time(),
         )

@@ -20,6 +20,11 @@ class ArchiveStats:
             QD-score when ``qd_offset`` is the lowest possible fitness (every elite counts positively).
         qd_score_raw: sum over elites of ``fitness`` (0.0 when empty).
         qd_offset: the offset subtracted per elite in ``qd_score``.
+        qd_score_min: sum over elites of ``fitness - min fitness`` (0.0 when empty): the paper's
+            footnote, "offset by minimum rewards across all agents in the archive", read as an
+            offset taken from the archive itself rather than fixed in advance. It moves with the
+            archive's worst elite: a new lowest elite raises every other elite's term, and the
+            eviction of the lowest (a priority queue's) lowers them.
         max_fitness, min_fitness, mean_fitness: over the elites held; None when empty.
         num_cells_or_capacity: grid cell count, or priority queue capacity.
         num_adds: valid ``add`` calls since construction or ``clear()`` (rejected inputs that
@@ -32,6 +37,7 @@ class ArchiveStats:
     qd_score: float
     qd_score_raw: float
     qd_offset: float
+    qd_score_min: float
     max_fitness: float | None
     min_fitness: float | None
     mean_fitness: float | None
@@ -63,14 +69,16 @@ def compute_stats(
     not maintained incrementally).
     """
     n, raw = len(fitnesses), _sum(fitnesses)
+    low = min(fitnesses) if n else 0.0
     return ArchiveStats(
         num_elites=n,
         coverage=n / slots,
         qd_score=_sum([f - qd_offset for f in fitnesses]),
         qd_score_raw=raw,
         qd_offset=qd_offset,
+        qd_score_min=_sum([f - low for f in fitnesses]),
         max_fitness=max(fitnesses) if n else None,
-        min_fitness=min(fitnesses) if n else None,
+        min_fitness=low if n else None,
         mean_fitness=raw / n if n else None,
         num_cells_or_capacity=slots,
         num_adds=num_adds,

@@ -241,7 +241,8 @@ def _add_status(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(func=_client(status))
 
 
-ARCHIVE_COMMANDS = {"stats": "JSON: num_elites, coverage, qd_score, ...",
+ARCHIVE_COMMANDS = {"stats": "JSON: num_elites, coverage, qd_score (minus archive.qd_offset), qd_score_min (minus "
+                              "the archive's lowest fitness), qd_score_raw, ...",
                     "elites": "JSON: every elite's metadata",
                     "export": "every elite's full state, one safetensors file each, and elites.json"}
 ARCHIVE_EPILOG = """\

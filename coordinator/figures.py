@@ -37,7 +37,7 @@ def archive_heatmap(listing: dict, path: Path) -> Path | None:
 def metric_curves(csv_path: Path, path: Path) -> Path:
     """Best/mean/min archive fitness, coverage and QD-score against wall time."""
     data = read_csv_columns(csv_path, ["elapsed_s", "max_fitness", "mean_fitness", "min_fitness", "coverage",
-                                       "qd_score", "qd_score_raw"])
+                                       "qd_score", "qd_score_raw", "qd_score_min"])
     figure, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     for key in ("max_fitness", "mean_fitness", "min_fitness"):
         if data[key]:
@@ -46,7 +46,8 @@ def metric_curves(csv_path: Path, path: Path) -> Path:
     axes[0].legend()
     axes[1].plot(data["elapsed_s"], data["coverage"])
     axes[1].set_title("coverage")
-    for key, label in (("qd_score", "offset (paper)"), ("qd_score_raw", "raw")):
+    # the footnote's two readings of "offset by minimum rewards": archive.qd_offset, or the archive's own minimum
+    for key, label in (("qd_score", "fixed offset"), ("qd_score_min", "archive-min offset"), ("qd_score_raw", "raw")):
         if data.get(key):
             axes[2].plot(data["elapsed_s"][-len(data[key]):], data[key], label=label)
     axes[2].set_title("QD-score")

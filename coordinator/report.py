@@ -73,8 +73,13 @@ DEFINITIONS = """\
 - Coverage (elites) is the number of agents in the archive, as the paper's Table I counts it
   ("Coverage refers to the total number of agents in the archive"); coverage (fraction) divides it
   by the grid's cells (or the priority queue's capacity).
-- QD-score (offset) is the sum over elites of fitness minus the run's `archive.qd_offset` (the
-  paper's: "offset by minimum rewards"); QD-score (raw) the plain sum of fitnesses.
+- The paper's footnote: "QD-score refers to the total sum of rewards offset by minimum rewards across
+  all agents in the archive". Two readings, both reported: QD-score (fixed offset) is the sum over
+  elites of fitness minus the run's `archive.qd_offset`, an offset fixed in advance (the dogfight's:
+  its lowest possible return, -2001); QD-score (archive-min offset) is the sum over elites of fitness
+  minus the archive's own lowest fitness, an offset taken from the data (so it moves with the worst
+  elite). The paper's number is printed beside the fixed offset (our reading before issue 25); the
+  paper does not say which it used. QD-score (raw) is the plain sum of fitnesses.
 - A claim "A above B" is checked seed by seed, the seeds paired by number, on the seeds where both
   finished; a tie is not "above".
 - Best-so-far return (curves): at x env steps per learner, the highest fitness of any learner's

@@ -27,10 +27,11 @@ NAN = float("nan")
 #: metric name (summary stats) -> its label in tables and sentences
 METRIC_LABELS = {
     "max_fitness": "max fitness", "min_fitness": "min fitness", "mean_fitness": "mean fitness",
-    "qd_score": "QD-score (offset)", "qd_score_raw": "QD-score (raw)", "num_elites": "coverage (elites)",
+    "qd_score": "QD-score (fixed offset)", "qd_score_min": "QD-score (archive-min offset)",
+    "qd_score_raw": "QD-score (raw)", "num_elites": "coverage (elites)",
     "coverage": "coverage (fraction)", "final_best": "final best return",
 }
-TABLE1_METRICS = ("max_fitness", "qd_score", "qd_score_raw", "num_elites", "coverage")
+TABLE1_METRICS = ("max_fitness", "qd_score", "qd_score_min", "qd_score_raw", "num_elites", "coverage")
 
 
 def metric_label(metric: str) -> str:

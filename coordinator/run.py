@@ -55,10 +55,11 @@ from .round_keeper import EVENTS, RoundKeeper, write_event
 from .supervisor import Supervisor
 
 log = logging.getLogger(__name__)
-METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "mean_fitness",
-           "min_fitness", "num_submissions", "num_inserted", "min_learner_steps", "rounds", "exploitations",
-           "diversity_phases", "lambda", "bandit_reward", *DIAGNOSTICS)
-ARCHIVE_SCALARS = ("num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "mean_fitness", "min_fitness")
+METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "qd_score_raw", "qd_score_min", "max_fitness",
+           "mean_fitness", "min_fitness", "num_submissions", "num_inserted", "min_learner_steps", "rounds",
+           "exploitations", "diversity_phases", "lambda", "bandit_reward", *DIAGNOSTICS)
+ARCHIVE_SCALARS = ("num_elites", "coverage", "qd_score", "qd_score_raw", "qd_score_min", "max_fitness", "mean_fitness",
+                   "min_fitness")
 
 
 def open_metrics(config: RunConfig, run_dir: Path) -> RunLog:
@@ -132,7 +133,7 @@ def summary_table(summary: Summary) -> Table:
     table.add_column("metric")
     table.add_column("value", justify="right")
     stats = summary.stats.model_dump() if summary.stats else {}
-    for key in ("num_elites", "coverage", "qd_score", "qd_score_raw", "max_fitness", "num_submissions",
+    for key in ("num_elites", "coverage", "qd_score", "qd_score_raw", "qd_score_min", "max_fitness", "num_submissions",
                 "num_inserted"):
         value = stats.get(key)
         table.add_row(key, "-" if value is None else f"{value:.3f}" if isinstance(value, float) else str(value))
@@ -384,6 +385,8 @@ class Coordinator:
         if stats is not None:
             best = "-" if stats.max_fitness is None else f"{stats.max_fitness:.1f}"
             raw = "" if stats.qd_score_raw is None else f" (raw {stats.qd_score_raw:.1f})"
+            if stats.qd_score_min is not None:  # the footnote's other reading: the archive's own minimum as offset
+                raw += f", over the archive's min {stats.qd_score_min:.1f}"
             table.caption = (f"archive: {stats.num_elites} elites, coverage {stats.coverage:.2f}, "
                              f"QD-score {stats.qd_score:.1f}{raw}, best {best}; round {self.keeper.schedule.number}, "
                              f"exploitations {self.keeper.exploitations}, diversity phases {self._phases()}")

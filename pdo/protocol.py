@@ -151,10 +151,14 @@ class ArchiveStatsReply(Message):
     num_elites: int = Field(ge=0)
     num_cells: int = Field(ge=1, description="Cells of the grid, or capacity of the priority queue.")
     coverage: float = Field(ge=0, le=1)
-    qd_score: float = Field(description="Sum over elites of fitness - qd_offset (the paper's QD-score).")
+    qd_score: float = Field(description="Sum over elites of fitness - qd_offset (the paper's QD-score with a "
+                            "fixed offset, archive.qd_offset).")
     # defaults keep replies of older senders (before the raw score) readable; None: not reported
     qd_score_raw: float | None = Field(None, description="Sum over elites of fitness.")
     qd_offset: float | None = Field(None, description="Subtracted from each fitness in qd_score.")
+    qd_score_min: float | None = Field(
+        None, description="Sum over elites of fitness - the archive's min fitness: the paper's footnote "
+        "('offset by minimum rewards across all agents in the archive') read as a data-dependent offset.")
     max_fitness: float | None = None
     min_fitness: float | None = None
     mean_fitness: float | None = None
@@ -164,7 +168,8 @@ class ArchiveStatsReply(Message):
                                    "sender than their key (pdo/identity.py).")
     time: float = 0.0
 
-    @field_validator("qd_score", "qd_score_raw", "qd_offset", "max_fitness", "min_fitness", "mean_fitness", "time")
+    @field_validator("qd_score", "qd_score_raw", "qd_offset", "qd_score_min", "max_fitness", "min_fitness",
+                     "mean_fitness", "time")
     @classmethod
     def _finite_number(cls, value: float | None) -> float | None:
         return _finite(value, "value")

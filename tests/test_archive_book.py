@@ -118,12 +118,29 @@ def test_stats_reply_carries_the_raw_and_the_offset_qd_score(tmp_path):
     book = ArchiveBook(PriorityArchiveConfig(capacity=4, qd_offset=-2001.0), tmp_path)
     book.submit_many([_submission("a", -5.0, seed=0)[0], _submission("b", 12.0, seed=1)[0]])
     reply = protocol.decode(protocol.encode(book.stats()), protocol.ArchiveStatsReply)
-    assert (reply.qd_score, reply.qd_score_raw, reply.qd_offset) == (4009.0, 7.0, -2001.0)
+    # fixed offset: (-5 + 2001) + (12 + 2001); the archive's minimum (-5) as the offset: 0 + 17
+    assert (reply.qd_score, reply.qd_score_raw, reply.qd_offset, reply.qd_score_min) == (4009.0, 7.0, -2001.0, 17.0)
     shown = protocol.from_json(protocol.to_json(reply), protocol.ArchiveStatsReply)
-    assert (shown.qd_score_raw, shown.qd_offset) == (7.0, -2001.0)
+    assert (shown.qd_score_raw, shown.qd_offset, shown.qd_score_min) == (7.0, -2001.0, 17.0)
     # a reply without the fields added later (a sender of an older version) decodes; they are None
     old = frame.read_frame(protocol.encode(reply))
-    del old["qd_score_raw"], old["qd_offset"]
+    del old["qd_score_raw"], old["qd_offset"], old["qd_score_min"]
     legacy = protocol.decode(frame.write_frame(old), protocol.ArchiveStatsReply)
-    assert (legacy.qd_score, legacy.qd_score_raw, legacy.qd_offset) == (4009.0, None, None)
+    assert (legacy.qd_score, legacy.qd_score_raw, legacy.qd_offset, legacy.qd_score_min) == (4009.0, None, None, None)
     book.close()
+
+
+def test_the_qd_score_offset_by_the_archives_minimum_by_hand():
+    """The footnote's 'offset by minimum rewards across all agents in the archive', read from the data."""
+    from pdo.archive_service.stats import compute_stats
+
+    def stats(fitnesses, offset=-2001.0):
+        return compute_stats(fitnesses, slots=10, qd_offset=offset, num_adds=0, num_inserted=0)
+
+    # min -30: (10 + 30) + (-30 + 30) + (250 + 30) + (-4 + 30) = 40 + 0 + 280 + 26
+    s = stats([10.0, -30.0, 250.0, -4.0])
+    assert s.qd_score_min == 346.0 and s.qd_score == 226.0 + 4 * 2001.0
+    assert stats([7.5]).qd_score_min == 0.0 and stats([]).qd_score_min == 0.0  # one elite, or none: nothing above min
+    # unlike the fixed offset it is data-dependent: a new low elite raises every other elite's share
+    assert stats([10.0, -30.0, 250.0, -4.0, -100.0]).qd_score_min == 346.0 + 4 * 70.0
+    assert stats([1.0, 2.0], offset=1e6).qd_score_min == 1.0  # and it ignores archive.qd_offset

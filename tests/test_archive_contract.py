@@ -46,6 +46,7 @@ def brute_stats(archive: Archive, slots: int) -> dict:
         "qd_score": sum(f - archive.qd_offset for f in fits),
         "qd_score_raw": sum(fits),
         "qd_offset": archive.qd_offset,
+        "qd_score_min": sum(f - min(fits) for f in fits) if fits else 0.0,
         "max_fitness": max(fits) if fits else None,
         "min_fitness": min(fits) if fits else None,
         "mean_fitness": sum(fits) / n if fits else None,
@@ -59,7 +60,7 @@ def assert_stats_consistent(archive: Archive, slots: int, num_adds: int, num_ins
     got = stats.as_dict()
     for key in ("num_elites", "num_cells_or_capacity", "max_fitness", "min_fitness", "qd_offset"):
         assert got[key] == expected[key], key
-    for key in ("coverage", "qd_score", "qd_score_raw", "mean_fitness"):
+    for key in ("coverage", "qd_score", "qd_score_raw", "qd_score_min", "mean_fitness"):
         assert got[key] == (
             None if expected[key] is None else pytest.approx(expected[key], rel=1e-12, abs=1e-9)
         )
@@ -87,6 +88,7 @@ def test_empty_archive(archive: Archive, kind: str) -> None:
         "qd_score": 0.0,
         "qd_score_raw": 0.0,
         "qd_offset": QD_OFFSET,
+        "qd_score_min": 0.0,
         "max_fitness": None,
         "min_fitness": None,
         "mean_fitness": None,

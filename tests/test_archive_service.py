@@ -69,6 +69,7 @@ def test_refused_submissions_are_told_why_and_the_rest_are_served(service):
     stats = request_json(client, keys.archive_stats)
     assert stats["num_elites"] == 1 and stats["num_submissions"] == 1 and stats["coverage"] == 0.25
     assert (stats["qd_score"], stats["qd_score_raw"], stats["qd_offset"]) == (1.0, 1.0, 0.0)  # `pdo archive stats`
+    assert stats["qd_score_min"] == 0.0  # one elite: nothing above the archive's own minimum
     # a key nobody serves is a transport failure, not a refusal: the sender keeps and retries
     with pytest.raises(TransportError) as missing:
         request(client, "pdo/svc/nobody", None, SubmitReply, timeout=0.5)

@@ -144,11 +144,11 @@ def test_the_trend_is_the_sign_of_the_least_squares_slope():
 # ---------------------------------------------------------------------- fabricated experiment folders
 
 
-def _stats(max_fitness, num_elites, qd, qd_raw, min_fitness=None, cells=40, offset=0.0):
+def _stats(max_fitness, num_elites, qd, qd_raw, min_fitness=None, cells=40, offset=0.0, qd_min=None):
     low = max_fitness - 10 if min_fitness is None else min_fitness
     return ArchiveStatsReply(kind="grid", num_elites=num_elites, num_cells=cells, coverage=num_elites / cells,
-                             qd_score=qd, qd_score_raw=qd_raw, qd_offset=offset, max_fitness=max_fitness,
-                             min_fitness=low, mean_fitness=(max_fitness + low) / 2)
+                             qd_score=qd, qd_score_raw=qd_raw, qd_offset=offset, qd_score_min=qd_min,
+                             max_fitness=max_fitness, min_fitness=low, mean_fitness=(max_fitness + low) / 2)
 
 
 def _fabricate(out: Path, spec: dict, runs: dict) -> None:
@@ -191,9 +191,9 @@ TABLE1_SPEC = {"name": "fab", "description": "A fabricated Table I.", "report": 
                            {"name": "dse-ucb", "config": "dse-ucb-pendulum.yaml"}],
                "set": ["budget.env_steps_per_learner=256"]}
 TABLE1_RUNS = {
-    "pendulum-pbt-s0": {"stats": _stats(100.0, 10, 1000.0, 500.0)},
-    "pendulum-pbt-s1": {"stats": _stats(110.0, 12, 1200.0, 600.0)},
-    "pendulum-pbt-s2": {"stats": _stats(120.0, 14, 1400.0, 700.0)},
+    "pendulum-pbt-s0": {"stats": _stats(100.0, 10, 1000.0, 500.0, qd_min=300.0)},
+    "pendulum-pbt-s1": {"stats": _stats(110.0, 12, 1200.0, 600.0, qd_min=500.0)},
+    "pendulum-pbt-s2": {"stats": _stats(120.0, 14, 1400.0, 700.0)},  # an older summary: no archive-min reading
     "pendulum-pdo-s0": {"stats": _stats(130.0, 20, 3000.0, 1000.0)},
     "pendulum-pdo-s1": {"stats": _stats(105.0, 22, 2000.0, 900.0)},
     "pendulum-pdo-s2": {"stats": _stats(999.0, 39, 9999.0, 9999.0), "finished": False},  # stopped half-way
@@ -212,7 +212,9 @@ def test_table1_of_a_fabricated_experiment(tmp_path):
     assert _table_row(text, "metric") == ["pbt (ours)", "pbt (paper)", "pdo (ours)", "pdo (paper)", "dse-ucb (ours)",
                                           "dse-ucb (paper)"]
     assert _table_row(text, "max fitness") == ["110.0 ± 10.0", "968", "117.5 ± 17.7", "972", "115.0 ± 35.4", "634"]
-    assert _table_row(text, "QD-score (offset)") == ["1200.0 ± 200.0", "21032", "2500.0 ± 707.1", "39201",
+    # the footnote's two readings, each labelled; the paper's number beside the fixed offset only
+    assert _table_row(text, "QD-score (archive-min offset)")[:2] == ["400.0 ± 141.4", "–"]
+    assert _table_row(text, "QD-score (fixed offset)") == ["1200.0 ± 200.0", "21032", "2500.0 ± 707.1", "39201",
                                                      "2000.0 ± 707.1", "35724"]
     assert _table_row(text, "QD-score (raw)") == ["600.0 ± 100.0", "–", "950.0 ± 70.7", "–", "900.0 ± 141.4", "–"]
     assert _table_row(text, "coverage (elites)") == ["12.0 ± 2.0", "20.2", "21.0 ± 1.4", "50.8", "20.0 ± 7.1", "40"]
@@ -227,7 +229,7 @@ def test_table1_of_a_fabricated_experiment(tmp_path):
             "dse-ucb 115.0)") in text
     assert "pdo's coverage (elites) is above pbt's in 2 of 2 seeds" in text
     assert "pdo's coverage (elites) is above dse-ucb's in 1 of 2 seeds (not in seed 1)" in text
-    assert "pdo's QD-score (offset) is above pbt's in 2 of 2 seeds" in text
+    assert "pdo's QD-score (fixed offset) is above pbt's in 2 of 2 seeds" in text
     assert "in the paper's own numbers it holds" in text
     # the header: every run's state, the unfinished ones named, the command that reproduces it
     assert "A fabricated Table I." in text and "7 of 9 runs finished" in text

@@ -58,6 +58,10 @@ def test_offline_stats_are_what_the_live_archive_reported(run, capsys):
     live = {"type": "archive_stats", **summary.stats.model_dump(mode="json")}  # the archive's last reply in the run
     assert _without_time(stats) == _without_time(live)
     assert stats["num_elites"] > 2 and stats["num_submissions"] >= 6  # 2 learners x 3 evaluations, + diversity
+    # the QD-score's two offsets, each under its own key, recomputed from the elites' fitness
+    fitness = [e["fitness"] for e in _json(capsys, "archive", "elites", "--run-dir", str(run_dir))["elites"]]
+    assert stats["qd_score"] == pytest.approx(sum(f - stats["qd_offset"] for f in fitness))
+    assert stats["qd_score_min"] == pytest.approx(sum(f - min(fitness) for f in fitness)) and stats["qd_score_min"] > 0
 
 
 def _serve_live(run_dir: Path, endpoint: str, stop: threading.Event):
@@ -97,6 +101,7 @@ def test_offline_and_live_archive_commands_agree(run, capsys, tmp_path, free_por
         stop.set()
         thread.join(10)
     assert _without_time(offline["stats"]) == _without_time(live["stats"])
+    assert live["stats"]["qd_score_min"] == offline["stats"]["qd_score_min"] is not None  # live too
     assert offline["elites"] == live["elites"]
     EliteListing.model_validate({k: v for k, v in offline["elites"].items() if k != "type"})
     names = sorted(p.name for p in (tmp_path / "offline").iterdir())
