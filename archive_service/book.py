@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pdo import protocol
+from pdo.agent_sense import check_values
 from pdo.config import ArchiveConfig, GridArchiveConfig
 from pdo.files import atomic_write_bytes
 from pdo.protocol import POLICY_PARTS as _POLICY_PARTS
@@ -213,6 +214,7 @@ class ArchiveBook:
                 if self.schema is not None:
                     self.schema.check({n: (tuple(t.shape), t.dtype) for n, t in submission.state.items()},
                                       part="full" if submission.parent is None else "policy")
+                    check_values(submission.state)  # the right layout with absurd values fails every role
                 parent = None if submission.parent is None else self._parent_state(submission)
                 inserted = self._insert(record)
             except ValueError as exc:  # this one is refused (the archive is unchanged); the batch goes on

@@ -73,6 +73,7 @@ class DiversifierWorker:
         self.phases = RunLog(self.dir / "phases.csv", PHASES_CSV,
                              self.dir / "tb" if config.logging.tensorboard else None)
         self.stopped = False
+        self.failed_phases = 0  # phases that raised (logged, their round skipped)
         self.last_status: DiversifierStatus | None = None  # the serial runner's metrics read it
 
     def _drain_states(self) -> None:
@@ -111,29 +112,23 @@ class DiversifierWorker:
         """The auxiliary phase of round ``owed.round``; False while the archive holds fewer than M."""
         population = self.config.population
         try:
-            batch = self.ports.ask("select", SelectRequest(mode=self.config.diversity_selection, k=population,
-                                                           parts="policy"), timeout=30.0)
+            elites = self._select(population)
         except TransportError as exc:
             log.info("archive not answering yet: %s", exc)
             return False
-        elites = [e for e in batch.elites if self._fits(e)]
         if len(elites) < population:  # as the public code: no phase before the archive holds M
             return False
         started = time.time()
-        agents = [protocol.numpy_dict(e.state) for e in elites]
-        result = diversify(self.config, agents, np.asarray(self.states), *self.spaces, self.rng)
-        submitted = inserted = 0
-        for slot, (elite, state, policy, normalizer) in enumerate(
-                zip(elites, result.states, result.policies, result.normalizers, strict=True)):
-            evaluation = evaluate_policy(self.config, policy, normalizer, None, seed=self.config.seed_for("eval"))
-            descriptor = None if evaluation.descriptor is None else [float(d) for d in evaluation.descriptor]
-            suffix = str(slot) if self.deterministic_ids else uuid.uuid4().hex[:12]
-            info = EliteInfo(id=f"d{self.phase}-{suffix}", fitness=evaluation.fitness, descriptor=descriptor,
-                             origin="diversity", learner=None, step=elite.info.step, time=time.time())
-            submission = AgentSubmission(request_id=info.id, info=info, state=protocol.tensor_dict(state),
-                                         parent=elite.info.id)
-            inserted += self._submit(submission)
-            submitted += 1
+        try:
+            result, submissions = self._diversify(elites)
+        except Exception:  # one agent must never end the role: this round's phase is skipped, the next one runs
+            self.failed_phases += 1
+            log.exception("diversifier: the phase of round %d failed on elites %s; skipped", owed.round,
+                          [e.info.id for e in elites])
+            self.ledger.ran(owed)
+            return False
+        submitted = len(submissions)
+        inserted = sum(self._submit(submission) for submission in submissions)
         ended = time.time()
         grad_norm = float(np.mean(result.grad_norms)) if result.grad_norms else None  # over the phase's steps
         self.last_status = DiversifierStatus(
@@ -144,7 +139,7 @@ class DiversifierWorker:
         self.ports.status.put(self.last_status)
         self.phases.write({
             "phase": self.phase, "round": owed.round, "rounds_skipped": owed.skipped, "phases_due": owed.phases_due,
-            "started_at": f"{started:.3f}", "ended_at": f"{ended:.3f}", "agents": len(agents),
+            "started_at": f"{started:.3f}", "ended_at": f"{ended:.3f}", "agents": len(elites),
             "logdet_before": f"{result.logdet_before:.6f}", "logdet_after": f"{result.logdet_after:.6f}",
             "inserted": inserted, "det_after": f"{math.exp(result.logdet_after):.6g}",
             "grad_norm": "" if grad_norm is None else f"{grad_norm:.6g}",
@@ -161,8 +156,38 @@ class DiversifierWorker:
         self.ledger.ran(owed)
         return True
 
+    def _select(self, population: int) -> list:
+        """The phase's M elites. One that does not fit is skipped, and as many more are asked for once,
+        so that absurd elites at the top cannot hold every phase (TransportError: no archive)."""
+        k = population
+        while True:
+            batch = self.ports.ask("select", SelectRequest(mode=self.config.diversity_selection, k=k,
+                                                           parts="policy"), timeout=30.0)
+            elites = [e for e in batch.elites if self._fits(e)]
+            skipped = len(batch.elites) - len(elites)
+            if len(elites) >= population or skipped == 0 or k > population:
+                return elites[:population]
+            k = min(population + skipped, 4096)
+
+    def _diversify(self, elites: list) -> tuple:
+        """The phase itself and the evaluation of its agents: (PhaseResult, their submissions)."""
+        agents = [protocol.numpy_dict(e.state) for e in elites]
+        result = diversify(self.config, agents, np.asarray(self.states), *self.spaces, self.rng)
+        submissions = []
+        for slot, (elite, state, policy, normalizer) in enumerate(
+                zip(elites, result.states, result.policies, result.normalizers, strict=True)):
+            evaluation = evaluate_policy(self.config, policy, normalizer, None, seed=self.config.seed_for("eval"))
+            descriptor = None if evaluation.descriptor is None else [float(d) for d in evaluation.descriptor]
+            suffix = str(slot) if self.deterministic_ids else uuid.uuid4().hex[:12]
+            info = EliteInfo(id=f"d{self.phase}-{suffix}", fitness=evaluation.fitness, descriptor=descriptor,
+                             origin="diversity", learner=None, step=elite.info.step, time=time.time())
+            submissions.append(AgentSubmission(request_id=info.id, info=info, state=protocol.tensor_dict(state),
+                                               parent=elite.info.id))
+        return result, submissions
+
     def _fits(self, elite) -> bool:
-        """An elite whose policy part is not this run's layout (another run's, a forged one) is skipped."""
+        """An elite whose policy part is not this run's layout (another run's, a forged one), or whose
+        values make no sense (a normaliser that never counted, weights of 3e38), is skipped."""
         try:
             self.schema.check_state(elite.state, part="policy")
             return True

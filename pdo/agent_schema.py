@@ -5,9 +5,10 @@ Built from the run's config and its spaces by computing the shapes the learner's
 it (about 2.5 s of CPU at each process start). ``tests/test_agent_schema.py`` checks the layout
 against the real networks' ``state_dict`` and ``parameters()`` for every config under configs/.
 
-The archive checks each submission against it and refuses the rest with a reason; the
-diversifier and the learners check what they load, so an agent of another run, or a forged one,
-is skipped instead of crashing ``load_state_dict`` for the rest of the run.
+The archive checks each submission against it, and its values for sense (:mod:`pdo.agent_sense`),
+and refuses the rest with a reason; the diversifier and the learners check what they load, so an
+agent of another run, or a forged one, is skipped instead of crashing ``load_state_dict`` for the
+rest of the run.
 
 Layout (``learner/state.py``): exact names for ``policy.*``, ``value.*``, ``obs_norm.*``,
 ``reward_norm.*``, ``counters.*`` and ``rng.numpy``; optimiser slots ``<optim>.<i>.<key>`` for
@@ -27,6 +28,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from .agent_sense import check_values
 from .config import RunConfig
 
 POLICY_PREFIXES = ("policy.", "obs_norm.")
@@ -64,9 +66,16 @@ class AgentSchema:
         return cls(exact, parameters, optimizers)
 
     def example(self, part: str = "full") -> dict[str, np.ndarray]:
-        """A state of this layout, all zeros (the optimisers before their first step): for tests and tools."""
+        """A sane state of this layout, for tests and tools: zero weights (std 1), fresh normalisers
+        (count 1e-4, variance 1, as learner/normalization.py starts), the optimisers before their first
+        step at a learning rate of 3e-4. It passes :meth:`check_state`."""
         state = {name: np.zeros(shape, dtype) for name, (shape, dtype) in self.exact.items()
                  if part == "full" or name.startswith(POLICY_PREFIXES)}
+        for name in state:
+            if name.endswith((".var", ".count")) and name.startswith(("obs_norm.", "reward_norm.")):
+                state[name] = np.full_like(state[name], 1.0 if name.endswith(".var") else 1e-4)
+            elif name.endswith(".lr"):
+                state[name] = np.full_like(state[name], 3e-4)
         if part == "full":
             state["rng.torch"] = np.zeros(16, np.uint8)
         return state
@@ -114,12 +123,14 @@ class AgentSchema:
         return ((), "float32") if slot == "step" else (self.parameters[int(index)], "float32")
 
     def check_state(self, state: Mapping[str, Any], part: str = "full") -> None:
-        """The same check on a ``{name: ndarray or WireTensor}`` state."""
+        """The same check on a ``{name: ndarray or WireTensor}`` state, then its values' sense
+        (:func:`pdo.agent_sense.check_values`: finite weights within a bound, counts > 0, ...)."""
         shapes = {name: (tuple(value.shape), str(value.dtype)) for name, value in state.items()}
         self.check(shapes, part)
         torch_rng = shapes.get("rng.torch")
         if torch_rng is not None and (len(torch_rng[0]) != 1 or torch_rng[0][0] > RNG_TORCH_MAX):
             raise ValueError(f"tensor 'rng.torch' must be at most {RNG_TORCH_MAX} bytes")
+        check_values(state)
 
 
 def _names_differ(given: set[str], wanted: set[str]) -> str:

@@ -16,6 +16,7 @@ from pdo.archive_service.service import ArchiveService
 from pdo.bus import LocalBus, RefusedError
 from pdo.config import RunConfig
 from pdo.coordinator.round_keeper import RoundKeeper
+from pdo.diversifier import worker as worker_module
 from pdo.diversifier.worker import DiversifierWorker
 from pdo.keys import RunKeys
 from pdo.learner.worker import LearnerWorker
@@ -246,7 +247,8 @@ def test_agents_of_another_layout_are_refused_and_skipped_where_they_got_in(syst
             learner=0, env_steps=0, obs=protocol.WireTensor.from_array(np.zeros((4, 7), np.float32))))
         bus.publisher(KEYS.coordinator_round).put(RoundStatus(round=2, env_steps=64, started=True, phases_due=1,
                                                               last_phase_round=2))
-        assert not diversifier.step()  # the top 2 are foreign: skipped, fewer than M fit, no phase, no crash
+        # the top 2 are foreign: skipped, and the phase runs on the next two (issue 29: it used to wait for ever)
+        assert diversifier.step() and not {"f1", "f2"} & set(diversifier.last_status.agents)
         assert len(diversifier.states) == 32  # the 7-wide sample was skipped
         before = {k: v.clone() for k, v in learners[0].learner.policy.state_dict().items()}
         learners[0]._exploit("f1", 3)
@@ -269,3 +271,72 @@ def test_the_round_keepers_ucb_bandit_takes_the_configs_constant(tmp_path, c):
         assert keeper.lambdas.bandit.c == c
     finally:
         bus.close()
+
+
+def _absurd(name: str, fault: str) -> AgentSubmission:
+    """The right layout, absurd values: a normaliser that never counted, or weights of 3e38."""
+    state = AgentSchema.for_run(CONFIG).example()
+    if fault == "count":
+        state["obs_norm.count"] = np.zeros((), np.float64)
+    else:
+        state["policy.trunk.0.weight"] = np.full_like(state["policy.trunk.0.weight"], 3e38)
+    return AgentSubmission(request_id=name, info=EliteInfo(id=name, fitness=1e6), state=protocol.tensor_dict(state))
+
+
+def test_agents_of_absurd_values_are_refused_and_skipped_where_they_got_in(system):
+    """The reproduced defect (issue 29): two submissions at fitness 1e6 with obs_norm.count = 0 or
+    policy weights of 3e38 made every diversity phase raise; the diversifier was restarted 3 times
+    and gone, and the learners' exploitations of them failed."""
+    bus, archive, run_dir = system
+    with pytest.raises(RefusedError, match=r"obs_norm.count.*must be > 0"):
+        bus.request(KEYS.archive_submit, _absurd("no-count", "count"), SubmitReply)
+    with pytest.raises(RefusedError, match=r"policy.trunk.0.weight.*outside"):
+        bus.request(KEYS.archive_submit, _absurd("huge", "weights"), SubmitReply)
+    assert len(archive.book.archive) == 0
+    # the same agents already inside (an older build let them in): the roles skip them and go on
+    archive.book.schema = None
+    for name, fault in (("no-count", "count"), ("huge", "weights")):
+        assert bus.request(KEYS.archive_submit, _absurd(name, fault), SubmitReply).inserted
+    learners = [LearnerWorker(CONFIG, i, run_dir, bus, deterministic_ids=True) for i in range(2)]
+    diversifier = DiversifierWorker(CONFIG, run_dir, bus, threading.Event(), deterministic_ids=True)
+    try:
+        for learner in learners:
+            learner.begin()
+            learner.train_to_next_evaluation()
+        bus.publisher(KEYS.coordinator_round).put(RoundStatus(round=2, env_steps=64, started=True, phases_due=1,
+                                                              last_phase_round=2))
+        assert diversifier.step()  # the absurd top 2 skipped: the phase ran on the next two
+        (phase,) = read_rows(run_dir / "diversifier" / "phases.csv")
+        assert phase["agents"] == "2" and not {"no-count", "huge"} & set(diversifier.last_status.agents)
+        before = {k: v.clone() for k, v in learners[0].learner.policy.state_dict().items()}
+        assert learners[0]._exploit("huge", 3) is None  # refused, reported, nothing changed
+        assert all(torch.equal(before[k], v) for k, v in learners[0].learner.policy.state_dict().items())
+        learners[0].train_to_next_evaluation()  # and it trains on
+    finally:
+        diversifier.close()
+        for learner in learners:
+            learner.close()
+
+
+def test_a_phase_that_raises_skips_its_round_and_the_diversifier_goes_on(system, monkeypatch):
+    bus, _, run_dir = system
+    for name in ("a", "b"):
+        bus.request(KEYS.archive_submit, _submission(name, 1.0), SubmitReply)
+    diversifier = DiversifierWorker(CONFIG, run_dir, bus, threading.Event(), deterministic_ids=True)
+    rounds = bus.publisher(KEYS.coordinator_round)
+    try:
+        bus.publisher(KEYS.learner_states(0)).put(StateSample(
+            learner=0, env_steps=0, obs=protocol.WireTensor.from_array(np.zeros((32, 3), np.float32))))
+
+        def raising(*_args, **_kwargs):
+            raise ValueError("K contains NaN or infinite entries")
+
+        monkeypatch.setattr(worker_module, "diversify", raising)
+        rounds.put(RoundStatus(round=2, env_steps=64, started=True, phases_due=1, last_phase_round=2))
+        assert not diversifier.step() and diversifier.failed_phases == 1  # logged, not raised
+        assert not diversifier.step()  # its round is not retried in a loop
+        monkeypatch.undo()
+        rounds.put(RoundStatus(round=3, env_steps=128, started=True, phases_due=2, last_phase_round=3))
+        assert diversifier.step()  # the next round's phase runs
+    finally:
+        diversifier.close()
