@@ -20,7 +20,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pdo import protocol
-from pdo.agent_sense import check_values
 from pdo.config import ArchiveConfig, GridArchiveConfig
 from pdo.files import atomic_write_bytes
 from pdo.protocol import POLICY_PARTS as _POLICY_PARTS
@@ -211,10 +210,8 @@ class ArchiveBook:
             }
             try:
                 self._check_bounds(record)
-                if self.schema is not None:
-                    self.schema.check({n: (tuple(t.shape), t.dtype) for n, t in submission.state.items()},
-                                      part="full" if submission.parent is None else "policy")
-                    check_values(submission.state)  # the right layout with absurd values fails every role
+                if self.schema is not None:  # layout, every tensor's bound (rng.torch's 64 KiB), values' sense
+                    self.schema.check_state(submission.state, part="full" if submission.parent is None else "policy")
                 parent = None if submission.parent is None else self._parent_state(submission)
                 inserted = self._insert(record)
             except ValueError as exc:  # this one is refused (the archive is unchanged); the batch goes on
@@ -258,7 +255,13 @@ class ArchiveBook:
             if tuple(tensor.shape) != own.shape or np.dtype(tensor.dtype) != own.dtype:
                 raise ValueError(f"{name}: {tensor.dtype}{tuple(tensor.shape)} does not match the parent's "
                                  f"{own.dtype}{own.shape}")
-        return {name: array for name, array in parent.items() if name not in expected}
+        inherited = {name: array for name, array in parent.items() if name not in expected}
+        if self.schema is not None:
+            # no more than the run's layout: a parent an older build let in with a 100 MiB rng.torch
+            # gave that to every child, 104,862,126 bytes a record; the child whole is then checked
+            inherited = self.schema.held(inherited)
+            self.schema.check_state({**inherited, **submission.state})
+        return inherited
 
     def stats(self) -> ArchiveStatsReply:
         s = self.archive.stats()

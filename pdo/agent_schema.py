@@ -122,6 +122,22 @@ class AgentSchema:
             return None
         return ((), "float32") if slot == "step" else (self.parameters[int(index)], "float32")
 
+    def held(self, state: Mapping[str, Any]) -> dict[str, Any]:
+        """The tensors of ``state`` that this run's full layout holds, with its shapes and dtypes
+        (``rng.torch`` within its bound): all that a diversified child may inherit from its parent,
+        whatever an older build let that parent carry."""
+        kept = {}
+        for name, value in state.items():
+            expected = self.exact.get(name) or self._optional(name)
+            if expected is None or str(value.dtype) != expected[1]:
+                continue
+            shape = tuple(value.shape)
+            if (expected[0] is not None and shape != expected[0]) or (
+                    name == "rng.torch" and (len(shape) != 1 or shape[0] > RNG_TORCH_MAX)):
+                continue
+            kept[name] = value
+        return kept
+
     def check_state(self, state: Mapping[str, Any], part: str = "full") -> None:
         """The same check on a ``{name: ndarray or WireTensor}`` state, then its values' sense
         (:func:`pdo.agent_sense.check_values`: finite weights within a bound, counts > 0, ...)."""

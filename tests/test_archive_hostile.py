@@ -182,3 +182,37 @@ def test_the_incremental_snapshot_is_byte_identical_to_a_full_one():
         export = (archive.kind, *archive._export())
         assert encoder.encode(*export) == encode_document(document_from_export(*export)), number
     assert set(encoder._packed) == {e.id for e in archive}  # the evicted ones are dropped from the cache
+
+
+def test_every_tensor_of_a_submission_is_held_to_the_schemas_bound(tmp_path):
+    """The reproduced defect (issue 29): the archive checked names, shapes and dtypes only, so the
+    64 KiB bound of rng.torch never applied; one 100 MiB rng.torch became the top elite."""
+    service, bus, keys = _service(tmp_path)
+    big = _submission("big", 1.0).model_copy(update={"state": {
+        **_agent(), "rng.torch": protocol.WireTensor.from_array(np.zeros(1 << 20, np.uint8))}})
+    with pytest.raises(RefusedError, match=r"'rng.torch' must be at most 65536 bytes"):
+        bus.request(keys.archive_submit, big, SubmitReply)
+    assert len(service.book.archive) == 0
+    assert bus.request(keys.archive_submit, _submission("fits", 1.0), SubmitReply).inserted
+    service.close()
+
+
+def test_a_diversified_child_inherits_no_more_than_the_runs_layout(tmp_path):
+    """The reproduced defect (issue 29): every child of that elite inherited its 100 MiB (104,862,126
+    bytes a record); the archive directory grew to 3.4 GB in 3 minutes."""
+    service, bus, keys = _service(tmp_path)
+    service.book.schema, schema = None, service.book.schema  # an older build let the parent in
+    bloated = {**_agent(), "rng.torch": protocol.WireTensor.from_array(np.zeros(1 << 20, np.uint8)),
+               "extra": protocol.WireTensor.from_array(np.zeros(1 << 18, np.float32))}
+    parent = _submission("parent", 1.0).model_copy(update={"state": bloated})
+    assert bus.request(keys.archive_submit, parent, SubmitReply).inserted
+    service.book.schema = schema
+    handed = service.book.select(protocol.SelectRequest(mode="top", k=1, parts="policy")).elites[0]
+    info = EliteInfo(id="child", fitness=2.0, origin="diversity")
+    child = AgentSubmission(request_id="child", info=info, state=handed.state, parent="parent")
+    assert bus.request(keys.archive_submit, child, SubmitReply).inserted
+    stored = service.book.archive.get("child").agent["state"]
+    schema.check_state(stored)  # a whole agent of the run's layout
+    assert "extra" not in stored and "rng.torch" not in stored
+    assert sum(a.nbytes for a in stored.values()) <= sum(np.asarray(a).nbytes for a in schema.example().values())
+    service.close()
