@@ -60,8 +60,10 @@ class ExpertParams:
     ceiling_guard_m: float = 800.0
     max_dive_deg: float = 35.0  # below the floor guard's double, never dive steeper
     ceiling_lookahead_s: float = 8.0  # guard too where the climb reaches the guard within this time
-    wall_guard_m: float = 7000.0  # turn back this far inside a side while heading out (0: no wall guard)
+    wall_guard_m: float = 7000.0  # turn back this far inside a side while heading out (0: no wall guard) ...
+    wall_radii: float = 2.0  # ... or this many level-turn radii at the turn's bank, if farther (fast and high)
     wall_bank_deg: float = 70.0  # the bank of the turn back (a 7 g limit F-16 at 250-350 m/s: 2-4 km radius)
+    wall_ceiling_bank_deg: float = 85.0  # the bank of a turn back under the ceiling: the pull turns, not climbs
     literal_guards: bool = False  # the literal rule with the floor and ceiling guards
 
     def __post_init__(self) -> None:
@@ -114,9 +116,12 @@ def _guarded(own, commands: tuple[float, float, float], floor_m: float, ceiling_
     throttle, elevator, aileron = commands
     c = params.command
     turning_back = half_width_m is not None and params.wall_guard_m > 0 and _heading_out(own, half_width_m, params)
-    if turning_back:
-        elevator, aileron = _turn_to_centre(own, params)
     altitude = own.altitude
+    climb = max(0.0, -own.velocity[2])
+    near_ceiling = altitude + climb * params.ceiling_lookahead_s > ceiling_m - params.ceiling_guard_m
+    if turning_back:
+        elevator, aileron = _turn_to_centre(own, params, params.wall_ceiling_bank_deg if near_ceiling
+                                            else params.wall_bank_deg)
     climb_angle = -math.asin(max(-1.0, min(1.0, own.velocity[2] / max(own.speed, 1.0))))
     if altitude < floor_m + params.floor_guard_m or (
         altitude < floor_m + 2 * params.floor_guard_m and climb_angle < -math.radians(params.max_dive_deg)
@@ -124,28 +129,31 @@ def _guarded(own, commands: tuple[float, float, float], floor_m: float, ceiling_
         aileron = -params.roll_gain * own.roll - params.roll_damping * own.body_rates[0]
         elevator = -c if abs(own.roll) < math.radians(60) else 0.0
         throttle = c
-    elif altitude + max(0.0, -own.velocity[2]) * params.ceiling_lookahead_s > ceiling_m - params.ceiling_guard_m:
-        if turning_back:  # keep the turn back, but let the nose fall through it instead of pulling
-            elevator = 0.0
-        else:  # wings level, then push over: at a steep bank a push only turns it
-            aileron = -params.roll_gain * own.roll - params.roll_damping * own.body_rates[0]
-            elevator = 0.5 * c if abs(own.roll) < math.radians(60) else 0.0
+    elif near_ceiling and not turning_back:  # (turning back, the steeper bank keeps it under the ceiling)
+        # wings level, then push over: at a steep bank a push only turns it
+        aileron = -params.roll_gain * own.roll - params.roll_damping * own.body_rates[0]
+        elevator = 0.5 * c if abs(own.roll) < math.radians(60) else 0.0
     return throttle, elevator, aileron
 
 
 def _heading_out(own, half_width_m: float, params: ExpertParams) -> bool:
-    """Within ``wall_guard_m`` of a side and flying towards it."""
+    """Within the wall guard of a side and flying towards it: ``wall_guard_m``, or ``wall_radii``
+    level-turn radii at ``wall_bank_deg`` if farther (2 radii: 3.6 km at 250 m/s, 8.6 km at 350)."""
     north, east, _ = own.position
     v_north, v_east, _ = own.velocity
-    return ((abs(north) > half_width_m - params.wall_guard_m and north * v_north > 0)
-            or (abs(east) > half_width_m - params.wall_guard_m and east * v_east > 0))
+    radius = (v_north * v_north + v_east * v_east) / (9.81 * math.tan(math.radians(params.wall_bank_deg)))
+    guard = max(params.wall_guard_m, params.wall_radii * radius)
+    return ((abs(north) > half_width_m - guard and north * v_north > 0)
+            or (abs(east) > half_width_m - guard and east * v_east > 0))
 
 
-def _turn_to_centre(own, params: ExpertParams) -> tuple[float, float]:
-    """Elevator and aileron of a banked turn towards the arena's centre, on the side it lies."""
+def _turn_to_centre(own, params: ExpertParams, bank_deg: float) -> tuple[float, float]:
+    """Elevator and aileron of a turn at ``bank_deg`` towards the arena's centre, on the side it lies."""
     north, east, _ = own.position
-    _, y, _ = own.to_body((-north, -east, 0.0))
-    bank = math.copysign(math.radians(params.wall_bank_deg), y)
+    x, y, _ = own.to_body((-north, -east, 0.0))
+    # the centre near dead astern: keep turning the way it banks, or the side flips every step
+    side = own.roll if abs(y) < 0.2 * math.hypot(x, y) and x < 0 else y
+    bank = math.copysign(math.radians(bank_deg), side)
     aileron = params.roll_gain * (bank - own.roll) - params.roll_damping * own.body_rates[0]
     # pull once the bank is set, so the lift turns it rather than climbs it
     elevator = -params.command if abs(bank - own.roll) < math.radians(20) else 0.0
