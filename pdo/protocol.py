@@ -519,6 +519,17 @@ class RunStatus(Message):
 
 M = TypeVar("M", bound=Message)
 
+_SMALL = 1 << 20
+#: the most bytes a message of each kind may take, checked before it is parsed when the receiver names
+#: the kind it expects (every port does); other kinds: codec.MAX_MESSAGE_BYTES (an agent's size is the
+#: run's layout, AgentSchema.check_state). Constants until pdo/config.py takes them (issue 29, item 3).
+MESSAGE_BYTE_CAPS = {
+    **dict.fromkeys(("learner_status", "exploit_report", "command", "round_status", "diversifier_status",
+                     "join_request", "select_request", "submit_reply"), _SMALL),
+    "state_sample": 64 << 20,
+    **dict.fromkeys(("lockstep_obs", "lockstep_outputs"), 256 << 20),
+}
+
 
 def message_types() -> dict[str, type[Message]]:
     """Every registered message type by its wire name."""
@@ -566,7 +577,10 @@ def _validate(obj: Any, expected: type[M] | None) -> M:
 
 def decode(data: bytes, expected: type[M] | None = None, *, max_bytes: int = codec.MAX_MESSAGE_BYTES) -> M:
     """Frame bytes -> validated message, its tensors views into ``data``; anything else raises
-    :class:`ProtocolError`."""
+    :class:`ProtocolError`; with ``expected``, so is one over its kind's cap (:data:`MESSAGE_BYTE_CAPS`)."""
+    cap = MESSAGE_BYTE_CAPS.get(expected.TYPE) if expected is not None else None
+    if cap is not None and isinstance(data, bytes | bytearray | memoryview) and len(data) > cap:
+        raise ProtocolError(f"a {expected.TYPE} message of {len(data)} bytes exceeds the limit of {cap} for its kind")
     if isinstance(data, bytearray | memoryview):
         data = bytes(data)  # the views must not see the caller's later writes
     if not isinstance(data, bytes):

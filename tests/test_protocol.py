@@ -217,6 +217,22 @@ def test_size_limits():
         decode(frame.write_frame(raw))
 
 
+def test_each_kind_of_message_has_a_byte_cap():
+    """Issue 29, item 3: before, every kind could take up to 1 GiB (a 2 MiB command's reason, a
+    65 MiB state sample were decoded and handed to the role)."""
+    long = protocol.encode(protocol.Command(action="stop", reason="x" * (2 << 20)))
+    with pytest.raises(ProtocolError, match=r"command.*exceeds the limit of 1048576"):
+        decode(long, protocol.Command)
+    rows = (65 << 20) // 12
+    sample = protocol.encode(StateSample(learner=0, env_steps=0,
+                                         obs=WireTensor.from_array(np.zeros((rows, 3), np.float32))))
+    with pytest.raises(ProtocolError, match=r"state_sample.*exceeds the limit of 67108864"):
+        decode(sample, StateSample)
+    assert decode(protocol.encode(protocol.Command(action="stop", reason="x" * 1000)), protocol.Command)
+    for kind, cap in protocol.MESSAGE_BYTE_CAPS.items():
+        assert kind in protocol.message_types() and 0 < cap <= codec.MAX_MESSAGE_BYTES
+
+
 def test_newer_schema_and_wrong_type_are_refused():
     raw = _raw(_submission())
     raw["schema_version"] = protocol.SCHEMA_VERSION + 1
