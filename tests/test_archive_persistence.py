@@ -393,6 +393,7 @@ def test_v1_fixture_still_loads() -> None:
         "qd_score": 6.5,
         "qd_score_raw": 3.5,
         "qd_offset": -1.0,
+        "qd_score_min": 3.5 - 3 * -0.75,  # offset by the archive's own minimum
         "max_fitness": 3.0,
         "min_fitness": -0.75,
         "mean_fitness": pytest.approx(7 / 6),
