@@ -27,8 +27,9 @@ so no readable version-1 file starts with it.
 
 Recovery (:meth:`Journal.recover`, run before every append) keeps what was acknowledged:
 
-* a torn tail (an incomplete last record: a crash mid-append, never acknowledged) is cut off,
-  so new records never land behind bytes the reader cannot pass;
+* a torn tail (an incomplete last record: a crash mid-append, never acknowledged, or a record
+  cut short on disk after its fsync, which may have been) is cut off, so new records never land
+  behind bytes the reader cannot pass;
 * a damaged record (checksum mismatch, undecodable body) is reported with its byte offset, the
   original file is copied to ``<journal>.corrupt-<unix time>`` and the journal rewritten
   without it; every later good record is kept;
@@ -165,7 +166,7 @@ def _parse_legacy(data: bytes) -> _Parsed:
     return parsed
 
 
-def _log_problems(path: Path, parsed: _Parsed, fate: str, torn_level: int) -> None:
+def _log_problems(path: Path, parsed: _Parsed, fate: str, torn_level: int, torn_fate: str) -> None:
     for offset, length, why in parsed.damaged:
         log.error("journal %s: damaged record at byte offset %d (%d bytes): %s; it is dropped and every later "
                   "good record kept; %s", path, offset, length, why, fate)
@@ -174,8 +175,11 @@ def _log_problems(path: Path, parsed: _Parsed, fate: str, torn_level: int) -> No
                 "a torn last record or damage; any record after them is lost to this layout; %s",
                 path, parsed.torn[1], parsed.torn[0], fate)
     elif parsed.torn is not None:
-        log.log(torn_level, "journal %s: incomplete last record at byte offset %d (%d bytes), never acknowledged "
-                "(a crash mid-append, or an append in progress); it is ignored", path, *parsed.torn)
+        # the bytes cannot tell a crash mid-append (never acknowledged) from a record cut short after
+        # its fsync (acknowledged): the line says both
+        log.log(torn_level, "journal %s: incomplete last record at byte offset %d (%d bytes): a crash or an append "
+                "in progress (not acknowledged yet), or a record cut short on disk after it was written, which may "
+                "have been acknowledged; %s", path, *parsed.torn, torn_fate)
 
 
 def _quarantine(path: Path) -> Path:
@@ -197,7 +201,7 @@ class RecoveryReport:
 
     records: list[dict[str, Any]]  # every good record, in order
     damaged: list[tuple[int, int, str]]  # (byte offset, length, why) of each record dropped
-    torn_bytes: int = 0  # an incomplete last record, cut off (never acknowledged)
+    torn_bytes: int = 0  # an incomplete last record, cut off (a crash mid-append, or cut short on disk)
     legacy: bool = False  # the file was in layout version 1 and was rewritten in version 2
     quarantine: Path | None = None  # copy of the original file, kept when anything was dropped
 
@@ -243,7 +247,8 @@ class Journal:
             return []
         parsed = _parse(path.read_bytes())
         # a torn tail may be a live writer's append in progress: no warning for it here
-        _log_problems(path, parsed, "the file is left as it is (read only)", logging.INFO)
+        _log_problems(path, parsed, "the file is left as it is (read only)", logging.INFO,
+                      "it is ignored and the file left as it is")
         return parsed.records
 
     @staticmethod
@@ -259,7 +264,8 @@ class Journal:
         report = RecoveryReport(parsed.records, parsed.damaged, torn, parsed.legacy)
         if parsed.damaged or (parsed.legacy and torn):
             report.quarantine = _quarantine(path)
-        _log_problems(path, parsed, f"the original is kept in {report.quarantine}", logging.WARNING)
+        _log_problems(path, parsed, f"the original is kept in {report.quarantine}", logging.WARNING,
+                      "it is cut off before anything is appended")
         if parsed.damaged or parsed.legacy:
             kept = [data[start:end] for start, end in parsed.spans]
             if parsed.legacy:  # the spans are bare bodies: give each its version-2 header

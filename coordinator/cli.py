@@ -46,7 +46,7 @@ from pdo.config_loader import ConfigError
 from pdo.keys import ANY_RUN_STATUS, RunKeys
 from pdo.protocol import EliteBatchReply, JoinReply, JoinRequest
 from pdo.run_lock import RunDirLocked
-from pdo.transport import RefusedError, TransportError, open_client, request, request_json
+from pdo.transport import RefusedError, RouterStartError, TransportError, open_client, request, request_json
 
 from .supervisor import MODULES
 
@@ -389,7 +389,7 @@ def run_command(args: argparse.Namespace) -> int:
                 local_learners=not (args.no_local_learners or args.no_local_workers),
                 local_services=not args.no_local_workers, max_restarts=args.max_restarts, stop=stop,
                 resume=args.resume is not None)
-    except (ValueError, RunDirLocked) as exc:  # a config that cannot run in this mode; a run dir in use
+    except (ValueError, RunDirLocked, RouterStartError) as exc:  # a config that cannot run; a run dir or port in use
         raise SystemExit(f"pdo run: {exc}") from None
     return 0
 

@@ -20,7 +20,7 @@ import threading
 from pathlib import Path
 
 from pdo.config import ZenohConfig
-from pdo.transport import open_router
+from pdo.transport import RouterStartError, open_router
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,7 +36,10 @@ def command(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
-    session = open_router(zconfig, connect=zconfig.connect)
+    try:
+        session = open_router(zconfig, connect=zconfig.connect)
+    except RouterStartError as exc:  # a port in use: one line, not Zenoh's traceback
+        raise SystemExit(f"pdo router: {exc}") from None
     try:
         peers = ", ".join(zconfig.connect) or "no other router yet"
         print(f"pdo router: listening on {', '.join(zconfig.listen)}; peered with {peers}", flush=True)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import socket
 from dataclasses import dataclass
 from pathlib import Path
@@ -76,11 +77,30 @@ def free_tcp_ports(count: int = 1, host: str = "127.0.0.1") -> list[int]:
             s.close()
 
 
+class RouterStartError(RuntimeError):
+    """The router could not start (a port in use, an endpoint that cannot be bound), in one line."""
+
+
+def router_start_error(endpoints: list[str], error: Exception) -> RouterStartError:
+    """Zenoh's error, which names Rust source files, as one line a user can act on."""
+    where = ", ".join(endpoints)
+    if "Address already in use" in str(error):
+        return RouterStartError(f"cannot listen on {where}: the address is in use (another run or pdo router holds "
+                                "it; pick a free port with --set 'zenoh.listen=[tcp/127.0.0.1:PORT]')")
+    detail = re.sub(r" at /\S+\.rs:\d+\.?", "", str(error)).strip()
+    return RouterStartError(f"cannot start the router on {where}: {detail}")
+
+
 def open_router(zconfig: ZenohConfig, access: RouterAccess | None = None,
                 connect: list[str] | None = None) -> zenoh.Session:
     """The coordinator's session: it *is* the router other processes connect to (enforcing ``access``).
-    ``connect``: other routers to peer with (``pdo router``: one router per host)."""
-    return zenoh.open(session_config("router", zconfig, listen=zconfig.listen, connect=connect, access=access))
+    ``connect``: other routers to peer with (``pdo router``: one router per host). RouterStartError
+    when it cannot listen."""
+    config = session_config("router", zconfig, listen=zconfig.listen, connect=connect, access=access)
+    try:
+        return zenoh.open(config)
+    except zenoh.ZError as exc:
+        raise router_start_error(list(zconfig.listen), exc) from None
 
 
 def open_client(zconfig: ZenohConfig, connect: list[str] | None = None, login: Login | None = None) -> zenoh.Session:

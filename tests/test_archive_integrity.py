@@ -73,6 +73,25 @@ def test_torn_tail_is_cut_before_new_records_are_appended(tmp_path: Path, cut: i
     assert quarantined(path) == []
 
 
+def test_the_torn_tail_log_line_claims_no_more_than_the_journal_knows(tmp_path: Path, caplog) -> None:
+    """Issue 29, item 7: the line said "never acknowledged", but a tail cut short after its fsync (a
+    truncated file, a damaged disk) looks the same as a crash mid-append, and that record was acknowledged."""
+    path = tmp_path / "j"
+    good = write_journal(path, [record(i) for i in range(3)])
+    with open(path, "r+b") as f:  # the last record, acknowledged, then cut short on disk
+        f.truncate(good[-1] - 3)
+    with caplog.at_level(logging.INFO, logger="pdo.archive_service.journal"):
+        assert ids(Journal.read(path)) == ["r0", "r1"]
+        (read,) = caplog.messages
+        caplog.clear()
+        assert Journal.recover(path).torn_bytes > 0
+        (recovered,) = caplog.messages
+    for line in (read, recovered):
+        assert "never acknowledged" not in line and "may have been acknowledged" in line, line
+        assert f"byte offset {good[-2]}" in line
+    assert "left as it is" in read and "cut off" in recovered
+
+
 # ---------------------------------------------------------------- journal: flipped bytes
 
 

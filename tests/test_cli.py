@@ -3,6 +3,7 @@
 import importlib
 import re
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -151,6 +152,22 @@ def test_a_config_that_cannot_run_is_one_line():
     assert result.returncode == 1
     assert result.stderr.startswith("pdo run: method dvd trains its learners in a minibatch lockstep")
     assert "Traceback" not in result.stderr
+
+
+def test_a_port_in_use_is_one_line(tmp_path, free_port):
+    """Issue 29, item 7: pdo run on a port another process holds died with a raw zenoh.ZError traceback."""
+    holder = socket.socket()
+    holder.bind(("127.0.0.1", free_port))
+    holder.listen()
+    try:
+        result = _pdo("run", str(SMOKE), "--set", f"zenoh.listen=[tcp/127.0.0.1:{free_port}]", "--run-dir",
+                      str(tmp_path))
+    finally:
+        holder.close()
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith(f"pdo run: cannot listen on tcp/127.0.0.1:{free_port}: the address is in use"), line
+    assert "zenoh.listen" in line and ".rs:" not in line
 
 
 def test_pdo_coordinator_alone_runs_the_embedded_default_as_pdo_run(fake_run):
