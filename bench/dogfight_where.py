@@ -4,7 +4,8 @@
 
 For each episode: how it ended, its length and eval return, the locks of each side, and red's and
 blue's altitude, red's position and speed at the end (docs/dogfight.md uses it to find out why
-the returns stay below zero). Seeds 1000, 1001, ...: not the run's own evaluation seeds.
+the returns stay below zero). Seeds 1000, 1001, ...: not the run's own evaluation seeds, unless
+``--eval-seeds``.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ def main() -> None:
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--checkpoint", default="last", help="last or best (RUN_DIR/checkpoints/NAME.*)")
     parser.add_argument("--episodes", type=int, default=8)
+    parser.add_argument("--eval-seeds", action="store_true",
+                        help="replay the run's own evaluation episodes (its eval seeds) instead of seeds 1000, ...")
     parser.add_argument("--stochastic", action="store_true",
                         help="sample actions as in training (seeded), instead of the deterministic mean")
     args = parser.parse_args()
@@ -45,9 +48,10 @@ def main() -> None:
         raise SystemExit(f"{args.run_dir}/checkpoints holds no {args.checkpoint} checkpoint")
     load_learner_state(learner, load_checkpoint(path))
     env = gym.make(config.env.id, **(config.env.kwargs | config.env.eval_kwargs)).unwrapped
+    first = config.seed_for("eval") if args.eval_seeds else 1000
     for episode in range(args.episodes):
-        torch.manual_seed(1000 + episode)
-        obs, _ = env.reset(seed=1000 + episode)
+        torch.manual_seed(first + episode)
+        obs, _ = env.reset(seed=first + episode)
         done, steps, total, red_locks, blue_locks = False, 0, 0.0, 0, 0
         while not done:
             with torch.no_grad():
@@ -63,7 +67,7 @@ def main() -> None:
         red, blue = env.kinematics()
         north, east = (round(v / 1000, 1) for v in red.position[:2])
         blue_north, blue_east = (round(v / 1000, 1) for v in blue.position[:2])
-        print(f"seed {1000 + episode}: {info['termination']:>18} after {steps:4d} steps, return {total:7.1f}, "
+        print(f"seed {first + episode}: {info['termination']:>18} after {steps:4d} steps, return {total:7.1f}, "
               f"red locks {red_locks:4d}, blue locks {blue_locks:4d}; red at {red.altitude:5.0f} m, "
               f"({north}, {east}) km, {red.speed:3.0f} m/s; blue at {blue.altitude:5.0f} m, "
               f"({blue_north}, {blue_east}) km, {blue.speed:3.0f} m/s")

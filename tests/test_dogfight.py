@@ -408,8 +408,9 @@ def _blue_climbing_after_red_at_the_ceiling(**expert) -> tuple[str | None, float
     return info.get("termination"), top
 
 
-def test_the_expert_looks_ahead_at_the_ceiling_where_red_leads_it_up():
+def test_the_ceiling_guard_keeps_the_expert_under_the_ceiling_where_red_leads_it_up():
+    # (a 100 m guard without the look-ahead lets it through)
     ending, top = _blue_climbing_after_red_at_the_ceiling()
     assert ending is None and top < 12000.0 - 500.0
-    ending, top = _blue_climbing_after_red_at_the_ceiling(ceiling_lookahead_s=0.0)
+    ending, top = _blue_climbing_after_red_at_the_ceiling(ceiling_lookahead_s=0.0, ceiling_guard_m=100.0)
     assert ending == "blue_out_of_bounds" and top > 12000.0

@@ -119,7 +119,8 @@ def _guarded(own, commands: tuple[float, float, float], floor_m: float, ceiling_
     altitude = own.altitude
     climb = max(0.0, -own.velocity[2])
     near_ceiling = altitude + climb * params.ceiling_lookahead_s > ceiling_m - params.ceiling_guard_m
-    if turning_back:
+    climbing_out = near_ceiling and climb > 0.0
+    if turning_back and not climbing_out:
         elevator, aileron = _turn_to_centre(own, params, params.wall_ceiling_bank_deg if near_ceiling
                                             else params.wall_bank_deg)
     climb_angle = -math.asin(max(-1.0, min(1.0, own.velocity[2] / max(own.speed, 1.0))))
@@ -129,8 +130,9 @@ def _guarded(own, commands: tuple[float, float, float], floor_m: float, ceiling_
         aileron = -params.roll_gain * own.roll - params.roll_damping * own.body_rates[0]
         elevator = -c if abs(own.roll) < math.radians(60) else 0.0
         throttle = c
-    elif near_ceiling and not turning_back:  # (turning back, the steeper bank keeps it under the ceiling)
-        # wings level, then push over: at a steep bank a push only turns it
+    elif climbing_out or (near_ceiling and not turning_back):
+        # wings level, then push over (at a steep bank a push only turns it); climbing towards the
+        # ceiling this comes before the turn back, which resumes level under the ceiling at 85 degrees
         aileron = -params.roll_gain * own.roll - params.roll_damping * own.body_rates[0]
         elevator = 0.5 * c if abs(own.roll) < math.radians(60) else 0.0
     return throttle, elevator, aileron
