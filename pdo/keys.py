@@ -15,6 +15,13 @@ ANY_RUN_STATUS = "pdo/*/coordinator/status"
 _CHUNK = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
+def _actor(role: str, index: int) -> str:
+    """``role/index`` of one actor, the role checked against ROLES."""
+    if role not in ROLES:
+        raise ValueError(f"unknown role {role!r}; expected one of {', '.join(ROLES)}")
+    return f"{role}/{_chunk(index, 'index')}"
+
+
 def _chunk(value: str | int, what: str) -> str:
     """One key chunk: a run id, an index, an elite id. No '/', wildcards or spaces, and not '.' or
     '..' (which name directories when a chunk becomes a file name)."""
@@ -51,9 +58,7 @@ class RunKeys:
     def archive_submit_from(self, role: str, index: int = 0) -> str:
         """Query: the submissions of one sender (``learner``, ``diversifier``): the key names the
         sender, so that the router's ACL proves who submitted (pdo/identity.py)."""
-        if role not in ROLES:
-            raise ValueError(f"unknown role {role!r}; expected one of {', '.join(ROLES)}")
-        return f"{self.archive_submit}/{role}/{_chunk(index, 'index')}"
+        return f"{self.archive_submit}/{_actor(role, index)}"
 
     @property
     def archive_submit_any(self) -> str:
@@ -176,9 +181,7 @@ class RunKeys:
     # --- liveliness
     def alive(self, role: str, index: int = 0) -> str:
         """Liveliness token of one actor; it vanishes when the process dies."""
-        if role not in ROLES:
-            raise ValueError(f"unknown role {role!r}; expected one of {', '.join(ROLES)}")
-        return f"{self.prefix}/alive/{role}/{_chunk(index, 'index')}"
+        return f"{self.prefix}/alive/{_actor(role, index)}"
 
     @property
     def alive_all(self) -> str:
