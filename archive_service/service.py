@@ -11,12 +11,14 @@ from pdo import protocol
 from pdo.agent_schema import AgentSchema
 from pdo.bus import Bus
 from pdo.config import RunConfig
+from pdo.fair_queue import FairLimits
 from pdo.keys import RunKeys
 from pdo.protocol import ArchiveStatsReply
 from pdo.run_lock import RunLock
 from pdo.wiring import connect
 
 from .book import ArchiveBook
+from .query_budget import QueryBudget, select_cost
 
 log = logging.getLogger(__name__)
 
@@ -42,13 +44,20 @@ class ArchiveService:
             raise
         book = self.book
         self.ports = None
+        queries = config.archive.queries
+        self.budget = QueryBudget(queries, config.max_population)
         self._stats_json = protocol.to_json(self.stats()).encode()  # before the port that reads it exists
-        self.ports = connect(bus, "archive", RunKeys(config.run_id), handlers={
+        # fair to every asker: submissions first, each asker's queue bounded, stale queries dropped
+        limits = FairLimits(per_asker=queries.per_asker, poll_queries=queries.poll_queries,
+                            poll_budget_s=queries.poll_budget_s, max_age_s=queries.max_age_s,
+                            max_population=config.max_population)
+        self.ports = connect(bus, "archive", RunKeys(config.run_id), limits=limits, handlers={
             "submit": self._submit,
             "stats": lambda: self._stats_json,  # answered on the transport's thread, never queued
             "elites": lambda _request, _key: book.listing(),
-            "elite": lambda _request, key: book.elite(key.rsplit("/", 1)[1]),
-            "select": lambda request, _key: book.select(request),
+            "elite": self._elite,
+            "elite_from": self._elite,
+            "select": self._select,
         })
         self._last_snapshot = self._last_stats = time.monotonic()
         self._snapshotter: threading.Thread | None = None
@@ -63,10 +72,25 @@ class ArchiveService:
             log.exception("archive: the stats could not be computed")
         return replies
 
+    def _select(self, request: protocol.SelectRequest, key: str) -> protocol.EliteBatchReply:
+        self.budget.charge(key, select_cost(request, len(self.book.archive)))  # before any state is copied
+        return self.book.select(request)
+
+    def _elite(self, _request: None, key: str) -> protocol.EliteBatchReply:
+        elite_id = key.split("/")[4]  # pdo/<run>/archive/elite/<id>[/<role>/<i>]
+        if elite_id in self.book.archive:  # an evicted one costs nothing: it is refused anyway
+            self.budget.charge(key, 1)
+        return self.book.elite(elite_id)
+
     def stats(self) -> ArchiveStatsReply:
-        """The book's stats, with the submissions the transport refused for their sender."""
-        refused = self.ports.server.misattributed if self.ports is not None else 0
-        return self.book.stats().model_copy(update={"num_misattributed": refused})
+        """The book's stats, with what the transport refused: bodies that named another sender, queries
+        over their asker's bound, queries whose asker had gone, and queries over their identity's budget."""
+        counts = {"num_queries_over_budget": self.budget.refused}
+        if self.ports is not None:
+            server = self.ports.server
+            counts |= {"num_misattributed": server.misattributed, "num_queries_busy": server.busy,
+                       "num_queries_expired": server.expired}
+        return self.book.stats().model_copy(update=counts)
 
     def _refresh_stats(self) -> None:
         """The stats reply as JSON bytes, swapped in whole (the transport's thread reads it)."""

@@ -55,7 +55,9 @@ CREDENTIALS = f"{ACCESS_DIR}/credentials.json"  # run id and every identity's pa
 DICTIONARY = f"{ACCESS_DIR}/usrpwd.txt"  # the router's usrpwd dictionary_file (0600)
 ACL_FILE = f"{ACCESS_DIR}/acl.json"  # what the router enforces, for reading
 ANY = "*"  # the learner index of a certificate's identity: any learner
-#: the queries a viewer may send: these ports, asked instead of served
+#: the queries a viewer may send: these ports, asked instead of served (the bare keys: the archive gives
+#: them one shared queue; the roles ask on keys naming themselves, archive/select/<role>/<i>, each granted
+#: only its own, so that one learner's flood fills its own queue and budget only, pdo/fair_queue.py)
 VIEWER_READS = (("archive", "stats"), ("archive", "elites"), ("archive", "elite"), ("coordinator", "status"))
 #: liveliness tokens each role watches (pdo/process.py: the coordinator; learner/worker.py: the archive)
 WATCHES = {"learner": ("archive", "coordinator"), "diversifier": ("coordinator",), "archive": ("coordinator",)}

@@ -22,7 +22,6 @@ from __future__ import annotations
 import collections
 import json
 import logging
-import queue
 import threading
 import time
 from abc import ABC, abstractmethod
@@ -30,6 +29,7 @@ from collections.abc import Callable, Iterable
 from typing import Generic, Protocol, TypeVar
 
 from . import identity, protocol
+from .fair_queue import FairLimits, Scheduler
 from .protocol import ErrorReply, Message, ProtocolError
 
 log = logging.getLogger(__name__)
@@ -110,23 +110,32 @@ class QueryServer:
     changes nothing; any other exception is logged and answered as an internal error, so one
     message never ends a serving loop. Batched queryables hand all their queued queries to one
     call (the archive commits a whole batch with one fsync).
+
+    Fair to every asker (``limits``, pdo/fair_queue.py; issue 29: one learner's flood of selects
+    held every submission): each poll answers the batched queries first, then single queries in
+    turn per asker (the sender its key names) under a per-poll budget; a single query beyond its
+    asker's bound is refused at once ("busy", counted in ``busy``), and one older than
+    ``max_age_s`` is finished uncomputed (its asker has given up; counted in ``expired``).
     """
 
-    def __init__(self, declare: Callable[[str, Callable[[IncomingQuery], None]], Closeable]) -> None:
+    def __init__(self, declare: Callable[[str, Callable[[IncomingQuery], None]], Closeable],
+                 limits: FairLimits | None = None) -> None:
         self._declare_on = declare
         self.owner = threading.get_ident()
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.limits = limits or FairLimits()
+        self._ready = threading.Condition()  # guards _queue: transport threads offer, the owner takes
+        self._queue: Scheduler[tuple[int, IncomingQuery]] = Scheduler(self.limits)
         self._queryables: list[Closeable] = []
         self._entries: list[tuple[str, Handler, bool]] = []
         self._batched: list[tuple[Callable, Callable]] = []
         self.misattributed = 0  # requests whose body named another sender than their key (pdo/identity.py)
-
-    def _declare(self, key: str, tag: tuple[str, int]) -> None:
-        self._queryables.append(self._declare_on(key, lambda q: self._queue.put((tag, q))))
+        self.busy = 0  # single queries refused at once: their asker had limits.per_asker queued
+        self.expired = 0  # single queries finished uncomputed: older than limits.max_age_s
 
     def add(self, key: str, handler: Handler, json_replies: bool = False) -> None:
-        self._declare(key, ("single", len(self._entries)))
+        index = len(self._entries)
         self._entries.append((key, handler, json_replies))
+        self._queryables.append(self._declare_on(key, lambda q: self._offer(index, q)))
 
     def add_now(self, key: str, current: Callable[[], bytes]) -> None:
         """A queryable answered at once on the transport's thread with ``current()``: bytes the role
@@ -141,30 +150,56 @@ class QueryServer:
 
     def add_batched(self, key: str, decode: Callable[[bytes | None], Message],
                     handle: Callable[[list[Message]], list[Message]]) -> None:
-        self._declare(key, ("batch", len(self._batched)))
+        index = len(self._batched)
         self._batched.append((decode, handle))
+        self._queryables.append(self._declare_on(key, lambda q: self._offer_batch(index, q)))
+
+    def _offer(self, index: int, query: IncomingQuery) -> None:
+        """On the transport's thread: queue a single query, or refuse it at once when its asker is at its bound."""
+        asker = identity.asker_of_key(query.key, self.limits.max_population)
+        with self._ready:
+            queued = self._queue.offer(asker, (index, query), time.monotonic())
+            if queued:
+                self._ready.notify()
+            else:
+                self.busy += 1
+        if not queued:
+            key, _, json_replies = self._entries[index]
+            self._reply(query, key, ErrorReply(error=f"busy: {asker or 'anonymous'} already has "
+                                                     f"{self.limits.per_asker} queries queued; ask again later"),
+                        json_replies)
+
+    def _offer_batch(self, index: int, query: IncomingQuery) -> None:
+        with self._ready:
+            self._queue.offer_batch((index, query))
+            self._ready.notify()
 
     def poll(self, timeout: float = 0.0) -> int:
-        """Answer every queued query, waiting up to ``timeout`` seconds for the first one."""
-        try:
-            first = self._queue.get(timeout=timeout) if timeout > 0 else self._queue.get_nowait()
-        except queue.Empty:
-            return 0
-        pending = [first]
-        while True:
-            try:
-                pending.append(self._queue.get_nowait())
-            except queue.Empty:
-                break
-        batches: dict[int, list] = {}
-        for (kind, index), query in pending:
-            if kind == "single":
-                self._answer(query, *self._entries[index])
-            else:
-                batches.setdefault(index, []).append(query)
+        """Answer the queued batched queries, then single queries under the poll's budget, waiting up to
+        ``timeout`` seconds for the first query; the number of queries answered or dropped."""
+        with self._ready:
+            if timeout > 0 and not self._queue.pending():
+                self._ready.wait(timeout)
+            batch = self._queue.take_batch()
+        batches: dict[int, list[IncomingQuery]] = {}
+        for index, query in batch:
+            batches.setdefault(index, []).append(query)
         for index, queries in batches.items():
             self._answer_batch(queries, *self._batched[index])
-        return len(pending)
+        handled, answered, started = len(batch), 0, time.monotonic()
+        while True:
+            with self._ready:
+                single, expired = self._queue.take_single(time.monotonic(), answered, started)
+            for _, query in expired:  # its asker's timeout has passed: nobody waits for the answer
+                self.expired += 1
+                query.finish()
+            handled += len(expired)
+            if single is None:
+                return handled
+            index, query = single
+            self._answer(query, *self._entries[index])
+            answered += 1
+            handled += 1
 
     def _attributed(self, request: Message | None, key: str) -> Message | None:
         """``request`` if its body names the sender its key names; ValueError (refused) otherwise."""
@@ -194,16 +229,23 @@ class QueryServer:
             finally:
                 query.finish()
 
-    @staticmethod
-    def _answer(query: IncomingQuery, key: str, handler: Handler, json_replies: bool) -> None:
+    @classmethod
+    def _answer(cls, query: IncomingQuery, key: str, handler: Handler, json_replies: bool) -> None:
         try:
-            try:
-                reply = handler(query.payload, query.key)
-            except (ValueError, KeyError, ProtocolError) as exc:
-                reply = ErrorReply(error=str(exc) or type(exc).__name__)
-            except Exception as exc:  # a bug must not kill the service
-                log.exception("handler for %s failed", query.key)
-                reply = ErrorReply(error=f"internal error: {type(exc).__name__}: {exc}")
+            reply = handler(query.payload, query.key)
+        except (ValueError, KeyError, ProtocolError) as exc:
+            reply = ErrorReply(error=str(exc) or type(exc).__name__)
+        except Exception as exc:  # a bug must not kill the service
+            log.exception("handler for %s failed", query.key)
+            reply = ErrorReply(error=f"internal error: {type(exc).__name__}: {exc}")
+        except BaseException:
+            query.finish()  # interrupted: the asker stops waiting
+            raise
+        cls._reply(query, key, reply, json_replies)
+
+    @staticmethod
+    def _reply(query: IncomingQuery, key: str, reply: Message, json_replies: bool) -> None:
+        try:
             data = protocol.to_json(reply).encode() if json_replies and reply.JSON else protocol.encode(reply)
             # a wildcard queryable (archive/elite/*) answers on the concrete key it was asked
             query.reply(query.key if "*" in key else key, data)
@@ -214,11 +256,9 @@ class QueryServer:
         for queryable in self._queryables:
             queryable.close()
         self._queryables.clear()
-        while True:  # finish (and so answer "no reply" to) whatever is still queued
-            try:
-                _, query = self._queue.get_nowait()
-            except queue.Empty:
-                break
+        with self._ready:  # finish (and so answer "no reply" to) whatever is still queued
+            left = self._queue.drain()
+        for _, query in left:
             query.finish()
 
 
@@ -312,7 +352,7 @@ class Bus(ABC):
     def latest(self, key: str, expected: type[M]) -> Latest[M]: ...
 
     @abstractmethod
-    def query_server(self) -> QueryServer: ...
+    def query_server(self, limits: FairLimits | None = None) -> QueryServer: ...
 
     @abstractmethod
     def request(self, key: str, message: Message | None, expected: type[M], timeout: float = 10.0) -> M:
@@ -436,13 +476,13 @@ class LocalBus(Bus):
         latest._close = self._register(self._subscribers, (key, latest.offer)).close
         return latest
 
-    def query_server(self) -> QueryServer:
+    def query_server(self, limits: FairLimits | None = None) -> QueryServer:
         server: QueryServer
 
         def declare(key: str, callback: Callable[[IncomingQuery], None]) -> Closeable:
             return self._register(self._queryables, (key, callback, server))
 
-        server = QueryServer(declare)
+        server = QueryServer(declare, limits)
         return server
 
     def _ask(self, key: str, payload: bytes | None, timeout: float) -> list[tuple[bytes | None, bytes | None]]:
@@ -453,8 +493,9 @@ class LocalBus(Bus):
         for callback, server in targets:
             query = _LocalQuery(key, payload)
             callback(query)
-            if server.owner == threading.get_ident():
-                server.poll()  # the serving role runs on this thread: it answers now
+            # the serving role runs on this thread: it answers now (a poll answers a share of the queue)
+            while server.owner == threading.get_ident() and not query.done.is_set() and server.poll():
+                pass
             queries.append(query)
         for query in queries:
             query.done.wait(timeout)

@@ -171,14 +171,46 @@ class LearnerConfig(StrictModel):
         return self.algo == "ppg" or (self.algo == "ddes" and self.ddes.base == "ppg")
 
 
+class ArchiveQueriesConfig(StrictModel):
+    """How the archive shares its serving thread between askers (pdo/fair_queue.py; issue 29: one
+    learner's 100 selects of 64 full states held the next submission's acknowledgement for 12.8 s).
+    Each asker is the sender its key names (learner i, the diversifier, the coordinator; the bare keys
+    of tools and the viewer share one anonymous queue), which the run's ACL ties to its login."""
+
+    per_asker: int = Field(
+        8, ge=1, le=4096, description="Queries (selects, elite fetches, listings) one asker may have queued; one "
+        "more is answered at once with an error ('busy: ...') and costs nothing. A role asks one at a time.")
+    poll_queries: int = Field(
+        16, ge=1, le=65536, description="Single queries answered per turn of the serving loop at most, the askers "
+        "in turn; submissions are answered first in every turn, so one that arrives during a flood waits about "
+        "one turn.")
+    poll_budget_s: float = Field(
+        0.05, gt=0, le=60, description="Seconds of single queries per turn: past it (or once a submission "
+        "waits) the turn ends; at least one query is answered per turn, so queries always move.")
+    max_age_s: float = Field(
+        30.0, gt=0, le=3600, description="A query queued longer than this is finished uncomputed (counted in "
+        "archive_stats.num_queries_expired): its asker has given up. The roles ask with a 30 s timeout.")
+    select_states: int = Field(
+        1024, ge=1, le=10_000_000, description="Elite states (full or policy part) each identity may be handed "
+        "per select_window_s, by selects and elite fetches (a token bucket; parts: info costs nothing); over it "
+        "a query is answered at once with an error ('over budget: ...'). Legit use stays far below: a learner "
+        "asks k = 1 about once a round, the diversifier M (at most 2 M) once a phase; it must be >= 2 * "
+        "population. The bare keys of tools and the viewer (pdo archive export) are not budgeted.")
+    select_window_s: float = Field(10.0, gt=0, le=86400, description="The window select_states refills over.")
+
+
 class ArchiveBounds(StrictModel):
     """What the archive admits: a submission outside these bounds is refused with a reason, so no
-    finite but absurd value (fitness 1.7e308) can poison the statistics or the journal."""
+    finite but absurd value (fitness 1.7e308) can poison the statistics or the journal; and how much
+    of its serving thread each asker may take (``queries``)."""
 
     fitness_bounds: tuple[float, float] = Field(
         (-1e9, 1e9), description="(low, high): a fitness outside is refused; per task, e.g. the dogfight's "
         "(-2001, 1001).")
     descriptor_bound: float = Field(1e6, gt=0, description="A descriptor value with |value| above it is refused.")
+    queries: ArchiveQueriesConfig = Field(
+        default_factory=ArchiveQueriesConfig, description="Per-asker queues, the serving loop's budget per "
+        "turn, the age past which a query is dropped, and each identity's budget of elite states.")
 
     @field_validator("fitness_bounds")
     @classmethod
@@ -327,9 +359,17 @@ class ZenohConfig(StrictModel):
     multicast_scouting: bool = Field(False, description="Zenoh multicast scouting (off: explicit endpoints).")
     lease_ms: int = Field(2500, ge=100, description="Transport lease: how fast a hung peer is noticed.")
     coordinator_timeout_s: float | None = Field(
-        60.0, gt=0, description="A worker whose run has had no live coordinator this long stops (saving its "
-        "state), so no worker outlives a crashed coordinator; null: never."
+        5.0, gt=0, description="A worker whose run has had no live coordinator this long stops (saving its "
+        "state), so no worker outlives a crashed coordinator and a quick --resume finds the budget where the "
+        "coordinator left it (issue 29: at 60 s the learners trained on); null: never."
     )
+    join_hold_s: float = Field(
+        20.0, gt=0, le=600, description="How long an index handed out to a joining worker stays reserved "
+        "before its liveliness token appears (a worker's token appears within seconds of its join).")
+    joins_per_host: int = Field(
+        2, ge=1, description="Joins from one host (as its request names it) still starting up at a time.")
+    joins_pending_max: int = Field(
+        8, ge=1, description="Joins still starting up at a time in the run; more wait (pdo worker retries).")
     stall_after_s: float = Field(
         300.0, gt=0, description="pdo status flags a learner whose last status is older than this as stalled "
         "(alive, but not progressing: SIGSTOPped, hung); a learner reports after every policy iteration.")
@@ -409,6 +449,9 @@ class RunConfig(StrictModel):
             raise ValueError("method ddes has no diversity phase: set diversity.enabled: false")
         if self.max_population < self.population:
             raise ValueError(f"max_population ({self.max_population}) is below population ({self.population})")
+        if self.archive.queries.select_states < 2 * self.population:
+            raise ValueError(f"archive.queries.select_states ({self.archive.queries.select_states}) is below 2 * "
+                             f"population ({2 * self.population}): the diversifier's largest select")
         if self.method in BANDIT_METHODS and self.population < 2:
             raise ValueError(f"method {self.method} trains a population jointly: set population >= 2")
         if self.method == "pdo" and not self.diversity.enabled:

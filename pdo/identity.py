@@ -7,6 +7,10 @@ use only those (pdo/access.py), so the key is what the credentials prove. A mess
 repeat the index (``LearnerStatus.learner``, ``AgentSubmission.info.learner``): a body that names
 someone else than its key is refused by every receiver (pdo/bus.py), and counted, for a learner
 that may write its own keys could otherwise speak for learner 2 and hold every round for it.
+
+Queries to the archive name their asker the same way (``.../archive/select/<role>/<i>``,
+``.../archive/elite/<id>/<role>/<i>``): the archive gives each asker a queue and a budget of its
+own (pdo/fair_queue.py), so one learner's flood cannot hold another's queries.
 """
 
 from __future__ import annotations
@@ -14,21 +18,46 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import TypeVar
 
+from .keys import ROLES
 from .protocol import AgentSubmission, Message
 
 T = TypeVar("T")
 Sender = tuple[str, int]  # (role, index)
+#: the asker of a key that names nobody (tools, the viewer): one queue shared by all of them
+ANONYMOUS = ""
+#: archive queries whose key ends in the sender's ``<role>/<i>``, and their length in chunks with it
+_SENDER_SUFFIXED = {"submit": 6, "select": 6, "elite": 7}
 
 
 def sender_of_key(key: str) -> Sender | None:
-    """The sender a key names: ``learner/<i>/...`` and ``archive/submit/<role>/<i>``; None for any
-    other key (the bare ``archive/submit`` of tools names nobody)."""
+    """The sender a key names: ``learner/<i>/...``, ``archive/submit/<role>/<i>``,
+    ``archive/select/<role>/<i>`` and ``archive/elite/<id>/<role>/<i>``; None for any other key (the
+    bare ``archive/submit``, ``archive/select`` and ``archive/elite/<id>`` of tools name nobody)."""
     parts = str(key).split("/")
-    if len(parts) >= 4 and parts[0] == "pdo" and parts[2] == "learner" and parts[3].isdigit():
+    if len(parts) >= 4 and parts[0] == "pdo" and parts[2] == "learner" and _digits(parts[3]):
         return "learner", int(parts[3])
-    if len(parts) == 6 and parts[0] == "pdo" and parts[2:4] == ["archive", "submit"] and parts[5].isdigit():
-        return parts[4], int(parts[5])
+    if (len(parts) >= 4 and parts[0] == "pdo" and parts[2] == "archive"
+            and len(parts) == _SENDER_SUFFIXED.get(parts[3]) and _digits(parts[-1])):
+        return parts[-2], int(parts[-1])
     return None
+
+
+def _digits(chunk: str) -> bool:
+    return chunk.isascii() and chunk.isdigit()  # not str.isdigit alone: int("²") raises
+
+
+def asker_of_key(key: str, max_population: int | None = None) -> str:
+    """The queue a query's key names: ``learner/<i>`` (i below ``max_population``), ``diversifier/0``,
+    ``coordinator/0``; ANONYMOUS for a key that names nobody, and for a role or an index no run has
+    (a client without the ACL could otherwise open a queue per made-up index)."""
+    sender = sender_of_key(key)
+    if sender is None:
+        return ANONYMOUS
+    role, index = sender
+    if role not in ROLES or (role != "learner" and index != 0) or (
+            max_population is not None and index >= max_population):
+        return ANONYMOUS
+    return f"{role}/{index}"
 
 
 def learner_of_key(key: str) -> int | None:

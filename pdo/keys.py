@@ -76,8 +76,13 @@ class RunKeys:
         return f"{self.prefix}/archive/elites"
 
     def archive_elite(self, elite_id: str) -> str:
-        """Query: one elite's full state (EliteStateReply)."""
+        """Query: one elite's full state (EliteBatchReply); tools and the viewer ask here, one shared queue."""
         return f"{self.prefix}/archive/elite/{_chunk(elite_id, 'elite id')}"
+
+    def archive_elite_from(self, elite_id: str, role: str, index: int = 0) -> str:
+        """Query: ``archive_elite`` asked by one actor (a learner exploiting): the key names the asker,
+        whose queue and budget at the archive are its own (pdo/fair_queue.py)."""
+        return f"{self.archive_elite(elite_id)}/{_actor(role, index)}"
 
     @property
     def archive_elite_any(self) -> str:
@@ -85,9 +90,25 @@ class RunKeys:
         return f"{self.prefix}/archive/elite/*"
 
     @property
+    def archive_elite_from_any(self) -> str:
+        """The archive's queryable for every ``archive_elite_from(id, role, index)``."""
+        return f"{self.prefix}/archive/elite/*/*/*"
+
+    @property
     def archive_select(self) -> str:
-        """Query: SelectRequest (sample / top / clustered) -> EliteBatchReply."""
+        """Query: SelectRequest (sample / top / clustered) -> EliteBatchReply; the bare key is for tools
+        (one shared queue); the roles ask on ``archive_select_from``."""
         return f"{self.prefix}/archive/select"
+
+    def archive_select_from(self, role: str, index: int = 0) -> str:
+        """Query: the selects of one actor: the key names the asker, so that the router's ACL proves
+        who asked and the archive queues and budgets each asker apart (pdo/fair_queue.py)."""
+        return f"{self.archive_select}/{_actor(role, index)}"
+
+    @property
+    def archive_select_any(self) -> str:
+        """The archive's queryable for every asker's select key, the bare ``archive_select`` included."""
+        return f"{self.archive_select}/**"
 
     @property
     def archive_command(self) -> str:

@@ -26,6 +26,7 @@ from .bus import Bus, Closeable, Inbox, Latest, Publisher, QueryServer, first_js
 from .bus import RefusedError as RefusedError  # re-exported: clients catch them from here
 from .bus import TransportError as TransportError
 from .config import ZenohConfig
+from .fair_queue import FairLimits
 from .protocol import Message
 
 log = logging.getLogger(__name__)
@@ -188,12 +189,12 @@ class ZenohBus(Bus):
         latest._close = subscriber.undeclare
         return latest
 
-    def query_server(self) -> QueryServer:
+    def query_server(self, limits: FairLimits | None = None) -> QueryServer:
         def declare(key: str, callback) -> Closeable:
             queryable = self.session.declare_queryable(key, lambda query: callback(_ZenohQuery(query)))
             return _Closer(queryable.undeclare)
 
-        return QueryServer(declare)
+        return QueryServer(declare, limits)
 
     def request(self, key: str, message: Message | None, expected: type[M], timeout: float = 10.0) -> M:
         return request(self.session, key, message, expected, timeout)

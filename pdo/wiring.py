@@ -26,6 +26,7 @@ from typing import Any, Literal
 
 from . import protocol
 from .bus import Bus, Closeable, Inbox, Latest, Publisher, QueryServer
+from .fair_queue import FairLimits
 from .keys import RunKeys
 from .protocol import (
     AgentSubmission,
@@ -73,8 +74,6 @@ def _run(fn: Callable[[RunKeys], str]) -> KeyFn:
     return lambda keys, index, **_: fn(keys)
 
 
-_SELECT = Port("select", "ask", _run(lambda k: k.archive_select), SelectRequest, EliteBatchReply)
-
 WIRING: dict[str, tuple[Port, ...]] = {
     "learner": (
         Port("status", "publish", _learner(RunKeys.learner_status), LearnerStatus),
@@ -84,8 +83,11 @@ WIRING: dict[str, tuple[Port, ...]] = {
         # each sender submits on a key of its own: the key (and the login) is its identity
         Port("submit", "ask", _learner(lambda k, i: k.archive_submit_from("learner", i)), AgentSubmission,
              SubmitReply),
-        _SELECT,
-        Port("elite", "ask", lambda keys, index, elite_id: keys.archive_elite(elite_id), None, EliteBatchReply),
+        # and asks on keys of its own: the archive queues and budgets each asker apart (pdo/fair_queue.py)
+        Port("select", "ask", _learner(lambda k, i: k.archive_select_from("learner", i)), SelectRequest,
+             EliteBatchReply),
+        Port("elite", "ask", lambda keys, index, elite_id: keys.archive_elite_from(elite_id, "learner", index), None,
+             EliteBatchReply),
     ),
     "diversifier": (
         Port("states", "inbox", _run(lambda k: k.learner_states_all), StateSample, capacity=256),
@@ -93,14 +95,15 @@ WIRING: dict[str, tuple[Port, ...]] = {
         Port("status", "publish", _run(lambda k: k.diversifier_status), DiversifierStatus),
         Port("commands", "inbox", _run(lambda k: k.diversifier_command), Command, capacity=16),
         Port("submit", "ask", _run(lambda k: k.archive_submit_from("diversifier")), AgentSubmission, SubmitReply),
-        _SELECT,
+        Port("select", "ask", _run(lambda k: k.archive_select_from("diversifier")), SelectRequest, EliteBatchReply),
     ),
     "archive": (
         Port("submit", "serve_batched", _run(lambda k: k.archive_submit_any), AgentSubmission, SubmitReply),
         Port("stats", "serve_now", _run(lambda k: k.archive_stats), None, ArchiveStatsReply),
         Port("elites", "serve_json", _run(lambda k: k.archive_elites), None, EliteListing),
-        Port("elite", "serve", _run(lambda k: k.archive_elite_any), None, EliteBatchReply),
-        Port("select", "serve", _run(lambda k: k.archive_select), SelectRequest, EliteBatchReply),
+        Port("elite", "serve", _run(lambda k: k.archive_elite_any), None, EliteBatchReply),  # tools, the viewer
+        Port("elite_from", "serve", _run(lambda k: k.archive_elite_from_any), None, EliteBatchReply),
+        Port("select", "serve", _run(lambda k: k.archive_select_any), SelectRequest, EliteBatchReply),
         Port("stats_out", "publish", _run(lambda k: k.archive_stats), ArchiveStatsReply),
         Port("commands", "inbox", _run(lambda k: k.archive_command), Command, capacity=16),
     ),
@@ -116,7 +119,7 @@ WIRING: dict[str, tuple[Port, ...]] = {
         Port("join", "serve", _run(lambda k: k.coordinator_join), JoinRequest, JoinReply),
         Port("archive_stats", "ask", _run(lambda k: k.archive_stats), None, ArchiveStatsReply),
         Port("archive_elites", "ask", _run(lambda k: k.archive_elites), None, EliteListing),
-        Port("select", "ask", _run(lambda k: k.archive_select), SelectRequest, EliteBatchReply),
+        Port("select", "ask", _run(lambda k: k.archive_select_from("coordinator")), SelectRequest, EliteBatchReply),
     ),
     # the DvD methods' lockstep (docs/methods/dvd.md): a learner joins it besides its own ports,
     # and the coordinator process runs the hub
@@ -183,8 +186,9 @@ class Ports:
 
 
 def connect(bus: Bus, role: str, keys: RunKeys, index: int = 0,
-            handlers: Mapping[str, Callable] | None = None) -> Ports:
-    """Declare every port of ``role`` on ``bus``. ``handlers`` answer the role's serve ports, by name.
+            handlers: Mapping[str, Callable] | None = None, limits: FairLimits | None = None) -> Ports:
+    """Declare every port of ``role`` on ``bus``. ``handlers`` answer the role's serve ports, by name;
+    ``limits``: how its query server shares its thread between askers (pdo/fair_queue.py).
 
     A ``serve`` handler takes ``(request, key)`` (request decoded, or None when the port takes no
     payload); a ``serve_batched`` handler takes a list of decoded requests and returns the replies.
@@ -205,7 +209,7 @@ def connect(bus: Bus, role: str, keys: RunKeys, index: int = 0,
         elif port.kind == "latest":
             ports._open[port.name] = bus.latest(key, port.message)
         elif port.kind in _SERVE:
-            ports.server = ports.server or bus.query_server()
+            ports.server = ports.server or bus.query_server(limits)
             _serve(ports.server, port, key, handlers[port.name])
     return ports
 

@@ -50,7 +50,7 @@ def test_the_acl_gives_each_role_its_own_keys_only():
         elif port.kind == "inbox":
             assert _allowed(acl, "user learner-0", "ingress", "declare_subscriber", port.key(keys, 0))
             assert not _allowed(acl, "user learner-0", "ingress", "declare_subscriber", port.key(keys, 1))
-    assert _allowed(acl, "user learner-0", "ingress", "query", keys.archive_elite("e1"))
+    assert _allowed(acl, "user learner-0", "ingress", "query", keys.archive_elite_from("e1", "learner", 0))
     for subject in subjects:  # only the coordinator commands workers
         commands = (keys.learner_command(2), keys.archive_command, keys.diversifier_command)
         assert any(_allowed(acl, subject, "ingress", "put", k) for k in commands) == subject.endswith("coordinator")
