@@ -166,6 +166,13 @@ class ArchiveStatsReply(Message):
     num_inserted: int = Field(0, ge=0)
     num_misattributed: int = Field(0, ge=0, description="Submissions refused because their body named another "
                                    "sender than their key (pdo/identity.py).")
+    # the archive's fair queues (archive.queries, pdo/fair_queue.py); 0 from older senders
+    num_queries_busy: int = Field(0, ge=0, description="Queries refused at once: their asker already had "
+                                  "archive.queries.per_asker queued.")
+    num_queries_expired: int = Field(0, ge=0, description="Queries finished uncomputed: queued longer than "
+                                     "archive.queries.max_age_s, their asker had given up.")
+    num_queries_over_budget: int = Field(0, ge=0, description="Selects and elite fetches refused: their identity "
+                                         "had spent archive.queries.select_states.")
     time: float = 0.0
 
     @field_validator("qd_score", "qd_score_raw", "qd_offset", "qd_score_min", "max_fitness", "min_fitness",
@@ -234,6 +241,10 @@ class ErrorReply(Message):
 # ---------------------------------------------------------------- learners and diversifier
 
 
+#: the longest ``disk_error`` a learner reports (a status stays small)
+DISK_ERROR_MAX = 300
+
+
 class LearnerStatus(Message):
     TYPE: ClassVar[str] = "learner_status"
     JSON: ClassVar[bool] = True
@@ -248,6 +259,8 @@ class LearnerStatus(Message):
     lockstep_steps: int = Field(0, ge=0, description="DvD methods: minibatch steps taken in the lockstep.")
     lockstep_missed: int = Field(0, ge=0, description="Steps taken without the joint term (no answer in time).")
     lockstep_wait_s: float = Field(0.0, ge=0, description="Wall time spent waiting for the lockstep hub.")
+    disk_error: str | None = Field(None, max_length=DISK_ERROR_MAX, description="What the learner could not write "
+                                   "lately (a full disk): it trains on and retries; None: everything is written.")
 
     @field_validator("fitness", "time", "lockstep_wait_s")
     @classmethod
@@ -450,6 +463,8 @@ class JoinReply(Message):
     index: int | None = Field(None, ge=0)
     config_yaml: str = Field("", description="The run's resolved config, so remote workers need no file.")
     reason: str = ""
+    retry_after_s: float | None = Field(
+        None, ge=0, le=3600, description="Refused for now (other joins still starting up): ask again after this.")
 
 
 class ActorInfo(BaseModel):
@@ -467,6 +482,8 @@ class ActorInfo(BaseModel):
     lockstep_wait_s: float = Field(0.0, ge=0)
     last_heard_s: float | None = Field(None, ge=0, description="Learners: seconds since their latest status.")
     stalled: bool = Field(False, description="Alive but silent for longer than zenoh.stall_after_s.")
+    disk_error: str | None = Field(None, max_length=DISK_ERROR_MAX, description="Learners: what they could not "
+                                   "write lately (a full disk), from their latest status.")
 
 
 class BanditInfo(BaseModel):
