@@ -27,6 +27,7 @@ from pdo.config_loader import save_config
 from pdo.diversifier.worker import DiversifierWorker
 from pdo.keys import RunKeys
 from pdo.learner.worker import LearnerWorker
+from pdo.process import apply_message_caps
 from pdo.protocol import ActorInfo, JoinReply, RunStatus
 from pdo.provenance import source_revision
 from pdo.run_lock import COORDINATOR_LOCK, RunLock
@@ -69,6 +70,7 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
                console: Console | None = None) -> Summary:
     """Run ``config`` in this process to its budget; the summary is also written to ``summary.json``."""
     stop, console = stop or threading.Event(), console or Console()
+    apply_message_caps(config)  # the in-process bus encodes and decodes as the wire does
     run_dir.mkdir(parents=True, exist_ok=True)
     lock = RunLock(run_dir / COORDINATOR_LOCK, "coordinator")  # one runner per run directory
     save_config(config, run_dir / "config.yaml")

@@ -351,6 +351,17 @@ class LoggingConfig(StrictModel):
                                     "has less free space than this.")
 
 
+class MessageCaps(StrictModel):
+    """The most bytes one message of each kind may take, checked before it is parsed (issue 29, item 3).
+    An agent's size is bounded by the run's layout instead (``AgentSchema.check_state``)."""
+
+    small_mib: float = Field(1.0, gt=0, le=1024, description="Statuses, commands, reports, joins, select "
+                             "requests and submit replies.")
+    state_sample_mib: float = Field(64.0, gt=0, le=1024, description="A learner's sample of rollout states "
+                                    "(diversity.states_per_batch x the observation width x 4 bytes, and more).")
+    lockstep_mib: float = Field(256.0, gt=0, le=1024, description="The DvD lockstep's observations and outputs.")
+
+
 class ZenohConfig(StrictModel):
     listen: list[str] = Field(
         ["tcp/127.0.0.1:7447"], description="Endpoints the coordinator's router listens on."
@@ -373,6 +384,7 @@ class ZenohConfig(StrictModel):
     stall_after_s: float = Field(
         300.0, gt=0, description="pdo status flags a learner whose last status is older than this as stalled "
         "(alive, but not progressing: SIGSTOPped, hung); a learner reports after every policy iteration.")
+    message_caps: MessageCaps = Field(default_factory=MessageCaps)
     config_file: Path | None = Field(
         None, description="A Zenoh JSON5 config (e.g. deploy/zenoh/*.json5 for TLS); the fields above override it."
     )

@@ -10,7 +10,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from . import access
+from . import access, protocol
 from .bus import Bus
 from .config import RunConfig
 from .config_loader import load_config
@@ -62,6 +62,13 @@ class CoordinatorWatch:
         self._tokens.close()
 
 
+def apply_message_caps(config: RunConfig) -> None:
+    """The run's ``zenoh.message_caps`` for every port of this process (pdo/protocol.py)."""
+    caps = config.zenoh.message_caps
+    protocol.set_message_caps(*(int(mib * (1 << 20)) for mib in (caps.small_mib, caps.state_sample_mib,
+                                                                  caps.lockstep_mib)))
+
+
 def run_worker(args: argparse.Namespace, role: str, index: int,
                body: Callable[[RunConfig, Path, Bus, threading.Event], None]) -> None:
     """Load the config, stop cleanly on SIGTERM/SIGINT, hold a liveliness token while ``body`` runs.
@@ -69,6 +76,7 @@ def run_worker(args: argparse.Namespace, role: str, index: int,
     The role's ``body`` gets the process's :class:`pdo.bus.Bus` on Zenoh, never the session."""
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {role} {index} %(levelname)s %(message)s")
     config = load_config(args.config)
+    apply_message_caps(config)
     if role in ("learner", "diversifier"):
         import torch
 

@@ -233,6 +233,24 @@ def test_each_kind_of_message_has_a_byte_cap():
         assert kind in protocol.message_types() and 0 < cap <= codec.MAX_MESSAGE_BYTES
 
 
+def test_the_byte_caps_come_from_the_runs_config():
+    """Issue 29, item 3: the caps are the config's ``zenoh.message_caps``, set for each process."""
+    from pdo.config import RunConfig
+    from pdo.process import apply_message_caps
+
+    small = protocol.encode(protocol.Command(action="stop", reason="x" * 3000))
+    try:
+        apply_message_caps(RunConfig.model_validate({"zenoh": {"message_caps": {"small_mib": 0.002}}}))
+        assert protocol.MESSAGE_BYTE_CAPS["command"] == 2097
+        with pytest.raises(ProtocolError, match=r"command.*exceeds the limit of 2097"):
+            decode(small, protocol.Command)
+    finally:
+        apply_message_caps(RunConfig())
+    assert protocol.MESSAGE_BYTE_CAPS["command"] == 1 << 20 and decode(small, protocol.Command)
+    with pytest.raises(ValueError, match="less than or equal to 1024"):
+        RunConfig.model_validate({"zenoh": {"message_caps": {"lockstep_mib": 4096}}})
+
+
 def test_newer_schema_and_wrong_type_are_refused():
     raw = _raw(_submission())
     raw["schema_version"] = protocol.SCHEMA_VERSION + 1
