@@ -35,6 +35,10 @@ class QueryBudget:
         who = identity.asker_of_key(key, self.max_population)
         if states == 0 or who == identity.ANONYMOUS:
             return
+        if states > self.config.states_per_select:  # one select must not hold the serving thread for seconds
+            self.refused += 1
+            raise ValueError(f"over budget: {who} asked for {states} elite states in one select, at most "
+                             f"{self.config.states_per_select} (archive.queries.states_per_select)")
         now = time.monotonic() if now is None else now
         if not self._buckets.take(who, states, now):
             self.refused += 1

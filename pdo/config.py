@@ -197,6 +197,9 @@ class ArchiveQueriesConfig(StrictModel):
         "asks k = 1 about once a round, the diversifier M (at most 2 M) once a phase; it must be >= 2 * "
         "population. The bare keys of tools and the viewer (pdo archive export) are not budgeted.")
     select_window_s: float = Field(10.0, gt=0, le=86400, description="The window select_states refills over.")
+    states_per_select: int = Field(
+        32, ge=1, le=1_000_000, description="Elite states one select may hand out to an identity: a single select "
+        "of 256 full states held the serving thread for seconds. Must be >= 2 * population (the diversifier's ask).")
 
 
 class ArchiveBounds(StrictModel):
@@ -461,6 +464,9 @@ class RunConfig(StrictModel):
             raise ValueError("method ddes has no diversity phase: set diversity.enabled: false")
         if self.max_population < self.population:
             raise ValueError(f"max_population ({self.max_population}) is below population ({self.population})")
+        if self.archive.queries.states_per_select < 2 * self.population:
+            raise ValueError(f"archive.queries.states_per_select ({self.archive.queries.states_per_select}) is below "
+                             f"2 * population ({2 * self.population}), the diversifier's largest select")
         if self.archive.queries.select_states < 2 * self.population:
             raise ValueError(f"archive.queries.select_states ({self.archive.queries.select_states}) is below 2 * "
                              f"population ({2 * self.population}): the diversifier's largest select")

@@ -143,7 +143,7 @@ def _timed(call) -> float:
 def test_a_select_flood_from_one_learner_does_not_hold_another_learners_submission(run, capsys):
     """The reproduced defect: 100 selects (top, k = 64, full states) from learner-0 in a burst; the next
     submission, learner-1's, waited for all of them (12.8 s in the issue)."""
-    r = run(elites=64)
+    r = run(elites=64, states_per_select=64)  # the issue's flood: selects of 64 full states
     r.serve()
     learner1 = r.learners[1]
     alone = _timed(lambda: learner1.ask("submit", _submission("alone", 1, 0.5, r.config), timeout=60.0))
@@ -181,7 +181,7 @@ def test_an_askers_queries_beyond_its_bound_are_answered_busy_at_once_and_cost_n
 
 
 def test_a_query_whose_asker_has_gone_is_dropped_uncomputed(run):
-    r = run(max_age_s=0.5)
+    r = run(max_age_s=0.5, states_per_select=64)
     gone = r.ask_select(0, SelectRequest(mode="top", k=64), timeout=0.5)  # the asker's timeout passes
     time.sleep(1.0)
     r.service.poll()
@@ -221,3 +221,16 @@ def test_each_learner_asks_on_its_own_keys_only(run):
         message = SelectRequest(mode="top", k=1) if "select" in key else None
         with pytest.raises(TransportError, match="no valid reply"):
             learner0.bus.request(key, message, EliteBatchReply, timeout=2.0)
+
+
+def test_one_select_of_more_states_than_states_per_select_is_refused_uncomputed(run):
+    """A single select of 256 full states held the serving thread for seconds (the sustained flood of
+    bench/select_flood.py): an identity may be handed at most archive.queries.states_per_select at once."""
+    r = run(elites=64, states_per_select=16)
+    r.serve()
+    learner0 = r.learners[0]
+    with pytest.raises(RefusedError, match=r"learner/0 asked for 17 elite states in one select, at most 16"):
+        learner0.ask("select", SelectRequest(mode="top", k=17), timeout=30.0)
+    assert r.computed == 0
+    assert len(learner0.ask("select", SelectRequest(mode="top", k=16), timeout=30.0).elites) == 16
+    assert len(learner0.ask("select", SelectRequest(mode="top", k=64, parts="info"), timeout=30.0).elites) == 64
