@@ -118,6 +118,9 @@ def status(args: argparse.Namespace) -> int:
             print(f"{actor['role']:<12}{actor['index']:>6}  {actor['host']:<16}{actor['pid']:>8}"
                   f"{alive:>7}{actor['env_steps']:>11}{fitness:>10}{actor['restarts']:>10}{heard:>10}")
         _print_method_state(data)
+        for actor in data["actors"]:
+            if actor.get("disk_error"):  # a full disk: the learner trains on and holds its submissions
+                print(f"warning: {actor['role']} {actor['index']}: {actor['disk_error']}; it trains on and retries")
         if data.get("misattributed"):
             print(f"dropped {data['misattributed']} per-learner message(s) whose body named another learner than "
                   "their key (docs/security.md)")
@@ -276,9 +279,14 @@ def _join(args: argparse.Namespace) -> tuple[RunKeys, JoinReply]:
             session = _session(args.connect, args.zenoh_config)
             try:
                 keys = _keys(session, args.run_id)
-                return keys, request(session, keys.coordinator_join, join, JoinReply, timeout=10.0)
+                reply = request(session, keys.coordinator_join, join, JoinReply, timeout=10.0)
             finally:
                 session.close()
+            # refused for now (other joins still starting up): ask again while --wait lasts
+            if reply.accepted or reply.retry_after_s is None or time.monotonic() > deadline:
+                return keys, reply
+            print(f"pdo worker: {reply.reason}", file=sys.stderr)
+            time.sleep(min(max(reply.retry_after_s, 0.5), max(deadline - time.monotonic(), 0.5)))
         except RefusedError as exc:
             raise SystemExit(f"pdo worker: the coordinator refused the request: {exc}") from None
         except (TransportError, zenoh.ZError) as exc:

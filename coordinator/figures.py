@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import matplotlib
@@ -29,8 +30,7 @@ def archive_heatmap(listing: dict, path: Path) -> Path | None:
     figure.colorbar(image, ax=axes, label="fitness")
     axes.set_title(f"archive: {int(np.isfinite(grid).sum())} of {grid.size} cells")
     figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    _save(figure, path)
     return path
 
 
@@ -56,6 +56,17 @@ def metric_curves(csv_path: Path, path: Path) -> Path:
         ax.set_xlabel("seconds")
         ax.grid(alpha=0.3)
     figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    _save(figure, path)
     return path
+
+
+def _save(figure: plt.Figure, path: Path) -> None:
+    """Save and close ``figure``; on an OSError (a full disk) the partial file is removed, the error raised."""
+    try:
+        figure.savefig(path, dpi=120)
+    except OSError:
+        with contextlib.suppress(OSError):
+            Path(path).unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(figure)

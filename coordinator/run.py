@@ -33,6 +33,7 @@ from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.config_loader import save_config
 from pdo.identity import by_learner
 from pdo.keys import RunKeys
+from pdo.process import apply_message_caps
 from pdo.protocol import (
     DIAGNOSTICS,
     ActorInfo,
@@ -51,6 +52,7 @@ from pdo.transport import ZenohBus, open_router
 from pdo.wiring import connect
 
 from .figures import archive_heatmap, metric_curves
+from .joins import JoinBook
 from .round_keeper import EVENTS, RoundKeeper, write_event
 from .supervisor import Supervisor
 
@@ -58,6 +60,9 @@ log = logging.getLogger(__name__)
 METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "qd_score_raw", "qd_score_min", "max_fitness",
            "mean_fitness", "min_fitness", "num_submissions", "num_inserted", "min_learner_steps", "rounds",
            "exploitations", "diversity_phases", "lambda", "bandit_reward", *DIAGNOSTICS)
+#: at the budget, how long the end of a run waits for learners that report a full disk (they hold evaluated
+#: agents in memory; learner/worker.py waits as long)
+DISK_WAIT_S = 600.0
 ARCHIVE_SCALARS = ("num_elites", "coverage", "qd_score", "qd_score_raw", "qd_score_min", "max_fitness", "mean_fitness",
                    "min_fitness")
 
@@ -117,15 +122,25 @@ def _progress(status: LearnerStatus | None) -> dict:
     if status is None:
         return {}
     return {"env_steps": status.env_steps, "fitness": status.fitness, "lockstep_steps": status.lockstep_steps,
-            "lockstep_missed": status.lockstep_missed, "lockstep_wait_s": status.lockstep_wait_s}
+            "lockstep_missed": status.lockstep_missed, "lockstep_wait_s": status.lockstep_wait_s,
+            "disk_error": status.disk_error}
 
 
 def finish_figures(run_dir: Path, listing: dict | None) -> list[str]:
-    figures = [metric_curves(run_dir / "metrics.csv", run_dir / "metrics.png")]
+    """The run's figures that were saved; one that cannot be (a full disk) is logged and left out, so
+    the summary is written all the same."""
+    figures = [_figure(metric_curves, run_dir / "metrics.csv", run_dir / "metrics.png")]
     if listing is not None:
-        heatmap = archive_heatmap(listing, run_dir / "archive.png")
-        figures += [heatmap] if heatmap else []
-    return [str(f) for f in figures]
+        figures.append(_figure(archive_heatmap, listing, run_dir / "archive.png"))
+    return [str(f) for f in figures if f is not None]
+
+
+def _figure(draw, *args) -> Path | None:
+    try:
+        return draw(*args)
+    except OSError as exc:
+        log.warning("figure %s not saved: %s", args[-1], exc)
+        return None
 
 
 def summary_table(summary: Summary) -> Table:
@@ -163,6 +178,7 @@ class Coordinator:
             raise
 
     def _open(self, config: RunConfig, run_dir: Path, max_restarts: int, resume: bool) -> None:
+        apply_message_caps(config)
         self.low_disk = check_free_space(run_dir, config.logging.min_free_disk_mb, self.console)
         self.config_path = save_config(config, run_dir / "config.yaml")
         # per-run identities and the ACL the router enforces (pdo.access); workers started here log in
@@ -173,12 +189,13 @@ class Coordinator:
             "status": lambda _request, _key: self.run_status(), "join": lambda request, _key: self.join(request)})
         self.remote: dict[tuple[str, int], ActorInfo] = {}
         self.alive: set[tuple[str, int]] = set()
-        self._seen_alive: set[tuple[str, int]] = set()
-        self._joined_at: dict[tuple[str, int], float] = {}
+        zconfig = config.zenoh
+        self.joins = JoinBook(zconfig.join_hold_s, zconfig.joins_per_host, zconfig.joins_pending_max)
         self._liveliness = self.bus.watch(self.keys.alive_all, self._on_alive)
         # workers stop on their own when this token has been gone a while (a crashed coordinator)
         self._token = self.bus.token(self.keys.alive("coordinator"))
         self.stopping = False  # the run is over: joins are refused
+        self._disk_errors: dict[int, str] = {}  # learners that report a full disk, as last logged
         self.supervisor = Supervisor(self.config_path, run_dir, config.zenoh.listen, max_restarts)
         self.events = RunLog(run_dir / "events.csv", EVENTS)
         self.keeper = RoundKeeper(config, self.ports, run_dir, self.event)
@@ -249,7 +266,7 @@ class Coordinator:
             return
         if alive:
             self.alive.add((role, index))
-            self._seen_alive.add((role, index))
+            self.joins.confirm((role, index))
         else:
             self.alive.discard((role, index))
 
@@ -257,14 +274,17 @@ class Coordinator:
         """A worker from another host asks for a role index and the run's config."""
         if self.stopping:
             return JoinReply(accepted=False, reason="the run is over")
+        now = time.monotonic()
+        wait = self.joins.refusal(request_.host, now)
+        if wait is not None:  # a flood of joins holds a few indices for seconds (coordinator/joins.py)
+            return JoinReply(accepted=False, reason=f"{wait[0]}; ask again in {wait[1]:.0f} s", retry_after_s=wait[1])
         if request_.role != "learner":
             taken = (request_.role, 0) in self.alive
             index = 0
         else:
             # busy: alive, running here, or handed out moments ago to a worker still starting up
-            reserved = {key for key, when in self._joined_at.items()
-                        if key not in self._seen_alive and time.time() - when < 120.0}
-            busy = self.alive | reserved | {key for key, w in self.supervisor.workers.items() if w.running}
+            busy = self.alive | self.joins.reserved(now) | {
+                key for key, w in self.supervisor.workers.items() if w.running}
             free = [i for i in range(self.population) if ("learner", i) not in busy]
             following = max([self.population] + [i + 1 for role, i in busy if role == "learner"])
             index = request_.requested_index if request_.requested_index is not None else (
@@ -276,8 +296,7 @@ class Coordinator:
             taken = ("learner", index) in busy
         if taken:
             return JoinReply(accepted=False, reason=f"{request_.role} {index} is already running")
-        self._joined_at[(request_.role, index)] = time.time()
-        self._seen_alive.discard((request_.role, index))
+        self.joins.reserve((request_.role, index), request_.host, now)
         self.remote[(request_.role, index)] = ActorInfo(role=request_.role, index=index, host=request_.host,
                                                         pid=request_.pid)
         self.event("join", request_.role, index, f"{request_.host} pid {request_.pid}")
@@ -320,6 +339,7 @@ class Coordinator:
         return phase_diagnostics(max(phases, key=lambda p: p.phase) if phases else None)
 
     def _record_stats(self) -> None:
+        self._log_disk_errors()
         if self.keeper.refresh_stats() is None:
             return
         step = min(self.keeper.learner_steps().values(), default=0)
@@ -328,6 +348,19 @@ class Coordinator:
             reward = self.keeper.bandit_reward
             self.metrics.scalars({"bandit/lambda": self.keeper.weight,
                                   **({} if reward is None else {"bandit/reward": float(reward)})}, step)
+
+    def _log_disk_errors(self) -> None:
+        """A full disk is a pause: the learners hold their submissions and retry, the run goes on; one
+        warning when a learner starts (or stops) reporting that it cannot write."""
+        for index, status in sorted(self.keeper.statuses().items()):
+            error, logged = status.disk_error, self._disk_errors.get(index)
+            if error and not logged:
+                log.warning("learner %d: %s; it trains on and holds its submissions until they are stored",
+                            index, error)
+                self._disk_errors[index] = error
+            elif logged and not error:
+                log.warning("learner %d writes again", index)
+                del self._disk_errors[index]
 
     # ------------------------------------------------------------------ views
 
@@ -396,6 +429,8 @@ class Coordinator:
 
     def _finish(self) -> Summary:
         self.stopping = True
+        if self._learners_done():  # at the budget, not stopped: a full disk is waited for
+            self._wait_for_disk()
         self._send_stop([("learner", i) for i in range(self.population)] + [("diversifier", 0)])
         self.supervisor.stop("learner")
         self.supervisor.stop("diversifier")
@@ -415,9 +450,29 @@ class Coordinator:
             exploitations=self.keeper.exploitations, diversity_phases_due=self.keeper.schedule.phases_due,
             diversity_phases=self._phases(), wall_s=time.time() - self.started, figures=figures,
             source_revision=source_revision())
-        summary.save(self.run_dir)
+        summary.save_retrying(self.run_dir)  # a full disk: logged and retried, never a traceback
         self.console.print(summary_table(summary))
         return summary
+
+    def _wait_for_disk(self, timeout: float = DISK_WAIT_S) -> None:
+        """Before the learners are stopped, wait while a live one reports that it cannot write: it holds
+        evaluated agents in memory, which the disk or the archive may still take. Warned once; given up
+        after ``timeout``."""
+        deadline, warned = time.monotonic() + timeout, False
+        while True:
+            stuck = {i: s.disk_error for i, s in sorted(self.keeper.statuses().items())
+                     if s.disk_error and ("learner", i) in self.alive}
+            if not stuck:
+                return
+            if time.monotonic() > deadline:
+                log.error("the disk is still full after %.0f s; the run ends, and learners %s lose what they hold "
+                          "in memory", timeout, sorted(stuck))
+                return
+            if not warned:
+                log.warning("the learners are at their budget; the run waits up to %.0f s for the disk (%s)", timeout,
+                            "; ".join(f"learner {i}: {error}" for i, error in stuck.items()))
+                warned = True
+            self.ports.server.poll(timeout=0.5)
 
     def _send_stop(self, actors: Iterable[tuple[str, int]]) -> None:
         for role, index in sorted(actors):

@@ -5,7 +5,10 @@ diversifier) and its status; every ``eval_interval`` iterations evaluate and sub
 archive (the coordinator counts these evaluations as rounds); obey the coordinator's commands
 (exploit from an elite, reporting what was actually loaded; stop). Submissions wait in
 ``pending/`` on disk until the archive acknowledges them, and a checkpoint follows every
-evaluation, so a killed learner restarts where it was and loses no evaluated agent.
+evaluation, so a killed learner restarts where it was and loses no evaluated agent. A full disk
+is a pause: a submission that cannot be written is held in memory and submitted from there, and
+written to ``pending/`` (then the checkpoint) once the disk takes writes again; the learner
+trains on and its status names what could not be written (``disk_error``).
 
     python -m pdo.learner.worker --config RUN_DIR/config.yaml --index 0 [--connect tcp/HOST:7447]
 """
@@ -56,6 +59,16 @@ SUBMISSIONS = ("id", "env_steps", "fitness", "inserted", "cell", "log_std")
 GONE_GRACE_S = 5.0
 PROGRESS = ("time", "env_steps", "lockstep_wait_s", "log_std")  # the wait: DvD methods only (learner/joint_term.py)
 EXPLOITS = ("time", "env_steps", "elite")
+#: in the archive's answer to a batch it could not journal (archive_service/book.py: a full disk), and in
+#: any receiver's answer when its handler raised (pdo/bus.py): not a refusal of the agent, which is kept
+#: and submitted again
+NOT_STORED = ": not stored: "
+INTERNAL_ERROR = ": internal error: "
+#: submissions held in memory at most while the disk is full (the oldest go first beyond it)
+UNSAVED_MAX = 100
+#: at the end, how long a learner that holds submissions in memory waits for the disk or the archive to
+#: take them (the coordinator waits as long, coordinator/run.py)
+DISK_WAIT_S = 600.0
 
 
 class LearnerWorker:
@@ -70,7 +83,14 @@ class LearnerWorker:
         self.config, self.index = config, index
         self.deterministic_ids = deterministic_ids
         self.dir = run_dir / "learners" / str(index)
-        (self.dir / "pending").mkdir(parents=True, exist_ok=True)
+        self.pending = self.dir / "pending"
+        self.pending.mkdir(parents=True, exist_ok=True)
+        # a full disk: submissions whose pending file could not be written, the checkpoint still to
+        # write (state, info), and what failed
+        self.unsaved: dict[str, AgentSubmission] = {}
+        self._checkpoint_due: tuple[dict[str, np.ndarray], dict] | None = None
+        self._write_error: str | None = None
+        self._retrying: set[str] = set()  # submissions already logged as not stored (one line each)
         # one learner per index and run directory: a resumed run's learner waits for the killed
         # coordinator's to save its state and go (it stops after zenoh.coordinator_timeout_s)
         self.lock = RunLock(self.dir / ".lock", f"learner {index}",
@@ -122,7 +142,7 @@ class LearnerWorker:
         self.begin()
         while not self.done and not stop.is_set():
             self.iterate()
-        self.end()
+        self.end(stop=stop)
 
     def begin(self) -> None:
         """Algorithm 1 (and the public code) adds the untrained agents to the archive first: that
@@ -164,11 +184,35 @@ class LearnerWorker:
         while not self.done and not self.iterate():
             pass
 
-    def end(self, flush_timeout: float = 30.0) -> None:
+    def end(self, flush_timeout: float = 30.0, stop: threading.Event | None = None) -> None:
         if self.learner.iteration != self._evaluated_at:  # trained since its last submission
             self._evaluate_and_queue()
         self._flush_pending(deadline=time.monotonic() + flush_timeout)
+        self._wait_for_disk(stop)
         self._publish_status()
+        if self.unsaved:  # the disk is still full, and the archive did not store them
+            log.error("learner %d at its end: %s; %d evaluated agent(s) neither acknowledged nor on disk are lost "
+                      "with this process", self.index, self._write_error, len(self.unsaved))
+        elif self._checkpoint_due is not None:
+            log.error("learner %d at its end: %s; a restart repeats the training since the last one on disk",
+                      self.index, self._write_error)
+
+    def _wait_for_disk(self, stop: threading.Event | None) -> None:
+        """Submissions held in memory (a full disk) exist nowhere else: wait for the disk or the archive to
+        take them, reporting each second; not past a stop signal, DISK_WAIT_S, or the archive's or the
+        coordinator's going."""
+        deadline = time.monotonic() + DISK_WAIT_S
+        while self.unsaved and time.monotonic() < deadline and not (stop is not None and stop.is_set()):
+            if self._gone():
+                return
+            self._publish_status()
+            time.sleep(1.0)
+            self._flush_pending()
+
+    def _gone(self) -> bool:
+        """The archive's or the coordinator's token has been gone longer than GONE_GRACE_S."""
+        gone = min(self._gone_since.values(), default=None)
+        return gone is not None and time.monotonic() - gone > GONE_GRACE_S
 
     def _handle_commands(self) -> bool:
         """Apply queued commands; True when told to stop."""
@@ -231,7 +275,16 @@ class LearnerWorker:
         self.ports.status.put(LearnerStatus(
             learner=self.index, env_steps=learner.env_steps, iteration=learner.iteration, fitness=self.fitness,
             evaluations=learner.iteration // self.config.learner.eval_interval + 1,  # + the one before training
-            finished=learner.env_steps >= self.config.budget.env_steps_per_learner, time=time.time(), **lockstep))
+            finished=learner.env_steps >= self.config.budget.env_steps_per_learner, time=time.time(),
+            disk_error=self.disk_error, **lockstep))
+
+    @property
+    def disk_error(self) -> str | None:
+        """What this learner cannot write now (a full disk), for its status; None when all is written.
+        progress.csv gets a row every iteration: it tells whether the disk takes writes now (the rarer
+        logs' failures are counted by their RunLog and logged)."""
+        error = self._write_error or self.progress.error
+        return None if error is None else error[:protocol.DISK_ERROR_MAX]
 
     def _agent_id(self) -> str:
         if self.deterministic_ids:
@@ -249,39 +302,119 @@ class LearnerWorker:
                          learner=self.index, step=self.learner.env_steps, time=time.time())
         state = learner_state(self.learner)
         submission = AgentSubmission(request_id=info.id, info=info, state=protocol.tensor_dict(state))
-        atomic_write_bytes(self.dir / "pending" / f"{info.id}.msg", protocol.encode(submission))
-        save_checkpoint(state, self.dir / "last.safetensors", self.config, info.model_dump(mode="json"))
+        if len(self.unsaved) >= UNSAVED_MAX:  # memory is bounded too: the oldest (least trained) goes
+            dropped = next(iter(self.unsaved))
+            del self.unsaved[dropped]
+            log.error("learner %d: %d submissions held in memory; %s dropped", self.index, UNSAVED_MAX, dropped)
+        self.unsaved[info.id] = submission
+        self._checkpoint_due = (state, info.model_dump(mode="json"))
+        self._save_unsaved()
+
+    def _save_unsaved(self) -> None:
+        """Write the submissions held in memory to pending/, then the latest evaluation's checkpoint: only
+        then, as a checkpoint tells a restart that its submission is safe. A full disk keeps both for the
+        next try (every iteration); the learner never exits for it."""
+        for agent_id, submission in list(self.unsaved.items()):
+            path = self.pending / f"{agent_id}.msg"
+            try:
+                atomic_write_bytes(path, protocol.encode(submission))
+            except OSError as exc:
+                if not path.exists():  # else renamed into place; only the directory's fsync failed
+                    self._cannot_write(f"pending submission {agent_id}", exc)
+                    return
+            del self.unsaved[agent_id]
+        if self._checkpoint_due is not None:
+            state, info = self._checkpoint_due
+            try:
+                save_checkpoint(state, self.dir / "last.safetensors", self.config, info)
+            except OSError as exc:
+                self._cannot_write("checkpoint", exc)
+                return
+            self._checkpoint_due = None
+        if self._write_error is not None:
+            log.warning("learner %d: the disk takes writes again; what was held in memory is in %s",
+                        self.index, self.pending)
+            self._write_error = None
+
+    def _cannot_write(self, what: str, exc: OSError) -> None:
+        if self._write_error is None:  # one line an outage, not one an iteration
+            log.warning("learner %d: cannot write the %s (%s); %d submission(s) held in memory, retried each "
+                        "iteration", self.index, what, exc, len(self.unsaved))
+        self._write_error = f"cannot write the {what}: {exc}"
 
     def _flush_pending(self, deadline: float | None = None) -> None:
-        """Submit every unacknowledged agent; keep those the archive did not answer."""
+        """Submit every unacknowledged agent, on disk and in memory; keep those the archive did not store."""
         while True:
-            for path in sorted((self.dir / "pending").glob("*.msg")):
-                try:
-                    submission = protocol.decode(path.read_bytes(), AgentSubmission)
-                except protocol.ProtocolError as exc:  # another build's file (docs/protocol.md)
-                    log.error("learner %d: pending submission %s cannot be read: %s", self.index, path.stem, exc)
-                    (self.dir / "refused").mkdir(exist_ok=True)
-                    path.replace(self.dir / "refused" / path.name)
-                    continue
-                try:
-                    reply = self.ports.ask("submit", submission, timeout=10.0)
-                    path.unlink()
-                    self._record_outcome(submission, reply)
-                except RefusedError as exc:  # kept on disk for a look, out of the retry queue
-                    log.error("learner %d: the archive refused submission %s: %s", self.index, path.stem, exc)
-                    (self.dir / "refused").mkdir(exist_ok=True)
-                    path.replace(self.dir / "refused" / path.name)
-                except TransportError as exc:
-                    log.warning("learner %d: submission %s not acknowledged yet (%s)", self.index, path.stem, exc)
-                    break
-            if deadline is None or not any((self.dir / "pending").glob("*.msg")) or time.monotonic() > deadline:
+            self._save_unsaved()
+            self._submit_all()
+            if self._checkpoint_due is not None and not self.unsaved:
+                self._save_unsaved()  # the held ones were acknowledged: the checkpoint may follow now
+            if deadline is None or not (self.unsaved or any(self.pending.glob("*.msg"))) or time.monotonic() > deadline:
                 return
-            gone = min(self._gone_since.values(), default=None)
-            if gone is not None and time.monotonic() - gone > GONE_GRACE_S:
+            if self._gone():
                 log.warning("learner %d: %s gone; unacknowledged submissions stay in %s for the next start",
-                            self.index, " and ".join(sorted(self._gone_since)), self.dir / "pending")
+                            self.index, " and ".join(sorted(self._gone_since)), self.pending)
                 return
             time.sleep(0.5)
+
+    def _submit_all(self) -> None:
+        """Each pending file, then each submission held in memory, until one is not stored."""
+        for path in sorted(self.pending.glob("*.msg")):
+            try:
+                submission = protocol.decode(path.read_bytes(), AgentSubmission)
+            except protocol.ProtocolError as exc:  # another build's file (docs/protocol.md)
+                log.error("learner %d: pending submission %s cannot be read: %s", self.index, path.stem, exc)
+                self._set_aside(path.stem, path)
+                continue
+            if not self._submit(submission, path):
+                return
+        for submission in list(self.unsaved.values()):
+            if not self._submit(submission, None):
+                return
+
+    def _submit(self, submission: AgentSubmission, path: Path | None) -> bool:
+        """One agent to the archive (``path``: its pending file, None: held in memory); False when the
+        archive stores nothing now (no answer, a full disk): the rest wait for the next try too."""
+        agent_id = submission.info.id
+        try:
+            reply = self.ports.ask("submit", submission, timeout=10.0)
+        except RefusedError as exc:
+            if NOT_STORED in str(exc) or INTERNAL_ERROR in str(exc):  # the archive's trouble, not the agent's
+                self._not_stored(agent_id, exc)
+                return INTERNAL_ERROR in str(exc)  # one agent's failure must not hold the others back
+            log.error("learner %d: the archive refused submission %s: %s", self.index, agent_id, exc)
+            self._set_aside(agent_id, path, submission)
+            return True
+        except TransportError as exc:
+            self._not_stored(agent_id, exc)
+            return False
+        self._retrying.discard(agent_id)
+        if path is None:
+            del self.unsaved[agent_id]
+        else:
+            path.unlink()
+        self._record_outcome(submission, reply)
+        return True
+
+    def _not_stored(self, agent_id: str, exc: Exception) -> None:
+        if agent_id not in self._retrying:  # once, not at every try
+            self._retrying.add(agent_id)
+            log.warning("learner %d: submission %s not acknowledged yet, kept and retried (%s)", self.index, agent_id,
+                        exc)
+
+    def _set_aside(self, name: str, path: Path | None, submission: AgentSubmission | None = None) -> None:
+        """A refused or unreadable submission: out of the retry queue, kept in refused/ for a look."""
+        self.unsaved.pop(name, None)
+        self._retrying.discard(name)
+        target = self.dir / "refused" / f"{name}.msg"
+        try:
+            target.parent.mkdir(exist_ok=True)
+            if path is not None:
+                path.replace(target)
+            elif submission is not None:
+                atomic_write_bytes(target, protocol.encode(submission))
+        except OSError as exc:  # a full disk: a file stays in pending/ (refused again later), memory is let go
+            log.warning("learner %d: %s not moved to %s (%s)", self.index, name, target.parent, exc)
 
     def _record_outcome(self, submission: AgentSubmission, reply: SubmitReply) -> None:
         info = submission.info

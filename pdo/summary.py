@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import platform
+import time
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -17,6 +19,7 @@ from .protocol import ArchiveStatsReply
 if TYPE_CHECKING:
     from .config import RunConfig
 
+log = logging.getLogger(__name__)
 SUMMARY_FILE = "summary.json"
 #: distributions whose versions a summary records (what decides the numbers a run produces)
 VERSIONED = ("pdo", "torch", "numpy", "gymnasium", "mujoco", "jsbsim", "eclipse-zenoh", "msgpack", "pydantic")
@@ -85,6 +88,21 @@ class Summary(BaseModel):
         # atomic: an experiment runner takes a present summary.json as a finished run
         atomic_write_bytes(path, (json.dumps(self.model_dump(mode="json"), indent=2) + "\n").encode())
         return path
+
+    def save_retrying(self, run_dir: Path, attempts: int = 5, wait_s: float = 3.0) -> Path | None:
+        """:meth:`save`, tried ``attempts`` times ``wait_s`` apart while it raises OSError (a full disk
+        may come back); one line logged for each failure, None when it never was written. Never raises OSError."""
+        for attempt in range(1, attempts + 1):
+            try:
+                return self.save(run_dir)
+            except OSError as exc:
+                last = attempt == attempts
+                log.log(logging.ERROR if last else logging.WARNING, "%s not written (try %d of %d): %s%s",
+                        Path(run_dir) / SUMMARY_FILE, attempt, attempts, exc,
+                        "; the run's summary is only in this output" if last else f"; again in {wait_s:g} s")
+                if not last:
+                    time.sleep(wait_s)
+        return None
 
     @classmethod
     def load(cls, run_dir: Path) -> Summary:

@@ -252,12 +252,14 @@ def _running(pid: int) -> bool:
 @pytest.mark.long
 def test_no_worker_outlives_a_killed_coordinator(tmp_path, free_port):
     """SIGKILL the coordinator (the router too): its workers, in sessions of their own, stop by
-    themselves after ``zenoh.coordinator_timeout_s`` and save their state on the way out."""
+    themselves within seconds (``zenoh.coordinator_timeout_s``, the default) and save their state on
+    the way out. The reproduced defect: at the old default of 60 s the learners trained on for a
+    minute, so a quick ``--resume`` found the budget spent."""
     run = tmp_path / "run"
     coordinator = subprocess.Popen(
         [sys.executable, "-m", "pdo.coordinator.cli", "run", str(SMOKE), "--run-dir", str(run),
          f"--set=zenoh.listen=[tcp/127.0.0.1:{free_port}]", "--set=run_id=orphans",
-         "--set=zenoh.coordinator_timeout_s=3", "--set=budget.env_steps_per_learner=10000000"],
+         "--set=budget.env_steps_per_learner=10000000"],
         stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     workers: list[int] = []
     try:
@@ -269,7 +271,9 @@ def test_no_worker_outlives_a_killed_coordinator(tmp_path, free_port):
         coordinator.wait()
         killed = time.monotonic()
         assert _wait(lambda: not any(_running(p) for p in workers), 60.0)
-        print(f"workers gone {time.monotonic() - killed:.1f} s after the coordinator")
+        gone_s = time.monotonic() - killed
+        print(f"workers gone {gone_s:.1f} s after the coordinator")
+        assert gone_s < 20.0  # the lease (2.5 s), the 5 s timeout, an iteration and the save
     finally:
         for pid in workers:
             if _running(pid):
@@ -278,9 +282,32 @@ def test_no_worker_outlives_a_killed_coordinator(tmp_path, free_port):
             coordinator.kill()
     for log in sorted((run / "logs").glob("*.log")):
         text = log.read_text()
-        assert "no coordinator for 3 s: stopping" in text and "Traceback" not in text, (log.name, text[-2000:])
+        assert "no coordinator for 5 s: stopping" in text and "Traceback" not in text, (log.name, text[-2000:])
         if log.name.startswith("learner"):  # it did not wait out the 30 s for an archive that had gone too
             assert "gone; unacknowledged submissions stay in" in text or "not acknowledged" not in text, text[-2000:]
     assert (run / "archive" / "archive.pdoa").exists()  # the archive snapshotted on its way out
     for index in (0, 1):
         assert (run / "learners" / str(index) / "last.safetensors").exists()
+
+
+def test_a_flood_of_joins_holds_a_few_indices_for_seconds_not_every_index(tmp_path, free_port):
+    """The reproduced defect: 64 joins in 0.4 s reserved every index for 120 s, and a real worker was
+    then refused. Now a host holds at most 2 unconfirmed joins and the run 8, for join_hold_s."""
+    config = load_config(SMOKE, [f"zenoh.listen=[tcp/127.0.0.1:{free_port}]", "run_id=flood",
+                                 "zenoh.join_hold_s=2.0", "max_population=64"])
+    coordinator = Coordinator(config, tmp_path, local_learners=False, local_services=False,
+                              console=Console(file=io.StringIO()))
+    try:
+        same_host = [coordinator.join(JoinRequest(role="learner", host="flood", pid=i)) for i in range(64)]
+        spoofed = [coordinator.join(JoinRequest(role="learner", host=f"h{i}", pid=i)) for i in range(64)]
+        accepted = [r for r in same_host + spoofed if r.accepted]
+        assert len([r for r in same_host if r.accepted]) == 2 and len(accepted) == 8
+        waiting = [r for r in same_host + spoofed if not r.accepted]
+        assert all(r.retry_after_s is not None and r.retry_after_s <= 2.0 for r in waiting), waiting[0]
+        real = coordinator.join(JoinRequest(role="learner", host="worker-host", pid=1))
+        assert not real.accepted and real.retry_after_s is not None  # told to ask again, not refused for good
+        time.sleep(real.retry_after_s + 0.05)
+        real = coordinator.join(JoinRequest(role="learner", host="worker-host", pid=1))
+        assert real.accepted and real.index == 0  # the flood's indices expired: the first free one
+    finally:
+        coordinator.close()
