@@ -140,8 +140,13 @@ class ArchiveBook:
             log.info("replayed %d journaled elites", replayed)
         self.journal = Journal(self.directory / JOURNAL_NAME)
         self.dirty = replayed > 0
-        if previous.exists():
-            self.snapshot()  # everything replayed is in memory: one durable file again, then one journal
+        if previous.exists():  # everything replayed is in memory: one durable file again, then one journal
+            try:
+                self.snapshot()
+            except OSError as exc:  # a full disk: the set-aside journal stays, the next snapshot is a full one
+                log.error("archive: %s cannot be folded into a snapshot yet (%s); it stays and is replayed",
+                          PREVIOUS_JOURNAL_NAME, exc)
+                self.dirty = True
 
     @staticmethod
     def read(config: ArchiveConfig, directory: str | Path) -> Archive:

@@ -298,3 +298,33 @@ def test_a_run_whose_disk_fills_mid_run_pauses_then_finishes_and_loses_nothing(s
     waited = "the run waits up to" in output  # the learners reached their budget on the full disk
     print(f"full disk for {full_s:.1f} s; {len(acknowledged)} acknowledged, {len(final)} elites, lost {len(lost)}; "
           f"the end waited for the disk: {waited}; wall {summary['wall_s']:.0f} s")
+
+
+def test_the_archive_answers_not_stored_when_its_recovery_snapshot_cannot_be_written_either(small_disk):
+    """The archive's commit failed on a full disk while a background snapshot's journal was still set
+    aside: reloading what the disk holds then tried to fold it into a snapshot, which raised again, and
+    the senders got 'internal error: OSError' (the learners kept retrying only by chance). Now the
+    batch is answered 'not stored', the set-aside journal stays for the next snapshot, nothing is lost."""
+    from pdo.agent_schema import AgentSchema
+    from pdo.archive_service.book import PREVIOUS_JOURNAL_NAME, ArchiveBook
+    from pdo.protocol import AgentSubmission, EliteInfo, ErrorReply, SubmitReply, tensor_dict
+
+    config = CONFIG.model_copy(update={"archive": CONFIG.archive.model_copy(update={"capacity": 64})})
+    schema = AgentSchema.for_run(config)
+
+    def agent(name: str, fitness: float) -> AgentSubmission:
+        return AgentSubmission(request_id=name, info=EliteInfo(id=name, fitness=fitness, descriptor=None),
+                               state=tensor_dict(schema.example()))
+
+    disk = small_disk(16)
+    book = ArchiveBook(config.archive, disk / "archive", schema=schema)
+    assert all(isinstance(r, SubmitReply) for r in book.submit_many([agent("a", 1.0), agent("b", 2.0)]))
+    book.begin_snapshot()  # the journal moved aside; the snapshot's thread has not written it yet
+    assert (disk / "archive" / PREVIOUS_JOURNAL_NAME).exists()
+    filler = fill(disk)
+    replies = book.submit_many([agent("c", 3.0)])
+    assert [type(r) for r in replies] == [ErrorReply] and "not stored" in replies[0].error, replies
+    filler.unlink()
+    assert isinstance(book.submit_many([agent("c", 3.0)])[0], SubmitReply)
+    book.close()
+    assert sorted(e.id for e in ArchiveBook.read(config.archive, disk / "archive").elites()) == ["a", "b", "c"]
