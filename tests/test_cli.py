@@ -84,7 +84,8 @@ def test_pdo_run_help_lists_the_config_sections(capsys):
     assert re.search(r"^  population\s+Number of reward learners M\.", sections, flags=re.MULTILINE)
     assert re.search(r"^  archive\s+MAP-Elites grid or fitness priority queue, and the QD-score offset\. kind grid:",
                      sections, flags=re.MULTILINE)
-    assert "capacity" in sections.split("kind priority:")[1].split("  diversity")[0]
+    flat = " ".join(sections.split())  # the help wraps lines wherever the words fall
+    assert "capacity" in flat.split("kind priority:")[1].split(" diversity ")[0]
     for option in ("--set KEY=VALUE", "--run-dir", "--mode {processes,serial}", "--no-local-learners",
                    "--no-local-workers", "--max-restarts N", "[CONFIG]"):
         assert option in text, option
