@@ -60,7 +60,34 @@ FORMATTER = argparse.RawDescriptionHelpFormatter
 def _session(connect: list[str], zenoh_config: Path | None = None, credentials: Path | None = None) -> zenoh.Session:
     """A client of the router; with a run's credentials file, logged in as its read-only viewer."""
     login = access.load_login(credentials, "viewer") if credentials is not None else None
-    return open_client(ZenohConfig(connect=connect, config_file=zenoh_config), connect, login)
+    try:
+        return open_client(ZenohConfig(connect=connect, config_file=zenoh_config), connect, login)
+    except zenoh.ZError:  # zenoh's words ("Unable to connect ... orchestrator.rs:447") name neither cause
+        raise TransportError(_why_no_session(connect, credentials)) from None
+
+
+def _why_no_session(connect: list[str], credentials: Path | None) -> str:
+    """No session: nothing listens at the endpoints, or a router does and refused this login."""
+    listening = [endpoint for endpoint in connect if _tcp_listens(endpoint)]
+    if not listening:
+        return (f"no router listens at {', '.join(connect)}: is the run up? (`pdo run` starts its router; "
+                f"check the host and port)")
+    if credentials is None:
+        return (f"the router at {listening[0]} refused a session without credentials: the run has an ACL; "
+                f"pass --run-dir RUN_DIR (its access/credentials.json) or --credentials FILE")
+    return f"the router at {listening[0]} refused the viewer login in {credentials}: is it this run's file?"
+
+
+def _tcp_listens(endpoint: str) -> bool:
+    """Whether a TCP listener answers at a ``tcp/HOST:PORT`` endpoint (other transports: assumed so)."""
+    if not endpoint.startswith("tcp/"):
+        return True
+    host, _, port = endpoint[4:].rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=2.0):
+            return True
+    except (OSError, ValueError):
+        return False
 
 
 def _credentials(args: argparse.Namespace) -> Path | None:
@@ -233,9 +260,19 @@ def _client(action: Callable[[argparse.Namespace], int]) -> Callable[[argparse.N
         try:
             return action(args)
         except (TransportError, zenoh.ZError) as exc:
-            raise SystemExit(f"pdo {args.command}: {exc}") from None
+            raise SystemExit(f"pdo {args.command}: {exc}{_login_hint(args, exc)}") from None
 
     return run
+
+
+def _login_hint(args: argparse.Namespace, exc: Exception) -> str:
+    """A run with an ACL lets an anonymous client connect but answers none of its queries: say so."""
+    anonymous = getattr(args, "connect", None) and getattr(args, "credentials", None) is None \
+        and getattr(args, "run_dir", None) is None
+    if not anonymous or "refused a session" in str(exc) or "no router listens" in str(exc):
+        return ""
+    return (" (a run with an ACL answers only logged-in clients: pass --run-dir RUN_DIR, for its "
+            "access/credentials.json, or --credentials FILE)")
 
 
 def _add_status(parser: argparse.ArgumentParser) -> None:
