@@ -158,7 +158,10 @@ def test_a_select_flood_from_one_learner_does_not_hold_another_learners_submissi
         print(f"\nflood of 100 selects sent in {sent:.3f} s; a submission alone {alone:.3f} s, one k=64 select "
               f"{one_select:.3f} s, the submission during the flood {during:.3f} s; {len(busy)} answered busy")
     assert during < max(2.0, 3 * one_select) + alone, (during, one_select, alone)
-    assert len(busy) >= 100 - r.config.archive.queries.per_asker - 1  # the bound queued, one being answered
+    # the bound took effect; how many were answered while the flood was still being sent depends on the
+    # machine's load (91 busy on an idle one, 79 beside training runs), so the exact bound is tested with
+    # the serving loop stopped (test_an_askers_queries_beyond_its_bound_are_answered_busy_at_once...)
+    assert len(busy) >= 100 // 2
 
 
 def test_an_askers_queries_beyond_its_bound_are_answered_busy_at_once_and_cost_nothing(run):
