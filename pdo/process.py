@@ -10,11 +10,12 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from . import access, protocol
+from . import access
 from .bus import Bus
 from .config import RunConfig
 from .config_loader import load_config
 from .keys import RunKeys
+from .message_caps import set_message_caps
 from .transport import ZenohBus, open_client
 
 log = logging.getLogger(__name__)
@@ -65,7 +66,7 @@ class CoordinatorWatch:
 def apply_message_caps(config: RunConfig) -> None:
     """The run's ``zenoh.message_caps`` for every port of this process (pdo/protocol.py)."""
     caps = config.zenoh.message_caps
-    protocol.set_message_caps(*(int(mib * (1 << 20)) for mib in (caps.small_mib, caps.state_sample_mib,
+    set_message_caps(*(int(mib * (1 << 20)) for mib in (caps.small_mib, caps.state_sample_mib,
                                                                   caps.lockstep_mib)))
 
 
