@@ -31,6 +31,7 @@ from pdo import access
 from pdo.bus import TransportError
 from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.config_loader import save_config
+from pdo.files import DISK_WAIT_S
 from pdo.identity import by_learner
 from pdo.keys import RunKeys
 from pdo.process import apply_message_caps
@@ -60,9 +61,6 @@ log = logging.getLogger(__name__)
 METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "qd_score_raw", "qd_score_min", "max_fitness",
            "mean_fitness", "min_fitness", "num_submissions", "num_inserted", "min_learner_steps", "rounds",
            "exploitations", "diversity_phases", "lambda", "bandit_reward", *DIAGNOSTICS)
-#: at the budget, how long the end of a run waits for learners that report a full disk (they hold evaluated
-#: agents in memory; learner/worker.py waits as long)
-DISK_WAIT_S = 600.0
 ARCHIVE_SCALARS = ("num_elites", "coverage", "qd_score", "qd_score_raw", "qd_score_min", "max_fitness", "mean_fitness",
                    "min_fitness")
 

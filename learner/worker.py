@@ -28,7 +28,7 @@ from pdo import protocol
 from pdo.agent_schema import AgentSchema
 from pdo.bus import Bus, RefusedError, TransportError
 from pdo.config import BANDIT_METHODS, RunConfig
-from pdo.files import atomic_write_bytes
+from pdo.files import DISK_WAIT_S, atomic_write_bytes
 from pdo.keys import RunKeys
 from pdo.process import run_worker, worker_arguments
 from pdo.protocol import (
@@ -66,9 +66,6 @@ NOT_STORED = ": not stored: "
 INTERNAL_ERROR = ": internal error: "
 #: submissions held in memory at most while the disk is full (the oldest go first beyond it)
 UNSAVED_MAX = 100
-#: at the end, how long a learner that holds submissions in memory waits for the disk or the archive to
-#: take them (the coordinator waits as long, coordinator/run.py)
-DISK_WAIT_S = 600.0
 
 
 class LearnerWorker:

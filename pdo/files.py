@@ -8,6 +8,9 @@ import stat
 import tempfile
 
 _CHUNK_BYTES = 8 * 1024 * 1024
+#: at the end of a run, how long a learner that holds evaluated agents in memory (a full disk) waits for
+#: the disk or the archive to take them, and the coordinator for such learners before it stops them
+DISK_WAIT_S = 600.0
 
 
 def _write_all(fd: int, data: bytes | memoryview) -> None:
