@@ -307,10 +307,18 @@ def _add_archive(parser: argparse.ArgumentParser) -> None:
 # ---------------------------------------------------------------------- pdo worker
 
 
+#: how long a worker follows a live coordinator's "ask again" (JoinReply.retry_after_s), --wait at least
+JOIN_QUEUE_WAIT_S = 600.0
+
+
 def _join(args: argparse.Namespace) -> tuple[RunKeys, JoinReply]:
     """Ask the coordinator to join, retrying until ``--wait`` runs out (a worker may start first)."""
     join = JoinRequest(role=args.role, host=socket.gethostname(), pid=os.getpid(), requested_index=args.index)
     deadline = time.monotonic() + args.wait
+    # a live coordinator that says "ask again" is followed longer than --wait, which is for the router and
+    # the coordinator to come up: a host that starts many workers at once (a Slurm node) queues behind its
+    # own joins (zenoh.joins_per_host), each wait ending within zenoh.join_hold_s
+    queue_deadline = time.monotonic() + max(args.wait, JOIN_QUEUE_WAIT_S)
     while True:
         try:
             session = _session(args.connect, args.zenoh_config)
@@ -320,10 +328,10 @@ def _join(args: argparse.Namespace) -> tuple[RunKeys, JoinReply]:
             finally:
                 session.close()
             # refused for now (other joins still starting up): ask again while --wait lasts
-            if reply.accepted or reply.retry_after_s is None or time.monotonic() > deadline:
+            if reply.accepted or reply.retry_after_s is None or time.monotonic() > queue_deadline:
                 return keys, reply
             print(f"pdo worker: {reply.reason}", file=sys.stderr)
-            time.sleep(min(max(reply.retry_after_s, 0.5), max(deadline - time.monotonic(), 0.5)))
+            time.sleep(min(max(reply.retry_after_s, 0.5), max(queue_deadline - time.monotonic(), 0.5)))
         except RefusedError as exc:
             raise SystemExit(f"pdo worker: the coordinator refused the request: {exc}") from None
         except (TransportError, zenoh.ZError) as exc:
@@ -348,7 +356,8 @@ def _add_worker(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--zenoh-config", type=Path, metavar="FILE",
                         help="this host's Zenoh JSON5 (TLS, its role's certificate): deploy/zenoh/<role>.json5")
     parser.add_argument("--wait", type=float, default=60.0, metavar="SECONDS",
-                        help="how long to wait for the router and the coordinator to come up (default: 60)")
+                        help="how long to wait for the router and the coordinator to come up (default: 60); "
+                             "a coordinator that answers 'ask again' is followed for up to 10 minutes")
     parser.set_defaults(func=worker_command)
 
 

@@ -311,3 +311,42 @@ def test_a_flood_of_joins_holds_a_few_indices_for_seconds_not_every_index(tmp_pa
         assert real.accepted and real.index == 0  # the flood's indices expired: the first free one
     finally:
         coordinator.close()
+
+
+def test_a_worker_queued_behind_its_hosts_joins_waits_past_its_wait_for_the_router(tmp_path, free_port):
+    """The fresh-clone failure under load: four workers of one host, two held as starting up, and the
+    others gave up when --wait (meant for the router to come up) ran out while the coordinator kept
+    saying "ask again". A live coordinator's "ask again" is now followed past --wait."""
+    import argparse
+    import socket
+
+    from pdo.coordinator.cli import _join
+
+    config = load_config(SMOKE, [f"zenoh.listen=[tcp/127.0.0.1:{free_port}]", "run_id=queue",
+                                 "zenoh.join_hold_s=2.0", "max_population=8"])
+    coordinator = Coordinator(config, tmp_path, local_learners=False, local_services=False,
+                              console=Console(file=io.StringIO()))
+    try:
+        host = socket.gethostname()
+        held = [coordinator.join(JoinRequest(role="learner", host=host, pid=i)) for i in range(2)]
+        assert all(r.accepted for r in held)  # this host's two starting-up slots are taken
+        args = argparse.Namespace(role="learner", index=None, wait=0.3, connect=[f"tcp/127.0.0.1:{free_port}"],
+                                  zenoh_config=None, run_id="queue")
+        done = threading.Event()
+
+        def serve():  # what the coordinator's run loop does between rounds
+            while not done.is_set():
+                coordinator.ports.server.poll(timeout=0.05)
+
+        server = threading.Thread(target=serve, daemon=True)
+        server.start()
+        started = time.monotonic()
+        try:
+            _keys, reply = _join(args)
+        finally:
+            done.set()
+            server.join()
+        assert reply.accepted, reply.reason
+        assert reply.index == 0 and 1.0 < time.monotonic() - started < 30.0  # joined once the holds expired
+    finally:
+        coordinator.close()
