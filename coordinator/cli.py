@@ -51,6 +51,7 @@ from pdo.transport import RefusedError, RouterStartError, TransportError, open_c
 from .supervisor import MODULES
 
 JOIN_REFUSED = 3  # exit status of a worker the coordinator turned away
+USAGE_ERROR = 2  # exit status of an error in what the user gave or asked for (argparse's own)
 FORMATTER = argparse.RawDescriptionHelpFormatter
 
 
@@ -94,20 +95,39 @@ def _credentials(args: argparse.Namespace) -> Path | None:
     """--credentials, else the run directory's own file (none where the run has no generated ACL)."""
     if args.credentials is not None or args.run_dir is None:
         return args.credentials
+    if not (args.run_dir / "config.yaml").exists():
+        raise SystemExit(f"pdo {args.command}: {args.run_dir} is not a run directory (no config.yaml): pass the "
+                         "folder `pdo run` wrote (its --run-dir), or --credentials FILE")
     path = args.run_dir / access.CREDENTIALS
     return path if path.exists() else None
 
 
+def answering_runs(session: zenoh.Session, timeout: float = 5.0) -> list[str]:
+    """The run ids of the coordinators that answer on this router, in the order they answered."""
+    runs = [RunKeys.run_id_of(str(reply.ok.key_expr)) for reply in session.get(ANY_RUN_STATUS, timeout=timeout)
+            if reply.ok is not None]
+    return list(dict.fromkeys(runs))
+
+
 def discover_run(session: zenoh.Session, timeout: float = 5.0) -> str:
     """The run id of the first coordinator that answers on this router."""
-    for reply in session.get(ANY_RUN_STATUS, timeout=timeout):
-        if reply.ok is not None:
-            return RunKeys.run_id_of(str(reply.ok.key_expr))
-    raise TransportError("no PDO coordinator answered on this router")
+    runs = answering_runs(session, timeout)
+    if not runs:
+        raise TransportError("no PDO coordinator answered on this router")
+    return runs[0]
 
 
 def _keys(session: zenoh.Session, run_id: str | None) -> RunKeys:
-    return RunKeys(run_id or discover_run(session))
+    """The named run's keys, once its coordinator answers; the first run that answers without a name."""
+    if run_id is None:
+        return RunKeys(discover_run(session))
+    runs = answering_runs(session)
+    if not runs:
+        raise TransportError("no PDO coordinator answered on this router")
+    if run_id not in runs:
+        raise TransportError(f"no run {run_id!r} answers on this router (runs that answer: {', '.join(runs)}); "
+                             "pass one of them to --run-id, or no --run-id for the first")
+    return RunKeys(run_id)
 
 
 def _add_connection_arguments(parser: argparse.ArgumentParser, offline: bool = False) -> None:
@@ -269,7 +289,8 @@ def _login_hint(args: argparse.Namespace, exc: Exception) -> str:
     """A run with an ACL lets an anonymous client connect but answers none of its queries: say so."""
     anonymous = getattr(args, "connect", None) and getattr(args, "credentials", None) is None \
         and getattr(args, "run_dir", None) is None
-    if not anonymous or "refused a session" in str(exc) or "no router listens" in str(exc):
+    told = ("refused a session", "no router listens", "runs that answer")  # errors that already say what to do
+    if not anonymous or any(words in str(exc) for words in told):
         return ""
     return (" (a run with an ACL answers only logged-in clients: pass --run-dir RUN_DIR, for its "
             "access/credentials.json, or --credentials FILE)")
@@ -538,11 +559,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     first = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(load=[first] if first else []).parse_args(argv)
+    name = " ".join(["pdo", args.command, *([getattr(args, "action", "")] if args.command == "config" else [])])
     try:
         return args.func(args)
     except ConfigError as exc:
-        name = " ".join(["pdo", args.command, *([args.action] if args.command == "config" else [])])
-        raise SystemExit(f"{name}: {exc}") from None
+        usage_error(f"{name}: {exc}")
+    except SystemExit as exc:
+        # a subcommand's "SystemExit(message)": the user's input or the run's state, not a crash; exit status
+        # 2 as for argparse's own errors, one line on stderr. Integer statuses (a worker's JOIN_REFUSED) stay.
+        if isinstance(exc.code, str):
+            usage_error(exc.code)
+        raise
+
+
+def usage_error(message: str) -> None:
+    """Print ``message`` on one line of stderr and exit with status 2 (:data:`USAGE_ERROR`), from wherever
+    ``main`` was called (a console script, ``python -c "...; worker()"``)."""
+    print(" ".join(message.split()), file=sys.stderr)
+    raise SystemExit(USAGE_ERROR) from None
 
 
 def _alias(name: str, argv: Sequence[str] | None) -> int:

@@ -138,10 +138,12 @@ def test_a_malformed_set_is_refused_by_the_parser():
     ("population=0", "population: Input should be greater than or equal to 1"),
 ])
 @pytest.mark.parametrize("command", [["config", "show"], ["run"], ["run", str(SMOKE)]])
-def test_an_invalid_set_is_one_clear_error(fake_run, command, override, message):
+def test_an_invalid_set_is_one_clear_error(fake_run, command, override, message, capsys):
     with pytest.raises(SystemExit) as stop:
         cli.main([*command, "--set", override])
-    text = str(stop.value.code)
+    assert stop.value.code == cli.USAGE_ERROR == 2
+    text = capsys.readouterr().err
+    assert len(text.strip().splitlines()) == 1, text
     assert text.startswith(f"pdo {' '.join(command[:2]) if command[0] == 'config' else 'run'}: ")
     assert message in text
     assert fake_run == []  # nothing started
@@ -150,7 +152,7 @@ def test_an_invalid_set_is_one_clear_error(fake_run, command, override, message)
 def test_a_config_that_cannot_run_is_one_line():
     result = _pdo("run", "--mode", "serial", "--set", "method=dvd", "--set", "population=3", "--run-dir",
                   "/nonexistent/never")
-    assert result.returncode == 1
+    assert result.returncode == 2
     assert result.stderr.startswith("pdo run: method dvd trains its learners in a minibatch lockstep")
     assert "Traceback" not in result.stderr
 
@@ -165,7 +167,7 @@ def test_a_port_in_use_is_one_line(tmp_path, free_port):
                       str(tmp_path))
     finally:
         holder.close()
-    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
     (line,) = result.stderr.strip().splitlines()
     assert line.startswith(f"pdo run: cannot listen on tcp/127.0.0.1:{free_port}: the address is in use"), line
     assert "zenoh.listen" in line and ".rs:" not in line

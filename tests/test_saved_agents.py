@@ -121,11 +121,9 @@ def test_offline_and_live_archive_commands_agree(run, capsys, tmp_path, free_por
     (["archive", "elites", "--run-dir", "RUN", "--run-id", "x"], "--run-id only with --connect"),
     (["archive", "stats", "--run-dir", "NOWHERE"], "is not a run directory (no config.yaml)"),
 ])
-def test_archive_without_a_run_to_read_is_one_clear_error(run, argv, message):
+def test_archive_without_a_run_to_read_is_one_clear_error(run, argv, message, usage_error):
     argv = [str(run[0]) if a == "RUN" else a for a in argv]
-    with pytest.raises(SystemExit) as stop:
-        cli.main(argv)
-    assert message in str(stop.value.code)
+    assert message in usage_error(cli.main, argv)
 
 
 # ---------------------------------------------------------------------- pdo evaluate
@@ -176,11 +174,9 @@ def test_evaluate_a_learner_checkpoint_and_an_elite_by_cell(run, capsys):
     (["RUN/config.yaml"], "not a PDO agent file"),
     (["RUN/learners/0/last.safetensors", "--elite", "best"], "--elite picks an elite of a run directory"),
 ])
-def test_evaluate_refuses_what_it_cannot_evaluate(run, argv, message):
+def test_evaluate_refuses_what_it_cannot_evaluate(run, argv, message, usage_error):
     argv = [a.replace("RUN", str(run[0])) for a in argv]
-    with pytest.raises(SystemExit) as stop:
-        cli.main(["evaluate", *argv])
-    assert message in str(stop.value.code)
+    assert message in usage_error(cli.main, ["evaluate", *argv])
 
 
 def _pdo(*argv: str, **env: str) -> subprocess.CompletedProcess:
@@ -227,7 +223,7 @@ def test_video_without_a_gl_backend_is_one_line_naming_the_fix(hopper_checkpoint
     assert not (tmp_path / "x.mp4").exists()
 
 
-def test_acmi_records_each_dogfight_episode(tmp_path, capsys, hopper_checkpoint):
+def test_acmi_records_each_dogfight_episode(tmp_path, capsys, hopper_checkpoint, usage_error):
     config = load_config(ROOT / "configs" / "dogfight" / "ppo.yaml", ["env.num_envs=1"])
     learner = make_learner(config, 0)  # untrained: its state is a valid agent of the run all the same
     save_checkpoint(learner_state(learner), tmp_path / "last.safetensors", config)
@@ -241,11 +237,11 @@ def test_acmi_records_each_dogfight_episode(tmp_path, capsys, hopper_checkpoint)
         assert lines[0] == "FileType=text/acmi/tacview"
         assert sum(line.startswith("#") for line in lines) == 12 + 1  # the start and every decision step
         assert sum(line.startswith("101,T=") for line in lines) == 13  # red, each frame
-    with pytest.raises(SystemExit, match="--acmi records dogfight episodes"):
-        cli.main(["evaluate", str(hopper_checkpoint), "--acmi", str(tmp_path / "hopper.acmi")])
+    assert "--acmi records dogfight episodes" in usage_error(
+        cli.main, ["evaluate", str(hopper_checkpoint), "--acmi", str(tmp_path / "hopper.acmi")])
 
 
-def test_a_files_own_config_imports_nothing_unless_trusted(run, capsys, tmp_path):
+def test_a_files_own_config_imports_nothing_unless_trusted(run, capsys, tmp_path, usage_error):
     """An agent file from elsewhere whose embedded config names modules to import is refused; the
     user's --trust-config or --config lets it run."""
     from pdo.safetensors_io import save_agent
@@ -255,8 +251,7 @@ def test_a_files_own_config_imports_nothing_unless_trusted(run, capsys, tmp_path
     sneaky = config.model_copy(update={"env": config.env.model_copy(update={"packages": ["json"]})})
     agent = load_agent(next(run_dir.glob("learners/0/last.safetensors")))
     path = save_agent(tmp_path / "elsewhere.safetensors", agent.state, "elite", sneaky)
-    with pytest.raises(SystemExit, match="imports json; pass --trust-config"):
-        cli.main(["evaluate", str(path), "--episodes", "1"])
+    assert "imports json; pass --trust-config" in usage_error(cli.main, ["evaluate", str(path), "--episodes", "1"])
     assert _json(capsys, "evaluate", str(path), "--episodes", "1", "--trust-config", "--json")["episodes"] == 1
     own = tmp_path / "own.yaml"
     own.write_text((run_dir / "config.yaml").read_text())

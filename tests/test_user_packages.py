@@ -124,7 +124,7 @@ def test_a_task_that_cannot_be_built_is_refused_before_anything_starts(case, mod
         assert isinstance(refused.value, TaskError)
 
 
-def test_pdo_run_reports_the_refusal_as_a_config_error(tmp_path, demo_importable, nothing_starts):
+def test_pdo_run_reports_the_refusal_as_a_config_error(tmp_path, demo_importable, nothing_starts, usage_error):
     import yaml
 
     from pdo.coordinator.cli import main
@@ -133,8 +133,8 @@ def test_pdo_run_reports_the_refusal_as_a_config_error(tmp_path, demo_importable
     path.write_text(yaml.safe_dump(task(tmp_path, packages=["nopkg"])))
     handlers = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}  # pdo run installs its own
     try:
-        with pytest.raises(SystemExit, match=r"^pdo run: env\.packages: cannot import 'nopkg'"):
-            main(["run", str(path), "--run-dir", str(tmp_path / "run")])
+        line = usage_error(main, ["run", str(path), "--run-dir", str(tmp_path / "run")])
+        assert line.startswith("pdo run: env.packages: cannot import 'nopkg'"), line
     finally:
         for signum, handler in handlers.items():
             signal.signal(signum, handler)
