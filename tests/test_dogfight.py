@@ -414,3 +414,19 @@ def test_the_ceiling_guard_keeps_the_expert_under_the_ceiling_where_red_leads_it
     assert ending is None and top < 12000.0 - 500.0
     ending, top = _blue_climbing_after_red_at_the_ceiling(ceiling_lookahead_s=0.0, ceiling_guard_m=100.0)
     assert ending == "blue_out_of_bounds" and top > 12000.0
+
+
+def test_the_line_of_sight_direction_is_a_signed_unit_vector_in_body_axes():
+    """With ``los_direction`` the observation ends with the unit line of sight: 15 degrees right of the
+    nose reads sin(15 deg) on body y at any range, where the range-scaled one reads 0.013 at 500 m."""
+    off = math.radians(15)
+    for range_m in (500.0, 4000.0):
+        env = DogfightEnv(los_direction=True)
+        obs, _ = env.reset(seed=0, options={"red": _ic(), "blue": _ic(north=range_m * math.cos(off),
+                                                                           east=range_m * math.sin(off))})
+        assert env.observation_space.shape == (41,) and env.observation_space.contains(obs)
+        np.testing.assert_allclose(obs[-3:], [math.cos(off), math.sin(off), 0.0], atol=2e-3)
+        assert obs[15] == pytest.approx(range_m * math.sin(off) / 10_000, abs=2e-3)  # los_body_y, range-scaled
+    default = DogfightEnv()
+    assert default.observation_space.shape == (len(OBSERVATION_NAMES),) == (38,)  # saved agents unchanged
+    assert len(default.reset(seed=0)[0]) == 38

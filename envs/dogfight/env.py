@@ -12,7 +12,7 @@ import numpy as np
 from .aircraft import Aircraft, InitialCondition
 from .expert import ExpertParams, expert_action
 from .geometry import Engagement, Kinematics
-from .observation import OBSERVATION_NAMES, Arena, observe
+from .observation import Arena, observation_names, observe
 from .recording import EpisodeRecording
 
 Opponent = Callable[[np.ndarray], np.ndarray]
@@ -104,7 +104,9 @@ class DogfightEnv(gym.Env):
     ``lock_cone_deg``, ``lock_range_m``, ``lock_limit``, ``lock_counting``, ``floor_m``,
     ``ceiling_m``, ``half_width_m``, the start ranges, ``reward_mode``, ``lock_reward``,
     ``out_of_bounds_penalty``, the shaping weights ``w_*``, ``range_scale_m``, ``floor_margin_m``,
-    ``stall_margin_mps``, ``dense_ata_scale_deg``, ``boundary_margin_m``, ``offensive_start_share`` and
+    ``stall_margin_mps``, ``dense_ata_scale_deg``, ``boundary_margin_m``, ``offensive_start_share``,
+    ``los_direction`` (append the line of sight as a unit vector in body axes, 41 floats: the range-scaled
+    one is 0.017 for a target 10 degrees off the nose at lock range) and
     ``shaping_gamma``, ``opponent`` (a callable from blue's observation to blue's action, for
     self-play; default the expert), ``expert`` (its ExpertParams), ``origin`` (geodetic
     latitude and longitude of the arena centre), ``fuel_fraction`` (of the F-16's internal
@@ -155,6 +157,7 @@ class DogfightEnv(gym.Env):
         w_boundary: float = 0.0,
         boundary_margin_m: float = 1500.0,
         offensive_start_share: float = 0.0,
+        los_direction: bool = False,
         opponent: Opponent | None = None,
         expert: ExpertParams | dict | None = None,
         origin: tuple[float, float] = (0.0, 0.0),
@@ -193,7 +196,8 @@ class DogfightEnv(gym.Env):
         self.expert = expert if isinstance(expert, ExpertParams) else ExpertParams(**(expert or {}))
         self.origin, self.record, self.fuel_fraction = origin, record, fuel_fraction
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (len(OBSERVATION_NAMES),), np.float32)
+        self.los_direction = los_direction
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (len(observation_names(los_direction)),), np.float32)
         self._red: Aircraft | None = None  # built on reset (a fresh env holds no JSBSim objects)
         self._blue: Aircraft | None = None
         self.recording: EpisodeRecording | None = None
@@ -258,7 +262,8 @@ class DogfightEnv(gym.Env):
     # ------------------------------------------------------------------ step
 
     def _observe(self, e: Engagement) -> np.ndarray:
-        return observe(e, self._red_locks, self._blue_locks, self._step, self.arena, self.lock_limit, self.max_steps)
+        return observe(e, self._red_locks, self._blue_locks, self._step, self.arena, self.lock_limit, self.max_steps,
+                       self.los_direction)
 
     def _blue_action(self, e: Engagement) -> np.ndarray:
         blue_view = e.flipped()
@@ -266,7 +271,7 @@ class DogfightEnv(gym.Env):
             return expert_action(blue_view, self._expert_rng, self.arena.floor_m, self.arena.ceiling_m, self.expert,
                                  self.arena.half_width_m)
         blue_obs = observe(blue_view, self._blue_locks, self._red_locks, self._step, self.arena, self.lock_limit,
-                           self.max_steps)
+                           self.max_steps, self.los_direction)
         return np.asarray(self.opponent(blue_obs), np.float64)
 
     def _phi(self, e: Engagement) -> float:

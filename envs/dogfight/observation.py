@@ -24,6 +24,14 @@ OBSERVATION_NAMES = (
     "other_cos_pitch", "sin_rel_heading", "cos_rel_heading",
     "own_lock_count", "other_lock_count", "time",
 )
+#: with ``los_direction``: the line of sight as a unit vector in own body axes, appended. In the range-scaled
+#: ``los_body_*`` a target 10 degrees right at the 1 km lock range is 0.017 (left or right shows nowhere else:
+#: the ATA's sine is unsigned); here it is 0.17 at any range (issue 24)
+LOS_DIRECTION_NAMES = ("los_dir_body_x", "los_dir_body_y", "los_dir_body_z")
+
+
+def observation_names(los_direction: bool = False) -> tuple[str, ...]:
+    return OBSERVATION_NAMES + (LOS_DIRECTION_NAMES if los_direction else ())
 
 
 @dataclass(frozen=True)
@@ -42,9 +50,11 @@ class Arena:
 
 
 def observe(
-    e: Engagement, own_locks: int, other_locks: int, step: int, arena: Arena, lock_limit: int, max_steps: int
+    e: Engagement, own_locks: int, other_locks: int, step: int, arena: Arena, lock_limit: int, max_steps: int,
+    los_direction: bool = False,
 ) -> np.ndarray:
-    """38 floats, each roughly in [-1, 1] in normal flight (see OBSERVATION_NAMES), from own's side."""
+    """38 floats (41 with ``los_direction``), each roughly in [-1, 1] in normal flight (see
+    :func:`observation_names`), from own's side."""
     own, other = e.own, e.other
     los = own.to_body(e.los)
     relative = (other.velocity[0] - own.velocity[0], other.velocity[1] - own.velocity[1],
@@ -67,4 +77,6 @@ def observe(
         math.sin(other.roll), math.cos(other.roll), math.sin(other.pitch), math.cos(other.pitch),
         math.sin(rel_heading), math.cos(rel_heading),
         own_locks / lock_limit, other_locks / lock_limit, step / max_steps,
+        *((los[0] / max(e.range_m, 1.0), los[1] / max(e.range_m, 1.0), los[2] / max(e.range_m, 1.0))
+          if los_direction else ()),
     ], dtype=np.float32)
