@@ -28,6 +28,7 @@ import numpy as np
 import yaml
 
 from pdo.experiment import run_dir
+from pdo.files import shown_path
 from pdo.paper_results import (
     ABLATION_CLAIMS,
     CURVES_CLAIMS,
@@ -105,22 +106,22 @@ def header(ctx: Context, command: list[str]) -> str:
 def reproduce_commands(ctx: Context) -> list[str]:
     """The commands that rerun the experiment and this report; writes DIR/reproduce.yaml."""
     spec = reproducible_spec(ctx.plan.spec.model_dump(mode="json"),
-                             [{"task": r.task, "method": r.method, "config": r.config} for r in ctx.plan.runs])
-    where = ctx.out.resolve()
-    out = shlex.quote(str(where))
+                             [{"task": r.task, "method": r.method, "config": r.config} for r in ctx.plan.runs],
+                             base=ctx.out)
+    out = shlex.quote(shown_path(ctx.out))  # from where the user stands, as every path in the report
     lines = []
     if spec is not None:
         path = ctx.out / REPRODUCE_FILE
-        path.write_text("# the experiment's spec as plan.json holds it, configs as absolute paths (pdo report)\n"
+        path.write_text("# the experiment's spec as plan.json holds it, configs relative to this file (pdo report)\n"
                         + yaml.safe_dump(spec, sort_keys=False))
-        lines += [f"python -m pdo.coordinator.experiment {shlex.quote(str(path.resolve()))} --out {out}"
+        lines += [f"python -m pdo.coordinator.experiment {shlex.quote(shown_path(path))} --out {out}"
                   "   # finished runs are kept; --out NEW_DIR runs all again"]
     else:
         lines += ["# one run at a time (plan.json's configs and overrides):"]
         for run in ctx.plan.runs:
             sets = " ".join(f"--set {shlex.quote(s)}" for s in run.overrides)
-            lines.append(f"pdo run {shlex.quote(run.config)} --mode {ctx.plan.spec.mode} {sets} "
-                         f"--run-dir {shlex.quote(str(run_dir(where, run)))}")
+            lines.append(f"pdo run {shlex.quote(shown_path(run.config))} --mode {ctx.plan.spec.mode} {sets} "
+                         f"--run-dir {shlex.quote(shown_path(run_dir(ctx.out, run)))}")
     lines.append(f"pdo report {out}")
     return lines
 

@@ -17,9 +17,11 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
+from pdo.files import shown_path
 from pdo.paper_results import WITH_DIVERSITY, WITHOUT_DIVERSITY, Claim, PaperTable, method_label
 
 NAN = float("nan")
@@ -484,10 +486,11 @@ def farthest_cells(coords: np.ndarray, fitness: Sequence[float], k: int = 4) -> 
 # ---------------------------------------------------------------------- reproducing the experiment
 
 
-def reproducible_spec(spec: Mapping, runs: Sequence[Mapping]) -> dict | None:
-    """The spec with each method's config as an absolute path (``{task}`` put back where the runs'
-    configs differ only by the task name), so that it runs from anywhere; None when a method's
-    configs do not fit one pattern."""
+def reproducible_spec(spec: Mapping, runs: Sequence[Mapping], base: str | Path) -> dict | None:
+    """The spec with each method's config as a path relative to ``base``, the folder the spec file
+    goes to (``{task}`` put back where the runs' configs differ only by the task name): an experiment
+    spec's configs are read relative to its own folder, so it runs from anywhere and in a moved
+    checkout; None when a method's configs do not fit one pattern."""
     out = {k: v for k, v in spec.items()}
     methods = []
     for method in spec["methods"]:
@@ -505,6 +508,6 @@ def reproducible_spec(spec: Mapping, runs: Sequence[Mapping]) -> dict | None:
             pattern = f"{head}{{task}}{tail}"
             if any(pattern.replace("{task}", t) != p for t, p in configs.items()):
                 return None
-        methods.append({**method, "config": pattern})
+        methods.append({**method, "config": shown_path(pattern, base)})
     out["methods"] = methods
     return out

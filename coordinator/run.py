@@ -31,7 +31,7 @@ from pdo import access
 from pdo.bus import TransportError
 from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.config_loader import save_config
-from pdo.files import DISK_WAIT_S
+from pdo.files import DISK_WAIT_S, shown_path
 from pdo.identity import by_learner
 from pdo.keys import RunKeys
 from pdo.process import apply_message_caps
@@ -130,7 +130,7 @@ def finish_figures(run_dir: Path, listing: dict | None) -> list[str]:
     figures = [_figure(metric_curves, run_dir / "metrics.csv", run_dir / "metrics.png")]
     if listing is not None:
         figures.append(_figure(archive_heatmap, listing, run_dir / "archive.png"))
-    return [str(f) for f in figures if f is not None]
+    return [shown_path(f) for f in figures if f is not None]
 
 
 def _figure(draw, *args) -> Path | None:
@@ -444,7 +444,7 @@ class Coordinator:
         steps = self.keeper.learner_steps()
         summary = Summary.of_run(
             self.config, [steps.get(i, 0) for i in range(self.population)], mode="processes",
-            run_dir=str(self.run_dir), stats=self.keeper.stats, rounds=self.keeper.schedule.number,
+            run_dir=shown_path(self.run_dir), stats=self.keeper.stats, rounds=self.keeper.schedule.number,
             exploitations=self.keeper.exploitations, diversity_phases_due=self.keeper.schedule.phases_due,
             diversity_phases=self._phases(), wall_s=time.time() - self.started, figures=figures,
             source_revision=source_revision())

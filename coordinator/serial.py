@@ -25,6 +25,7 @@ from pdo.bus import LocalBus
 from pdo.config import RunConfig
 from pdo.config_loader import save_config
 from pdo.diversifier.worker import DiversifierWorker
+from pdo.files import shown_path
 from pdo.keys import RunKeys
 from pdo.learner.worker import LearnerWorker
 from pdo.process import apply_message_caps
@@ -120,7 +121,8 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
         keeper.report_unfinished()
         listing = bus.request_json(RunKeys(config.run_id).archive_elites)
         summary = Summary.of_run(
-            config, [w.learner.env_steps for w in learners], mode="serial", run_dir=str(run_dir), stats=keeper.stats,
+            config, [w.learner.env_steps for w in learners], mode="serial", run_dir=shown_path(run_dir),
+            stats=keeper.stats,
             rounds=keeper.schedule.number, exploitations=keeper.exploitations,
             diversity_phases_due=keeper.schedule.phases_due, diversity_phases=diversifier.phase if diversifier else 0,
             wall_s=time.time() - started, figures=finish_figures(run_dir, listing),

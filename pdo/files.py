@@ -1,4 +1,5 @@
-"""File helpers shared by the roles: atomic replacement of a file (archives, checkpoints)."""
+"""File helpers shared by the roles: atomic replacement of a file (archives, checkpoints), paths as
+generated files show them."""
 
 from __future__ import annotations
 
@@ -11,6 +12,16 @@ _CHUNK_BYTES = 8 * 1024 * 1024
 #: at the end of a run, how long a learner that holds evaluated agents in memory (a full disk) waits for
 #: the disk or the archive to take them, and the coordinator for such learners before it stops them
 DISK_WAIT_S = 600.0
+
+
+def shown_path(path: str | os.PathLike[str], start: str | os.PathLike[str] | None = None) -> str:
+    """``path`` relative to ``start`` (default: the working directory, where the user stands), as every
+    generated file writes it (a report's commands, ``reproduce.yaml``, ``summary.json``): pasted on
+    another machine or in a moved checkout, an absolute path of this one names nothing (issue 28)."""
+    try:
+        return os.path.relpath(os.path.abspath(path), os.path.abspath(start or os.curdir))
+    except ValueError:  # another drive (Windows): no relative path exists
+        return os.path.abspath(path)
 
 
 def _write_all(fd: int, data: bytes | memoryview) -> None:

@@ -57,7 +57,7 @@ class Summary(BaseModel):
     run_id: str
     method: str
     mode: Literal["processes", "serial"]
-    run_dir: str
+    run_dir: str = Field(description="The run directory, relative to where the run was started (as `figures`).")
     stats: ArchiveStatsReply | None = None
     rounds: int = Field(0, ge=0, description="Evaluation rounds reached (round 1: the untrained agents).")
     exploitations: int = Field(0, ge=0, description="Exploitations the learners carried out.")

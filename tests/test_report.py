@@ -3,6 +3,7 @@ folders (known numbers in their summary.json, submissions.csv, metrics.csv), and
 dogfight experiment run by the runner, reported with its archive and four flown agents."""
 
 import math
+import re
 import subprocess
 from pathlib import Path
 
@@ -104,15 +105,15 @@ def test_archives_share_one_colour_scale():
     assert grid_image([2, 2, 2], []) is None
 
 
-def test_the_spec_is_made_reproducible_with_absolute_configs():
+def test_the_spec_is_made_reproducible_with_configs_relative_to_its_file():
     spec = {"name": "m", "tasks": ["hopper", "ant"], "methods": [{"name": "pdo", "config": "../x/{task}-pdo.yaml"},
                                                                  {"name": "pbt", "config": "pbt.yaml"}]}
     runs = [{"task": t, "method": "pdo", "config": f"/ant/x/{t}-pdo.yaml"} for t in ("hopper", "ant")]
     runs += [{"task": t, "method": "pbt", "config": "/c/e/pbt.yaml"} for t in ("hopper", "ant")]
-    out = reproducible_spec(spec, runs)
-    assert [m["config"] for m in out["methods"]] == ["/ant/x/{task}-pdo.yaml", "/c/e/pbt.yaml"]
+    out = reproducible_spec(spec, runs, base="/c/runs/exp1")  # where reproduce.yaml goes
+    assert [m["config"] for m in out["methods"]] == ["../../../ant/x/{task}-pdo.yaml", "../../e/pbt.yaml"]
     runs[0]["config"] = "/c/y/hopper-pdo.yaml"  # no one pattern: the runs' own commands instead
-    assert reproducible_spec(spec, runs) is None
+    assert reproducible_spec(spec, runs, base="/c/runs/exp1") is None
     assert spec["methods"][0]["config"] == "../x/{task}-pdo.yaml"  # the input is not changed
 
 
@@ -203,9 +204,10 @@ TABLE1_RUNS = {
 }
 
 
-def test_table1_of_a_fabricated_experiment(tmp_path):
+def test_table1_of_a_fabricated_experiment(tmp_path, monkeypatch):
     out = tmp_path / "fab"
     _fabricate(out, TABLE1_SPEC, TABLE1_RUNS)
+    monkeypatch.chdir(tmp_path)  # where the user stands
     assert report.main([str(out)]) == 0
     text = (out / "report.md").read_text()
     # our mean ± sample std over the finished seeds, the paper's number beside each; pdo s2 (999) is unfinished
@@ -236,7 +238,10 @@ def test_table1_of_a_fabricated_experiment(tmp_path):
     assert "| pendulum-pdo-s2 | pendulum | pdo | 2 | unfinished |" in text
     assert "| pendulum-dse-ucb-s2 | pendulum | dse-ucb | 2 | not started |" in text
     assert "not finished): pendulum-pdo-s2, pendulum-dse-ucb-s2" in text
-    assert f"python -m pdo.coordinator.experiment {out / 'reproduce.yaml'} --out {out}" in text
+    # from where the user stands (issue 28): no absolute path of this machine in any generated file
+    assert "python -m pdo.coordinator.experiment fab/reproduce.yaml --out fab" in text
+    for generated in (out / "report.md", out / "reproduce.yaml"):
+        assert not re.findall(r"(?:^|[\s`'\"(])/[A-Za-z]", generated.read_text()), generated
     config_hash = Summary.load(out / "runs" / "pendulum-pbt-s0").config_hash
     assert f"`{config_hash[:12]}`" in text and "torch " in text
     assert "Source (every run with a summary): `0123abcd-dirty`." in text

@@ -1,5 +1,6 @@
 """Serial mode: one process, the same roles, the paper's rhythm, and the same archive every time."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -73,3 +74,14 @@ def test_serial_and_process_modes_give_archives_of_the_same_kind_and_size(tmp_pa
     # both runners record the source they ran from (this checkout's commit, "" outside git)
     assert serial.source_revision == processes.source_revision == source_revision()
     assert len(pdo.load_run(tmp_path / "serial").archive) == len(pdo.load_run(tmp_path / "processes").archive) == 4
+
+
+def test_the_summary_names_its_paths_from_where_the_run_started(tmp_path, monkeypatch):
+    """Issue 28: summary.json held this machine's absolute paths; now relative to where the user stood."""
+    monkeypatch.chdir(tmp_path)
+    summary = pdo.run(PENDULUM, mode="serial", run_dir=tmp_path / "run",
+                      overrides=["budget.env_steps_per_learner=128"])
+    saved = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert saved["run_dir"] == "run"
+    assert sorted(saved["figures"]) == ["run/archive.png", "run/metrics.png"]
+    assert pdo.load_run(saved["run_dir"]).summary == summary
