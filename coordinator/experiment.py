@@ -277,6 +277,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, help="the experiment folder (default: runs/experiments/<name>)")
     parser.add_argument("--jobs", type=int, help="runs side by side (default: as the cores allow)")
     parser.add_argument("--dry-run", action="store_true", help="validate and list the runs; start nothing")
+    parser.add_argument("--launcher", choices=("local", "slurm"), default="local",
+                        help="local: the runs as processes of this host (default); slurm: each run a Slurm job "
+                             "through submitit, with the spec's slurm: resources (OUT on a shared filesystem)")
 
 
 def command(args: argparse.Namespace) -> int:
@@ -296,7 +299,15 @@ def command(args: argparse.Namespace) -> int:
         lock = RunLock(out / LOCK_FILE, "pdo experiment")
     except RunDirLocked as exc:
         raise SystemExit(f"pdo experiment: {exc}") from None
-    runner = ExperimentRunner(the_plan, out, args.jobs)
+    if args.launcher == "slurm":
+        from .slurm_launcher import SlurmRunner, slurm_available
+
+        if (why := slurm_available()) is not None:
+            lock.release()
+            raise SystemExit(f"pdo experiment: --launcher slurm: {why}")
+        runner = SlurmRunner(the_plan, out)
+    else:
+        runner = ExperimentRunner(the_plan, out, args.jobs)
 
     def stop(*_) -> None:
         runner.stopping = True

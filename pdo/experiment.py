@@ -44,6 +44,22 @@ class MethodEntry(StrictModel):
     value: float | None = Field(None, description="The ablation's x value of this entry (e.g. diversity epochs).")
 
 
+class SlurmResources(StrictModel):
+    """What each run's job asks of a Slurm cluster (``pdo experiment --launcher slurm``)."""
+
+    partition: str | None = Field(None, description="sbatch --partition (default: the cluster's default).")
+    cpus_per_run: int | None = Field(None, ge=1, description="sbatch --cpus-per-task of a run's job; default: "
+                                     "the spec's cores_per_run, else the run's population + 2 (archive, diversifier).")
+    mem_gb: float = Field(8.0, gt=0, description="sbatch --mem of a run's job, in GB.")
+    time_min: int = Field(240, ge=1, description="sbatch --time of a run's job, in minutes. A run cut off by it "
+                          "stops cleanly (SIGTERM) and resumes from its checkpoints when the experiment is run again.")
+    sbatch: dict[str, str] = Field(default_factory=dict, description="Further sbatch options without the dashes, "
+                                   "e.g. {account: myproj, qos: normal, constraint: cpu}.")
+
+    def cpus_for(self, cores_per_run: int | None, population: int) -> int:
+        return self.cpus_per_run or cores_per_run or population + 2
+
+
 class ExperimentSpec(StrictModel):
     name: str = Field(..., pattern=_NAME, description="The experiment's name: its folder under --out's parent.")
     description: str = Field("", description="What the experiment reproduces, for the report's header.")
@@ -58,6 +74,8 @@ class ExperimentSpec(StrictModel):
     set: list[str] = Field(default_factory=list, description="Overrides for every run (KEY=VALUE).")
     mode: Literal["processes", "serial"] = Field("processes", description="How each run runs (pdo run --mode).")
     cores_per_run: int | None = Field(None, ge=1, description="Cores one run needs; default: its population.")
+    slurm: SlurmResources = Field(default_factory=SlurmResources, description="Each run's job on a Slurm "
+                                  "cluster (pdo experiment --launcher slurm).")
 
     @field_validator("tasks")
     @classmethod
