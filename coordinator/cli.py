@@ -58,9 +58,11 @@ FORMATTER = argparse.RawDescriptionHelpFormatter
 # ---------------------------------------------------------------------- clients of a running run
 
 
-def _session(connect: list[str], zenoh_config: Path | None = None, credentials: Path | None = None) -> zenoh.Session:
-    """A client of the router; with a run's credentials file, logged in as its read-only viewer."""
-    login = access.load_login(credentials, "viewer") if credentials is not None else None
+def _session(connect: list[str], zenoh_config: Path | None = None, credentials: Path | None = None,
+             as_user: str = "viewer") -> zenoh.Session:
+    """A client of the router; with a run's credentials file, logged in as its read-only viewer (or
+    ``as_user``: ``pdo worker``'s joiner)."""
+    login = access.load_login(credentials, as_user) if credentials is not None else None
     try:
         return open_client(ZenohConfig(connect=connect, config_file=zenoh_config), connect, login)
     except zenoh.ZError:  # zenoh's words ("Unable to connect ... orchestrator.rs:447") name neither cause
@@ -76,7 +78,7 @@ def _why_no_session(connect: list[str], credentials: Path | None) -> str:
     if credentials is None:
         return (f"the router at {listening[0]} refused a session without credentials: the run has an ACL; "
                 f"pass --run-dir RUN_DIR (its access/credentials.json) or --credentials FILE")
-    return f"the router at {listening[0]} refused the viewer login in {credentials}: is it this run's file?"
+    return f"the router at {listening[0]} refused the login in {credentials}: is it this run's file?"
 
 
 def _tcp_listens(endpoint: str) -> bool:
@@ -171,6 +173,8 @@ def status(args: argparse.Namespace) -> int:
         if data.get("misattributed"):
             print(f"dropped {data['misattributed']} per-learner message(s) whose body named another learner than "
                   "their key (docs/security.md)")
+        if image := data.get("archive_image"):  # its path is relative to the run directory (--run-dir here)
+            print(f"archive image: {args.run_dir or 'RUN_DIR'}/{image['path']} (round {image['round']})")
         return 0
     finally:
         session.close()
@@ -342,7 +346,10 @@ def _join(args: argparse.Namespace) -> tuple[RunKeys, JoinReply]:
     queue_deadline = time.monotonic() + max(args.wait, JOIN_QUEUE_WAIT_S)
     while True:
         try:
-            session = _session(args.connect, args.zenoh_config)
+            shared = None if args.shared_run_dir is None else args.shared_run_dir / access.CREDENTIALS
+            if shared is not None and not shared.exists():  # the coordinator writes them when it starts
+                raise TransportError(f"no run credentials at {shared} (yet)")
+            session = _session(args.connect, args.zenoh_config, shared, as_user="joiner")
             try:
                 keys = _keys(session, args.run_id)
                 reply = request(session, keys.coordinator_join, join, JoinReply, timeout=10.0)
@@ -374,6 +381,10 @@ def _add_worker(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--run-id", help="the run to join (default: the first run that answers on the router)")
     parser.add_argument("--index", type=int, help="ask for this learner index")
     parser.add_argument("--run-dir", type=Path, help="local folder for checkpoints (default runs/<run>-<host>-...)")
+    parser.add_argument("--shared-run-dir", type=Path, metavar="RUN_DIR",
+                        help="the coordinator's run directory, seen from this host (a Slurm job's shared "
+                             "filesystem; the coordinator runs with --shared-run-dir): log in with the run's "
+                             "credentials from it, and write there as a worker of the coordinator's host does")
     parser.add_argument("--zenoh-config", type=Path, metavar="FILE",
                         help="this host's Zenoh JSON5 (TLS, its role's certificate): deploy/zenoh/<role>.json5")
     parser.add_argument("--wait", type=float, default=60.0, metavar="SECONDS",
@@ -388,14 +399,18 @@ def worker_command(args: argparse.Namespace) -> int:
     if not reply.accepted:  # its own exit status, so systemd does not retry (RestartPreventExitStatus)
         print(f"pdo worker: the coordinator refused: {reply.reason}", file=sys.stderr)
         raise SystemExit(JOIN_REFUSED)  # raised, not returned: `python -c "...; worker()"` exits with it too
-    run_dir = args.run_dir or Path("runs") / f"{keys.run_id}-{socket.gethostname()}-{args.role}-{reply.index}"
-    run_dir.mkdir(parents=True, exist_ok=True)
-    config = yaml.safe_load(reply.config_yaml)
-    # the router's own Zenoh file (its TLS keys) means nothing here: use this host's
-    config.setdefault("zenoh", {})["config_file"] = str(args.zenoh_config.resolve()) if args.zenoh_config else None
-    (run_dir / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
-    command = [sys.executable, "-m", MODULES[args.role], "--config", str(run_dir / "config.yaml"),
-               "--run-dir", str(run_dir)]
+    if args.shared_run_dir is not None:  # the coordinator's own folder: its config, credentials, layout
+        run_dir = args.shared_run_dir
+        config_file = run_dir / "config.yaml"
+    else:
+        run_dir = args.run_dir or Path("runs") / f"{keys.run_id}-{socket.gethostname()}-{args.role}-{reply.index}"
+        run_dir.mkdir(parents=True, exist_ok=True)
+        config = yaml.safe_load(reply.config_yaml)
+        # the router's own Zenoh file (its TLS keys) means nothing here: use this host's
+        config.setdefault("zenoh", {})["config_file"] = str(args.zenoh_config.resolve()) if args.zenoh_config else None
+        config_file = run_dir / "config.yaml"
+        config_file.write_text(yaml.safe_dump(config, sort_keys=False))
+    command = [sys.executable, "-m", MODULES[args.role], "--config", str(config_file), "--run-dir", str(run_dir)]
     if args.role == "learner":
         command += ["--index", str(reply.index), "--start-from-archive"]
     for endpoint in args.connect:
@@ -435,6 +450,9 @@ def _add_run(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-local-learners", action="store_true", help="learners join with pdo worker")
     parser.add_argument("--no-local-workers", action="store_true",
                         help="every role (archive, learners, diversifier) joins with pdo worker from other hosts")
+    parser.add_argument("--shared-run-dir", action="store_true",
+                        help="the workers of other hosts see the run directory (a Slurm job's shared filesystem): "
+                             "they log in with the run's credentials from it (pdo worker --shared-run-dir RUN_DIR)")
     parser.add_argument("--max-restarts", type=int, default=3, metavar="N",
                         help="restarts of a crashed local worker (default: 3)")
     parser.add_argument("--resume", type=Path, metavar="RUN_DIR",
@@ -463,7 +481,7 @@ def run_command(args: argparse.Namespace) -> int:
         api.run(config, mode=args.mode, run_dir=args.run_dir,
                 local_learners=not (args.no_local_learners or args.no_local_workers),
                 local_services=not args.no_local_workers, max_restarts=args.max_restarts, stop=stop,
-                resume=args.resume is not None)
+                resume=args.resume is not None, shared_run_dir=args.shared_run_dir)
     except (ValueError, RunDirLocked, RouterStartError) as exc:  # a config that cannot run; a run dir or port in use
         raise SystemExit(f"pdo run: {exc}") from None
     return 0

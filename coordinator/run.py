@@ -54,6 +54,7 @@ from pdo.wiring import connect
 
 from .figures import archive_heatmap, metric_curves
 from .joins import JoinBook
+from .live_archive import LiveArchive
 from .round_keeper import EVENTS, RoundKeeper, write_event
 from .supervisor import Supervisor
 
@@ -162,8 +163,10 @@ class Coordinator:
     """The service's coordinator: the Zenoh router, the local worker processes, rounds, logs."""
 
     def __init__(self, config: RunConfig, run_dir: Path, local_learners: bool = True, max_restarts: int = 3,
-                 console: Console | None = None, local_services: bool = True, resume: bool = False) -> None:
+                 console: Console | None = None, local_services: bool = True, resume: bool = False,
+                 shared_run_dir: bool = False) -> None:
         self.config, self.run_dir, self.local_learners = config, run_dir, local_learners
+        self.shared_run_dir = shared_run_dir  # remote workers read their credentials from run_dir
         self.local_services = local_services
         self.console = console or Console()
         self.keys = RunKeys(config.run_id)
@@ -182,7 +185,8 @@ class Coordinator:
         # per-run identities and the ACL the router enforces (pdo.access); workers started here log in
         # from run_dir/access/, which they cannot do from other hosts
         remote_workers = not (self.local_learners and self.local_services)
-        self.bus = ZenohBus(open_router(config.zenoh, access.prepare(config, run_dir, remote_workers)))
+        self.bus = ZenohBus(open_router(config.zenoh, access.prepare(config, run_dir, remote_workers,
+                                                                     self.shared_run_dir)))
         self.ports = connect(self.bus, "coordinator", self.keys, handlers={
             "status": lambda _request, _key: self.run_status(), "join": lambda request, _key: self.join(request)})
         self.remote: dict[tuple[str, int], ActorInfo] = {}
@@ -205,6 +209,7 @@ class Coordinator:
             # and the summary's wall time counts each session once
             self.started -= previous_elapsed(run_dir / "metrics.csv")
         self.metrics = open_metrics(config, run_dir)
+        self.live = LiveArchive(run_dir, self.metrics)  # the archive's picture each round
         # the DvD methods' minibatch lockstep, in this process (docs/methods/dvd.md); imported here
         # because its joint gradient needs torch, which the other methods' coordinator does not load
         self.hub = None
@@ -240,6 +245,8 @@ class Coordinator:
                 for worker in self.supervisor.check():
                     self.event("restart", worker.role, worker.index, f"exit {worker.exits[-1]}")
                 self.keeper.update()
+                self.live.update(self.keeper.schedule.number, self._step(),
+                                 lambda: self.bus.request_json(self.keys.archive_elites, timeout=5.0))
                 if self.hub is not None:
                     self.hub.hub.weight = self.keeper.weight
                 if time.monotonic() - last_stats >= 2.0:
@@ -336,11 +343,15 @@ class Coordinator:
         phases = list(self.ports.diversifier.snapshot().values())
         return phase_diagnostics(max(phases, key=lambda p: p.phase) if phases else None)
 
+    def _step(self) -> int:
+        """TensorBoard's step for the archive's scalars and picture: the slowest learner's env steps."""
+        return min(self.keeper.learner_steps().values(), default=0)
+
     def _record_stats(self) -> None:
         self._log_disk_errors()
         if self.keeper.refresh_stats() is None:
             return
-        step = min(self.keeper.learner_steps().values(), default=0)
+        step = self._step()
         self.metrics.write(metrics_row(self.started, self.keeper, self._phases(), self._diagnostics()), step=step)
         if self.keeper.lambdas is not None:  # the DvD methods' bandit choice
             reward = self.keeper.bandit_reward
@@ -381,7 +392,7 @@ class Coordinator:
         return RunStatus(run_id=self.config.run_id, method=self.config.method, started_at=self.started,
                          elapsed_s=time.time() - self.started, actors=actors, bandit=self.keeper.bandit_info(),
                          lockstep=self.hub.info() if self.hub is not None else None,
-                         misattributed=self.misattributed())
+                         misattributed=self.misattributed(), archive_image=self.live.info)
 
     def misattributed(self) -> int:
         """Per-learner messages dropped anywhere in the run because their body named another learner
@@ -439,6 +450,7 @@ class Coordinator:
             listing = self.bus.request_json(self.keys.archive_elites, timeout=10.0)
         self._stop_remote(("archive",), timeout=30.0)
         self.supervisor.stop("archive")
+        self.live.final(listing, self.keeper.schedule.number, self._step())
         figures = finish_figures(self.run_dir, listing)
         self.keeper.report_unfinished()
         steps = self.keeper.learner_steps()

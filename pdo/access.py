@@ -50,6 +50,14 @@ from .wiring import WIRING, Port
 
 log = logging.getLogger(__name__)
 ROLES = ("learner", "diversifier", "archive", "coordinator", "viewer")
+#: per-run users that are not roles: ``joiner``, a ``pdo worker`` before its index is known (it may find
+#: the run and ask to join, nothing else); ``router``, a host's ``pdo router`` peered with the coordinator's
+#: (it relays its own host's workers, so it may carry any of this run's keys; the workers behind it log in
+#: at it with their own users). Issued where workers share the run directory (a Slurm job's, deploy/slurm/).
+RELAYS = ("joiner", "router")
+#: what a router identity may relay, in both directions: every kind of message on the run's own keys
+RELAYED = ("put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
+           "declare_liveliness_subscriber", "liveliness_query")
 ACCESS_DIR = "access"
 CREDENTIALS = f"{ACCESS_DIR}/credentials.json"  # run id and every identity's password (0600)
 DICTIONARY = f"{ACCESS_DIR}/usrpwd.txt"  # the router's usrpwd dictionary_file (0600)
@@ -139,6 +147,12 @@ def grants(config: RunConfig, identity: Identity, joins: bool = False) -> set[Gr
     """Everything ``identity`` may do on the run's router. ``joins``: it may also find the run and ask
     the coordinator for an index (``pdo worker``, for certificate identities)."""
     keys, role, index = RunKeys(config.run_id), identity.role, identity.index
+    if role == "joiner":
+        return {Grant("ingress", "query", ANY_RUN_STATUS), Grant("egress", "reply", keys.coordinator_status),
+                *_port_grants("ask", keys.coordinator_join, ())}
+    if role == "router":
+        return {Grant(flow, message, key) for flow in ("ingress", "egress") for message in RELAYED
+                for key in (f"{keys.prefix}/**", ANY_RUN_STATUS)}
     subscriptions = _subscriptions(config, keys)
     out = {g for port in _ports(role, config)
            for g in _port_grants(port.kind, _pattern(port, keys, index), subscriptions)}
@@ -153,24 +167,26 @@ def grants(config: RunConfig, identity: Identity, joins: bool = False) -> set[Gr
     return out
 
 
-def user_identities(config: RunConfig) -> list[Identity]:
+def user_identities(config: RunConfig, relays: bool = False) -> list[Identity]:
+    """Every per-run user; ``relays``: with the joiner and the router (workers sharing the run directory)."""
     return [*(Identity("learner", i) for i in range(config.max_population)),
-            *(Identity(role) for role in ROLES if role != "learner")]
+            *(Identity(role) for role in (*ROLES, *(RELAYS if relays else ())) if role != "learner")]
 
 
-def _subjects(config: RunConfig) -> list[tuple[dict, set[Grant]]]:
+def _subjects(config: RunConfig, relays: bool = False) -> list[tuple[dict, set[Grant]]]:
     """(subject, grants): every per-run user, then every role's certificate common name."""
-    users = [({"id": f"user {i.user}", "usernames": [i.user]}, grants(config, i)) for i in user_identities(config)]
+    users = [({"id": f"user {i.user}", "usernames": [i.user]}, grants(config, i))
+             for i in user_identities(config, relays)]
     certs = [({"id": f"cert pdo-{role}", "cert_common_names": [f"pdo-{role}"]},
               grants(config, Identity(role, ANY if role == "learner" else 0), joins=role in WATCHES))
              for role in ROLES]  # the workers (WATCHES' roles) may join with `pdo worker`
     return users + certs
 
 
-def access_control(config: RunConfig) -> dict:
+def access_control(config: RunConfig, relays: bool = False) -> dict:
     """The router's ``access_control`` section for this run: deny, except each identity's grants."""
     rules, subjects, policies = [], [], []
-    for subject, granted in _subjects(config):
+    for subject, granted in _subjects(config, relays):
         ids = []
         for (flow, message), group in itertools.groupby(sorted(granted), key=lambda g: (g.flow, g.message)):
             ids.append(f"{subject['id']}: {flow} {message}")
@@ -181,9 +197,10 @@ def access_control(config: RunConfig) -> dict:
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
 
 
-def credentials(config: RunConfig, secret: Callable[[], str] = lambda: secrets.token_hex(16)) -> dict:
+def credentials(config: RunConfig, secret: Callable[[], str] = lambda: secrets.token_hex(16),
+                relays: bool = False) -> dict:
     """A fresh password for every per-run user (hex: no ':' or newline, which the dictionary file separates)."""
-    return {"run_id": config.run_id, "users": {i.user: secret() for i in user_identities(config)}}
+    return {"run_id": config.run_id, "users": {i.user: secret() for i in user_identities(config, relays)}}
 
 
 def _write_private(path: Path, text: str) -> None:
@@ -193,14 +210,17 @@ def _write_private(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
-def prepare(config: RunConfig, run_dir: Path, remote_workers: bool = False) -> RouterAccess | None:
+def prepare(config: RunConfig, run_dir: Path, remote_workers: bool = False,
+            shared_run_dir: bool = False) -> RouterAccess | None:
     """Write the run's access files (fresh passwords each start) and return what its router loads;
     None when the run has no generated ACL. An earlier start's files always go: its workers must
-    not get back in, and a router without a dictionary refuses clients that offer credentials."""
+    not get back in, and a router without a dictionary refuses clients that offer credentials.
+    ``shared_run_dir``: the workers of other hosts read their credentials from ``run_dir`` (a
+    filesystem they share: a Slurm job's), so per-run users work for them too."""
     directory = run_dir / ACCESS_DIR
     shutil.rmtree(directory, ignore_errors=True)
     mode = "off" if not config.zenoh.access_control else "certs" if config.zenoh.config_file else (
-        "off" if remote_workers else "users")
+        "off" if remote_workers and not shared_run_dir else "users")
     if mode == "off":
         if config.zenoh.access_control:
             log.warning("workers from other hosts over plain TCP cannot get this run's credentials: no access control "
@@ -208,11 +228,11 @@ def prepare(config: RunConfig, run_dir: Path, remote_workers: bool = False) -> R
         return None
     directory.mkdir(mode=0o700)
     os.chmod(directory, 0o700)  # whatever the umask
-    acl = access_control(config)
+    acl = access_control(config, relays=shared_run_dir)
     _write_private(run_dir / ACL_FILE, json.dumps(acl, indent=1))
     if mode == "certs":  # the user's Zenoh file authenticates (mutual TLS): subjects by common name
         return RouterAccess(acl)
-    issued = credentials(config)
+    issued = credentials(config, relays=shared_run_dir)
     _write_private(run_dir / DICTIONARY, "".join(f"{user}:{pw}\n" for user, pw in issued["users"].items()))
     _write_private(run_dir / CREDENTIALS, json.dumps(issued, indent=1))
     return RouterAccess(acl, (run_dir / DICTIONARY).resolve())

@@ -51,13 +51,15 @@ def resolve_config(config: RunConfig | str | Path | dict | None = None, override
 def run(config: RunConfig | str | Path | dict | None = None, mode: Mode = "processes", *,
         overrides: Sequence[str] = (), run_dir: str | Path | None = None, local_learners: bool = True,
         local_services: bool = True, max_restarts: int = 3, stop: threading.Event | None = None,
-        console: Any = None, resume: bool = False) -> Summary:
+        console: Any = None, resume: bool = False, shared_run_dir: bool = False) -> Summary:
     """Run one experiment to its budget and return its :class:`Summary` (also in ``summary.json``).
 
     ``stop`` ends the run early (the CLI sets it on SIGINT/SIGTERM). ``local_learners`` and
     ``local_services`` (processes mode only): False leaves those roles to ``pdo worker`` on
     other hosts. ``resume`` (processes mode): continue the run in ``run_dir`` after its coordinator
-    died, from its archive, its learners' checkpoints and its ``rounds.csv``.
+    died, from its archive, its learners' checkpoints and its ``rounds.csv``. ``shared_run_dir``: the
+    workers of other hosts see ``run_dir`` (a Slurm job's shared filesystem) and log in with the run's
+    credentials from it (``pdo worker --shared-run-dir``, deploy/slurm/).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
@@ -79,7 +81,8 @@ def run(config: RunConfig | str | Path | dict | None = None, mode: Mode = "proce
     from pdo.coordinator.run import Coordinator
 
     coordinator = Coordinator(resolved, directory, local_learners=local_learners, max_restarts=max_restarts,
-                              console=console, local_services=local_services, resume=resume)
+                              console=console, local_services=local_services, resume=resume,
+                              shared_run_dir=shared_run_dir)
     try:
         return coordinator.run(stop)
     finally:

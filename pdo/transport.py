@@ -37,9 +37,11 @@ Login = tuple[str, str]  # a client's usrpwd user and password
 @dataclass(frozen=True)
 class RouterAccess:
     """What a router enforces: an ``access_control`` section and, for per-run users, the usrpwd
-    dictionary file (``user:password`` lines); without one the clients' certificates identify them."""
+    dictionary file (``user:password`` lines); without one the clients' certificates identify them.
+    No ``acl``: the dictionary alone (a host's ``pdo router``: a Zenoh ACL there would also judge its
+    link to the coordinator's router, which logs in as nobody, and deny it)."""
 
-    acl: dict
+    acl: dict | None
     dictionary_file: Path | None = None
 
 
@@ -54,8 +56,9 @@ def session_config(mode: str, zconfig: ZenohConfig, listen: list[str] | None = N
         config.insert_json5("listen/endpoints", json.dumps(listen))
     if connect:
         config.insert_json5("connect/endpoints", json.dumps(connect))
-    if access is not None:  # replaces any access_control of the user's file
-        config.insert_json5("access_control", json.dumps(access.acl))
+    if access is not None:
+        if access.acl is not None:  # replaces any access_control of the user's file
+            config.insert_json5("access_control", json.dumps(access.acl))
         if access.dictionary_file is not None:
             config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(access.dictionary_file)))
     if login is not None:
@@ -93,11 +96,11 @@ def router_start_error(endpoints: list[str], error: Exception) -> RouterStartErr
 
 
 def open_router(zconfig: ZenohConfig, access: RouterAccess | None = None,
-                connect: list[str] | None = None) -> zenoh.Session:
+                connect: list[str] | None = None, login: Login | None = None) -> zenoh.Session:
     """The coordinator's session: it *is* the router other processes connect to (enforcing ``access``).
-    ``connect``: other routers to peer with (``pdo router``: one router per host). RouterStartError
-    when it cannot listen."""
-    config = session_config("router", zconfig, listen=zconfig.listen, connect=connect, access=access)
+    ``connect``: other routers to peer with (``pdo router``: one router per host), logged in there as
+    ``login``. RouterStartError when it cannot listen."""
+    config = session_config("router", zconfig, listen=zconfig.listen, connect=connect, access=access, login=login)
     try:
         return zenoh.open(config)
     except zenoh.ZError as exc:

@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -47,3 +48,50 @@ def test_an_experiment_runs_to_the_end_as_slurm_jobs_and_is_not_repeated(cluster
     again = subprocess.run(command, capture_output=True, text=True, timeout=120, env=os.environ | cluster)
     assert again.returncode == 0 and "2 already finished, 0 on the cluster" in again.stdout, again.stdout
     assert "submitted" not in again.stdout
+
+
+def _steps(job: str, env: dict) -> set[str]:
+    shown = subprocess.run(["squeue", "-h", "-s", "-j", job, "-o", "%i"], capture_output=True, text=True, env=env)
+    return set(shown.stdout.split())
+
+
+def _job_state(job: str, env: dict) -> str:
+    shown = subprocess.run(["scontrol", "show", "job", "-o", job], capture_output=True, text=True, env=env).stdout
+    return next((f.removeprefix("JobState=") for f in shown.split() if f.startswith("JobState=")), "")
+
+
+def test_one_run_spans_two_srun_steps_with_a_router_each(cluster, tmp_path):
+    """deploy/slurm/pdo-run.sbatch on one node: step 0 the coordinator and its router, step 1 a router
+    peered with it and two learners through it, every worker logged in with the run's credentials
+    from the shared run directory."""
+    from pdo.transport import free_tcp_ports
+
+    env = os.environ | cluster
+    port, node_port = free_tcp_ports(2)
+    run_dir = tmp_path / "run"
+    job_env = env | {"PDO": str(Path(sys.executable).parent / "pdo"), "PDO_PORT": str(port),
+                     "PDO_NODE_PORT": str(node_port), "PDO_SET": "--set budget.env_steps_per_learner=512"}
+    submitted = subprocess.run(
+        ["sbatch", "--parsable", "--nodes=1", "--cpus-per-task=2", "--time=10", f"--output={tmp_path / 'job.log'}",
+         str(ROOT / "deploy/slurm/pdo-run.sbatch"), str(ROOT / "configs/smoke/pdo-pendulum.yaml"), str(run_dir), "2"],
+        capture_output=True, text=True, env=job_env, timeout=30)
+    assert submitted.returncode == 0, submitted.stderr
+    job = submitted.stdout.strip().split(";")[0]
+    steps, deadline = set(), time.monotonic() + 300
+    while _job_state(job, env) in ("PENDING", "RUNNING", "CONFIGURING", "COMPLETING", ""):
+        steps |= _steps(job, env)
+        assert time.monotonic() < deadline, (tmp_path / "job.log").read_text()[-3000:]
+        time.sleep(0.5)
+    log = (tmp_path / "job.log").read_text()
+    assert _job_state(job, env) == "COMPLETED", log[-3000:]
+    assert {f"{job}.0", f"{job}.1"} <= steps, steps  # the coordinator's step and the workers' step
+    assert f"pdo router: listening on tcp/127.0.0.1:{node_port}; peered with tcp/" in log
+    assert sorted(line.split(" as ")[1].split(";")[0] for line in log.splitlines() if line.startswith("joined run")) \
+        == ["learner 0", "learner 1"]
+    assert Summary.load(run_dir).complete
+    assert (run_dir / "learners" / "1" / "last.safetensors").exists()  # written in the shared run directory
+    access_dir = run_dir / "access"
+    assert access_dir.stat().st_mode & 0o777 == 0o700
+    assert all(f.stat().st_mode & 0o077 == 0 for f in access_dir.iterdir())  # nothing world- or group-readable
+    users = json.loads((access_dir / "credentials.json").read_text())["users"]
+    assert {"router", "joiner"} <= set(users)
