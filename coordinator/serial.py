@@ -36,6 +36,7 @@ from pdo.runlog import RunLog
 from pdo.summary import Summary
 from pdo.wiring import connect
 
+from .live_archive import LiveArchive
 from .round_keeper import EVENTS, RoundKeeper, write_event
 from .run import finish_figures, metrics_row, open_metrics, phase_diagnostics, summary_table
 
@@ -90,14 +91,17 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
     def status(_request, _key) -> RunStatus:
         actors = [ActorInfo(role="learner", index=w.index, host=socket.gethostname(), pid=os.getpid(),
                             env_steps=w.learner.env_steps, fitness=w.fitness) for w in learners]
-        return RunStatus(run_id=config.run_id, started_at=started, elapsed_s=time.time() - started, actors=actors)
+        return RunStatus(run_id=config.run_id, started_at=started, elapsed_s=time.time() - started, actors=actors,
+                         archive_image=live.info)
 
     def join(_request, _key) -> JoinReply:
         return JoinReply(accepted=False, reason="a serial run takes no workers")
 
-    ports = connect(bus, "coordinator", RunKeys(config.run_id), handlers={"status": status, "join": join})
+    keys = RunKeys(config.run_id)
+    ports = connect(bus, "coordinator", keys, handlers={"status": status, "join": join})
     keeper = RoundKeeper(config, ports, run_dir, event)
     metrics = open_metrics(config, run_dir)
+    live = LiveArchive(run_dir, metrics)  # the archive's picture each round
     budget = config.population * config.budget.env_steps_per_learner
     try:
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -107,10 +111,11 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
 
             def after_round() -> None:
                 phases = diversifier.phase if diversifier else 0
+                step = min(keeper.learner_steps().values(), default=0)  # the archive's TensorBoard step
                 if keeper.refresh_stats() is not None:
                     diagnostics = phase_diagnostics(diversifier.last_status if diversifier else None)
-                    metrics.write(metrics_row(started, keeper, phases, diagnostics),
-                                  step=min(keeper.learner_steps().values(), default=0))
+                    metrics.write(metrics_row(started, keeper, phases, diagnostics), step=step)
+                live.update(keeper.schedule.number, step, lambda: bus.request_json(keys.archive_elites))
                 stats = keeper.stats
                 best = "-" if stats is None or stats.max_fitness is None else f"{stats.max_fitness:.1f}"
                 progress.update(task, completed=sum(w.learner.env_steps for w in learners),
@@ -119,7 +124,8 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
             algorithm_1(learners, archive, diversifier, keeper, stop, after_round)
             after_round()
         keeper.report_unfinished()
-        listing = bus.request_json(RunKeys(config.run_id).archive_elites)
+        listing = bus.request_json(keys.archive_elites)
+        live.final(listing, keeper.schedule.number, min(keeper.learner_steps().values(), default=0))
         summary = Summary.of_run(
             config, [w.learner.env_steps for w in learners], mode="serial", run_dir=shown_path(run_dir),
             stats=keeper.stats,

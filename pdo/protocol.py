@@ -518,6 +518,14 @@ class LockstepInfo(BaseModel):
     last_answered: list[int] = Field(default_factory=list)
 
 
+class ArchiveImageInfo(BaseModel):
+    """The coordinator's latest archive picture: its PNG (relative to the run directory), round and TensorBoard step."""
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    path: str = Field(min_length=1, max_length=256)
+    round: int = Field(ge=0)
+    env_steps: int = Field(ge=0)
+
+
 class RunStatus(Message):
     TYPE: ClassVar[str] = "run_status"
     JSON: ClassVar[bool] = True
@@ -531,6 +539,7 @@ class RunStatus(Message):
     misattributed: int = Field(0, ge=0, description="Per-learner messages (statuses, exploit reports, state "
                                "samples, submissions, lockstep) dropped because their body named another learner "
                                "than their key and login (pdo/identity.py).")
+    archive_image: ArchiveImageInfo | None = None
 
 
 # ---------------------------------------------------------------- encode / decode

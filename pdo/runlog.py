@@ -93,15 +93,19 @@ class RunLog:
                 tb.close()
         self._tb_retry_at = time.monotonic() + TB_RETRY_S
 
-    def _scalar(self, tag: str, value: float, step: int) -> None:
+    def _tb_write(self, method: str, *args) -> None:
+        """One ``ScalarWriter`` call; a broken writer is retried ``TB_RETRY_S`` after it failed."""
         if self._tb is None and self._tb_dir is not None and time.monotonic() >= self._tb_retry_at:
             self._open_tb()
         if self._tb is None:
             return
         try:
-            self._tb.add_scalar(tag, value, step)
+            getattr(self._tb, method)(*args)
         except OSError as exc:
             self._tb_failed(exc)
+
+    def _scalar(self, tag: str, value: float, step: int) -> None:
+        self._tb_write("add_scalar", tag, value, step)
 
     def write(self, row: Mapping[str, object], step: int | None = None) -> None:
         self._writer.writerow({key: "" if value is None else value for key, value in row.items()})
@@ -118,6 +122,11 @@ class RunLog:
             for name, value in values.items():
                 if math.isfinite(value):
                     self._scalar(name, value, step)
+
+    def image(self, tag: str, png: bytes, height: int, width: int, step: int) -> None:
+        """TensorBoard only: an encoded PNG at ``step``, dropped like a scalar when it cannot be written."""
+        if self._tb_dir is not None:
+            self._tb_write("add_image", tag, png, height, width, step)
 
     def close(self) -> None:
         self._handle.close()
