@@ -186,13 +186,13 @@ def test_pdo_coordinator_alone_runs_the_embedded_default_as_pdo_run(fake_run):
 def test_pdo_run_passes_its_options_on(fake_run, tmp_path):
     assert cli.main(["run", str(SMOKE), "--set", "population=3", "--set=seed=7", "--run-dir", str(tmp_path),
                      "--mode", "serial", "--no-local-learners", "--max-restarts", "5"]) == 0
-    assert cli.main(["run", str(SMOKE), "--no-local-workers"]) == 0
+    assert cli.main(["run", str(SMOKE), "--no-local-workers", "--shared-run-dir"]) == 0
     (config, kwargs), (_, workers) = fake_run
     assert (config.population, config.seed, config.run_id) == (3, 7, "smoke-pendulum")
     assert isinstance(kwargs.pop("stop"), threading.Event)
     assert kwargs == {"mode": "serial", "run_dir": tmp_path, "local_learners": False, "local_services": True,
-                      "max_restarts": 5, "resume": False}
-    assert (workers["local_learners"], workers["local_services"]) == (False, False)
+                      "max_restarts": 5, "resume": False, "shared_run_dir": False}
+    assert (workers["local_learners"], workers["local_services"], workers["shared_run_dir"]) == (False, False, True)
 
 
 def test_the_config_arguments_are_parsed_in_one_place(tmp_path):
@@ -226,7 +226,9 @@ def test_demo_takes_the_config_positionally_and_by_its_old_option(monkeypatch):
 
 
 def test_the_worker_role_map_is_the_supervisor_s(capsys):
-    assert cli.MODULES is supervisor.MODULES
+    from pdo.coordinator import worker_command
+
+    assert worker_command.MODULES is supervisor.MODULES
     text = _help(capsys, cli.worker, "--help")
     assert text.startswith("usage: pdo worker") and "{archive,diversifier,learner}" in text
 
@@ -260,16 +262,17 @@ def test_the_installed_alias_scripts_run_the_app(script, usage):
 
 
 def test_pdo_worker_refused_exits_3_and_accepted_becomes_the_role_module(monkeypatch, tmp_path, capsys):
+    from pdo.coordinator import worker_command
     from pdo.keys import RunKeys
     from pdo.protocol import JoinReply
 
     replies = [JoinReply(accepted=False, reason="the run is over"),
                JoinReply(accepted=True, index=4, config_yaml=default_config().model_dump_json())]
-    monkeypatch.setattr(cli, "_join", lambda args: (RunKeys("r1"), replies.pop(0)))
+    monkeypatch.setattr(worker_command, "_join", lambda args: (RunKeys("r1"), replies.pop(0)))
     argv = ["--connect", "tcp/10.0.0.1:7447", "--role", "learner", "--run-dir", str(tmp_path / "w")]
     with pytest.raises(SystemExit) as stop:
         cli.worker(argv)
-    assert stop.value.code == cli.JOIN_REFUSED == 3
+    assert stop.value.code == worker_command.JOIN_REFUSED == 3
     assert "the run is over" in capsys.readouterr().err
     assert not (tmp_path / "w").exists()
 
@@ -279,7 +282,7 @@ def test_pdo_worker_refused_exits_3_and_accepted_becomes_the_role_module(monkeyp
     def execv(path, command):
         raise Exec(path, command)
 
-    monkeypatch.setattr(cli.os, "execv", execv)
+    monkeypatch.setattr(worker_command.os, "execv", execv)
     with pytest.raises(Exec) as became:
         cli.main(["worker", *argv, "--zenoh-config", str(tmp_path / "z.json5")])
     path, command = became.value.args

@@ -320,7 +320,7 @@ def test_a_worker_queued_behind_its_hosts_joins_waits_past_its_wait_for_the_rout
     import argparse
     import socket
 
-    from pdo.coordinator.cli import _join
+    from pdo.coordinator.worker_command import _join
 
     config = load_config(SMOKE, [f"zenoh.listen=[tcp/127.0.0.1:{free_port}]", "run_id=queue",
                                  "zenoh.join_hold_s=2.0", "max_population=8"])
@@ -331,6 +331,7 @@ def test_a_worker_queued_behind_its_hosts_joins_waits_past_its_wait_for_the_rout
         held = [coordinator.join(JoinRequest(role="learner", host=host, pid=i)) for i in range(2)]
         assert all(r.accepted for r in held)  # this host's two starting-up slots are taken
         args = argparse.Namespace(role="learner", index=None, wait=0.3, connect=[f"tcp/127.0.0.1:{free_port}"],
+                                  shared_run_dir=None,
                                   zenoh_config=None, run_id="queue")
         done = threading.Event()
 
