@@ -14,7 +14,11 @@ wall time, config hash, package versions; the command that reproduces it), the l
 term's det, log det, action distance and gradient norms: report_dynamics) and, for the
 dogfight, four agents from distant archive cells flown for one episode each (a 3-D picture and a
 Tacview file each, in DIR/trajectories/). Unfinished or missing runs are listed and left out.
-The numbers come from pdo.coordinator.report_tables (pure), the pictures from report_figures.
+Beside each table of final values go rliable's statistics (Agarwal et al. 2021): the IQM with a
+95% stratified-bootstrap CI per metric and method, a figure of performance profiles per task, and
+each claim's P(subject > other) beside its seed count.
+The numbers come from pdo.coordinator.report_tables and report_stats (pure), the pictures from
+report_figures.
 """
 
 from __future__ import annotations
@@ -41,7 +45,18 @@ from pdo.runlog import read_rows
 from .report_archives import archive_seed, archives_section, trajectories_section
 from .report_dynamics import dynamics_section
 from .report_folder import Context, RunInfo, image_link, read_experiment
+from .report_stats import (
+    REPS,
+    SEED,
+    column,
+    fmt_estimate,
+    improvement,
+    improvement_sentence,
+    iqm,
+    performance_profile,
+)
 from .report_tables import (
+    TABLE1_METRICS,
     Aggregate,
     aggregate,
     band,
@@ -83,6 +98,15 @@ DEFINITIONS = """\
   paper does not say which it used. QD-score (raw) is the plain sum of fitnesses.
 - A claim "A above B" is checked seed by seed, the seeds paired by number, on the seeds where both
   finished; a tie is not "above".
+- rliable (Agarwal et al. 2021, "Deep RL at the Edge of the Statistical Precipice"), one task at a time
+  (a seeds x 1 score matrix per metric and method: the tasks share no scale to normalise by). IQM: the
+  interquartile mean, the mean of the middle 50% of the finished seeds' values (25% cut at each end,
+  rounded down: the plain mean below four seeds). Its 95% CI: the percentile stratified bootstrap over
+  seeds, numpy's global generator seeded for each estimate (`pdo report --reps` resamples). P(A > B),
+  the probability of improvement: the chance that a run of A scores above a run of B, over every pair
+  of their runs (Mann-Whitney U / (n_A n_B), a tie counting one half; not paired by seed number), its
+  CI resampling A's and B's runs independently. A performance profile: the fraction of a method's runs
+  above each threshold tau, with its 95% bootstrap band. One seed shows its value alone.
 - Best-so-far return (curves): at x env steps per learner, the highest fitness of any learner's
   evaluation at x or fewer of its own env steps (learners/*/submissions.csv); the diversity phase's
   agents are not counted. Curves over env steps are step functions (a value holds until the next
@@ -178,12 +202,42 @@ def _paper_table(ctx: Context, task: str) -> PaperTable | None:
     return DOGFIGHT_TABLE1 if spec.report == "table1" and ctx.env_id(task) == DOGFIGHT_ID else None
 
 
-def _claims_block(checks, where: str) -> list[str]:
+def _claims_block(ctx: Context, checks, where: str) -> list[str]:
+    """Each claim's seed-by-seed check, each compared pair with rliable's P(subject > other) beside it."""
+    results = ctx.results
     lines = []
     for check in checks:
+        def beside(pair, check=check):
+            scores = [column(by_seed(results, check.task, e, check.claim.metric).values())
+                      for e in (check.subject, pair.other)]
+            return improvement_sentence(check.subject, pair.other, improvement(*scores, reps=ctx.reps))
+
         lines.append(f"- *\"{check.claim.text}\"* ({where}):")
-        lines += [f"  - {sentence}" for sentence in claim_sentences(check)]
+        lines += [f"  - {sentence}" for sentence in claim_sentences(check, beside)]
     return lines
+
+
+def rliable_block(ctx: Context, task: str, metrics: tuple[str, ...], heading: str) -> list[str]:
+    """rliable's IQM with its 95% CI per metric and method, and the performance profiles' figure."""
+    from .report_figures import ProfilePanel, profiles_figure
+
+    results = ctx.results
+    scores = {e: {m: column(by_seed(results, task, e, m).values()) for m in metrics} for e in ctx.entries}
+    rows = [[metric_label(m), *(fmt_estimate(iqm(scores[e][m], reps=ctx.reps), digits(m)) for e in ctx.entries)]
+            for m in metrics]
+    rows.append(["seeds", *(str(len(scores[e][metrics[0]])) for e in ctx.entries)])
+    panels = []
+    for m in metrics:
+        profile = performance_profile({ctx.label(e): scores[e][m] for e in ctx.entries}, reps=ctx.reps)
+        panels.append(ProfilePanel(metric_label(m), profile.taus, profile.curves, profile.low, profile.high))
+    path = profiles_figure(panels, ctx.figures / f"profiles-{task}.png",
+                           title=f"{task}: performance profiles (fraction of runs above tau, 95% CI)")
+    return [f"{heading} Robust statistics (rliable): {task}", "",
+            f"IQM (interquartile mean) over the finished seeds with its 95% stratified-bootstrap CI ({ctx.reps} "
+            f"resamples, seed {SEED}); with fewer than four seeds the IQM is the mean. Definitions below.", "",
+            markdown_table(["metric: IQM [95% CI]", *(ctx.label(e) for e in ctx.entries)], rows), "",
+            "Performance profiles: per metric, the fraction of each method's runs above each threshold tau, "
+            "with 95% bootstrap bands.", "", image_link(ctx, path, f"performance profiles, {task}"), ""]
 
 
 def table1_section(ctx: Context, task: str) -> str:
@@ -206,7 +260,8 @@ def table1_section(ctx: Context, task: str) -> str:
     checks = check_claims(DOGFIGHT_TABLE1.claims, ctx.results, task, ctx.entries, canonical, ctx.values, table)
     where = ("Table I's text" if ctx.env_id(task) == DOGFIGHT_ID
              else f"Table I's text, a claim about the dogfight checked here on {task}")
-    lines += ["### The paper's claims, checked", "", *_claims_block(checks, where), ""]
+    lines += rliable_block(ctx, task, TABLE1_METRICS, "###")
+    lines += ["### The paper's claims, checked", "", *_claims_block(ctx, checks, where), ""]
     return "\n".join(lines)
 
 
@@ -241,12 +296,12 @@ def curves_section(ctx: Context) -> str:
            "Best return so far over the population (definition below), mean ± 1 std over the finished seeds.", ""]
     canonical = ctx.canonical()
     for task in ctx.plan.spec.tasks:
-        out += [f"### {task}", "", _final_table(ctx, task, ("final_best", "max_fitness", "num_elites", "qd_score")),
-                ""]
+        metrics = ("final_best", "max_fitness", "num_elites", "qd_score")
+        out += [f"### {task}", "", _final_table(ctx, task, metrics), "", *rliable_block(ctx, task, metrics, "####")]
         checks = check_claims(CURVES_CLAIMS, ctx.results, task, ctx.entries, canonical)
         if checks:
             out += ["The paper's claims, checked on the final best return:", "",
-                    *_claims_block(checks, "the MuJoCo figure's text"), ""]
+                    *_claims_block(ctx, checks, "the MuJoCo figure's text"), ""]
     return "\n".join(out)
 
 
@@ -287,10 +342,10 @@ def ablation_section(ctx: Context) -> str:
         out += [f"### {task}", "", image_link(ctx, final, "final metrics against the ablation value"), "",
                 "The paper's version, the four metrics over env steps for each value (metrics.csv against "
                 "min_learner_steps):", "", image_link(ctx, curves, "metric curves per ablation value"), "",
-                _final_table(ctx, task, ABLATION_METRICS), ""]
+                _final_table(ctx, task, ABLATION_METRICS), "", *rliable_block(ctx, task, ABLATION_METRICS, "####")]
         checks = check_claims(ABLATION_CLAIMS, ctx.results, task, ordered, ctx.canonical(), ctx.values)
         out += ["The paper's claims, checked (with diversity: value > 0; without: value 0):", "",
-                *_claims_block(checks, "the ablation's text")]
+                *_claims_block(ctx, checks, "the ablation's text")]
         for claim in ABLATION_CLAIMS:
             if claim.kind == "trend":
                 out += [f"- *\"{claim.text}\"* (the ablation's text):",
@@ -303,13 +358,13 @@ def ablation_section(ctx: Context) -> str:
 
 
 def write_report(experiment_dir: Path, trajectories: bool = True, seed: int | None = None,
-                 trajectory_method: str | None = None, cells: int = 4) -> Path:
+                 trajectory_method: str | None = None, cells: int = 4, reps: int = REPS) -> Path:
     """Read the folder, write DIR/report.md and its figures; returns the report's path."""
     experiment_dir = Path(experiment_dir)
     the_plan, infos = read_experiment(experiment_dir)
     figures = experiment_dir / FIGURES_DIR
     figures.mkdir(exist_ok=True)
-    ctx = Context(the_plan, infos, experiment_dir, figures)
+    ctx = Context(the_plan, infos, experiment_dir, figures, reps=reps)
     if trajectory_method is not None and trajectory_method not in ctx.entries:
         raise SystemExit(f"pdo report: no method {trajectory_method!r} in this experiment ({', '.join(ctx.entries)})")
     parts = [header(ctx, reproduce_commands(ctx)), runs_section(ctx)]
@@ -349,14 +404,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trajectory-method", metavar="NAME", help="whose archive's agents are flown (default: "
                         "pdo, else the first method)")
     parser.add_argument("--cells", type=int, default=4, metavar="K", help="agents flown (default: 4)")
+    parser.add_argument("--reps", type=int, default=REPS, metavar="N", help="bootstrap resamples of rliable's "
+                        f"confidence intervals (default: {REPS}; seeded: the same N gives the same report)")
 
 
 def command(args: argparse.Namespace) -> int:
     """``pdo report``: write the report, print its path."""
     if args.cells < 1:
         raise SystemExit("pdo report: --cells must be at least 1")
+    if args.reps < 1:
+        raise SystemExit("pdo report: --reps must be at least 1")
     try:
-        path = write_report(args.experiment, args.trajectories, args.seed, args.trajectory_method, args.cells)
+        path = write_report(args.experiment, args.trajectories, args.seed, args.trajectory_method, args.cells,
+                            args.reps)
     except FileNotFoundError as exc:
         raise SystemExit(f"pdo report: {exc}") from None
     text = path.read_text()

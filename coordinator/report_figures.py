@@ -128,3 +128,43 @@ def compose(images: Sequence[Path], path: Path, columns: int = 2) -> Path:
     figure.savefig(path, dpi=DPI)
     plt.close(figure)
     return Path(path)
+
+
+@dataclass
+class ProfilePanel:
+    title: str  # the metric
+    taus: Sequence[float]
+    curves: dict  # method -> fraction of runs above each tau (report_stats.Profile)
+    low: dict
+    high: dict
+    note: str = "no finished run"
+
+
+def profiles_figure(panels: Sequence[ProfilePanel], path: Path, columns: int = 3, title: str = "") -> Path:
+    """rliable's performance profiles, a panel per metric, each with its 95% bands; a method keeps its
+    colour across panels."""
+    from rliable import plot_utils
+
+    columns = max(1, min(columns, len(panels)))
+    rows = math.ceil(len(panels) / columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(4.4 * columns, 3.6 * rows), squeeze=False)
+    colours = _colours([name for p in panels for name in p.curves])
+    for ax, panel in zip(axes.flat, panels, strict=False):
+        if panel.curves:
+            bands = {k: (panel.low[k], panel.high[k]) for k in panel.curves}
+            plot_utils.plot_performance_profiles(panel.curves, np.asarray(panel.taus, float), bands, ax=ax,
+                                                 colors={k: colours[k] for k in panel.curves},
+                                                 xlabel="threshold tau", ylabel="fraction of runs > tau",
+                                                 labelsize=9, ticklabelsize=8, wrect=4, hrect=4)
+            ax.legend(fontsize=7)
+        else:
+            ax.text(0.5, 0.5, panel.note, ha="center", va="center", transform=ax.transAxes, fontsize=8)
+        ax.set_title(panel.title, fontsize=10)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.set_visible(False)
+    if title:
+        figure.suptitle(title)
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+    return Path(path)

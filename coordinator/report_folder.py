@@ -13,6 +13,7 @@ from pdo.experiment import Plan, PlannedRun, run_dir, run_state
 from pdo.paper_results import canonical_method
 from pdo.runlog import read_rows
 
+from .report_stats import REPS
 from .report_tables import RunResult, best_so_far, number
 
 # ---------------------------------------------------------------------- reading the folder
@@ -79,6 +80,7 @@ class Context:
     out: Path  # the experiment folder
     figures: Path
     notes: list[str] = field(default_factory=list)
+    reps: int = REPS  # bootstrap resamples of rliable's CIs (pdo report --reps)
 
     @property
     def entries(self) -> list[str]:

@@ -15,7 +15,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -280,8 +280,9 @@ def _seed_list(seeds: Iterable[int]) -> str:
     return ("seed " if len(seeds) == 1 else "seeds ") + ", ".join(str(s) for s in seeds)
 
 
-def claim_sentences(check: ClaimCheck) -> list[str]:
-    """The check in words: one sentence per compared method, one for all of them, one on the means."""
+def claim_sentences(check: ClaimCheck, beside: Callable[[PairCheck], str] | None = None) -> list[str]:
+    """The check in words: one sentence per compared method (each followed by ``beside(pair)``'s, when
+    given: the report's probability of improvement), one for all of them, one on the means."""
     if check.note:
         return [check.note]
     what = metric_label(check.claim.metric)
@@ -290,10 +291,12 @@ def claim_sentences(check: ClaimCheck) -> list[str]:
         n, h = len(pair.seeds), len(pair.holds)
         if n == 0:
             out.append(f"{check.subject} against {pair.other}: no seed where both finished")
-            continue
-        missed = [s for s in pair.seeds if s not in pair.holds]
-        tail = f" (not in {_seed_list(missed)})" if missed else ""
-        out.append(f"{check.subject}'s {what} is above {pair.other}'s in {h} of {n} seeds{tail}")
+        else:
+            missed = [s for s in pair.seeds if s not in pair.holds]
+            tail = f" (not in {_seed_list(missed)})" if missed else ""
+            out.append(f"{check.subject}'s {what} is above {pair.other}'s in {h} of {n} seeds{tail}")
+        if beside is not None:
+            out.append(beside(pair))
     if len(check.pairs) > 1:
         n, h = len(check.all_seeds), len(check.all_holds)
         out.append(f"{check.subject}'s {what} is the highest of all {len(check.pairs) + 1} methods in {h} of {n} "

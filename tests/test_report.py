@@ -185,6 +185,21 @@ def _table_row(text: str, label: str) -> list[str]:
     return [c.strip() for c in line.strip("|").split("|")][1:]
 
 
+#: rliable's bootstrap resamples in the fabricated reports: what they check does not depend on it (the
+#: report's default, 2000, costs seconds per estimate on a loaded 2-core machine)
+FAST = ["--reps", "200"]
+
+
+def _rliable_row(text: str, label: str) -> list[tuple[float, float, float] | str]:
+    """A row of the rliable IQM table: ``(iqm, low, high)`` per method, or the cell as written."""
+    section = text.split("Robust statistics (rliable)", 1)[1]
+    out = []
+    for cell in _table_row(section, label):
+        match = re.fullmatch(r"(-?[\d.]+) \[(-?[\d.]+), (-?[\d.]+)\]", cell)
+        out.append(tuple(float(g) for g in match.groups()) if match else cell)
+    return out
+
+
 TABLE1_SPEC = {"name": "fab", "description": "A fabricated Table I.", "report": "table1", "paper": "dogfight_table1",
                "tasks": ["pendulum"], "seeds": [0, 1, 2],
                "methods": [{"name": "pbt", "config": "pbt-pendulum.yaml"},
@@ -208,7 +223,7 @@ def test_table1_of_a_fabricated_experiment(tmp_path, monkeypatch):
     out = tmp_path / "fab"
     _fabricate(out, TABLE1_SPEC, TABLE1_RUNS)
     monkeypatch.chdir(tmp_path)  # where the user stands
-    assert report.main([str(out)]) == 0
+    assert report.main([str(out), *FAST]) == 0
     text = (out / "report.md").read_text()
     # our mean ± sample std over the finished seeds, the paper's number beside each; pdo s2 (999) is unfinished
     assert _table_row(text, "metric") == ["pbt (ours)", "pbt (paper)", "pdo (ours)", "pdo (paper)", "dse-ucb (ours)",
@@ -233,6 +248,27 @@ def test_table1_of_a_fabricated_experiment(tmp_path, monkeypatch):
     assert "pdo's coverage (elites) is above dse-ucb's in 1 of 2 seeds (not in seed 1)" in text
     assert "pdo's QD-score (fixed offset) is above pbt's in 2 of 2 seeds" in text
     assert "in the paper's own numbers it holds" in text
+    # rliable: the IQM (the mean below four seeds) of each Table I row, its 95% CI around it
+    assert "IQM [95% CI] | pbt | pdo | dse-ucb |" in text and "(200 resamples, seed 0)" in text
+    max_fitness = _rliable_row(text, "max fitness")
+    assert [m[0] for m in max_fitness] == [110.0, 117.5, 115.0]  # pdo s2's 999 is unfinished: left out
+    assert all(low <= value <= high and low < high for value, low, high in max_fitness)
+    assert max_fitness[1][1:] == (105.0, 130.0)  # two runs: the bootstrap's ends are the runs
+    assert [m[0] for m in _rliable_row(text, "coverage (elites)")] == [12.0, 21.0, 20.0]
+    assert _rliable_row(text, "QD-score (archive-min offset)")[1:] == ["–", "–"]  # no such reading
+    assert _table_row(text.split("Robust statistics (rliable)", 1)[1], "seeds") == ["3", "2", "2"]
+    # its performance profiles, a panel per Table I row
+    assert (out / "figures" / "profiles-pendulum.png").stat().st_size > 1000
+    assert "![performance profiles, pendulum](figures/profiles-pendulum.png)" in text
+    # P(pdo > other) beside each seed count: max fitness 130, 105 against pbt's 100, 110, 120 wins 4 of the
+    # 6 pairs, against dse-ucb's 90, 140 2 of 4; coverage 20, 22 beats all of pbt's 10, 12, 14, in every resample
+    assert ("pdo's max fitness is above pbt's in 1 of 2 seeds (not in seed 1)\n  - P(pdo > pbt) = 0.67 ["
+            in text)
+    assert "  - P(pdo > dse-ucb) = 0.50 [0.00, 1.00] (rliable's probability of improvement" in text
+    assert ("pdo's coverage (elites) is above pbt's in 2 of 2 seeds\n  - P(pdo > pbt) = 1.00 [1.00, 1.00] "
+            "(rliable's probability of improvement, 95% CI, over all 2 x 3 pairs of runs)") in text
+    # QD-score: 3000, 2000 against dse-ucb's 1500, 2500: 3 of 4 pairs
+    assert "dse-ucb's in 1 of 2 seeds (not in seed 1)\n  - P(pdo > dse-ucb) = 0.75 [" in text
     # the header: every run's state, the unfinished ones named, the command that reproduces it
     assert "A fabricated Table I." in text and "7 of 9 runs finished" in text
     assert "| pendulum-pdo-s2 | pendulum | pdo | 2 | unfinished |" in text
@@ -276,7 +312,7 @@ CURVES_RUNS = {  # final best returns: pbt -2, -3; pdo 0, -4; ppg -1, -6
 def test_the_mujoco_figure_of_a_fabricated_experiment(tmp_path):
     out = tmp_path / "fab"
     _fabricate(out, CURVES_SPEC, CURVES_RUNS)
-    assert report.main([str(out)]) == 0
+    assert report.main([str(out), *FAST]) == 0
     text = (out / "report.md").read_text()
     assert (out / "figures" / "curves.png").exists()
     assert _table_row(text, "pbt")[:2] == ["2", "-2.5 ± 0.7"]
@@ -285,6 +321,10 @@ def test_the_mujoco_figure_of_a_fabricated_experiment(tmp_path):
     assert "pbt's final best return is above ppg's in 1 of 2 seeds (not in seed 0)" in text
     assert "pdo's final best return is above ppg's in 2 of 2 seeds" in text
     assert "not checked: no DvD, DSE-UCB, DDES in this experiment" in text
+    # rliable on the same final values: the IQM of two seeds is their mean; P(pdo > ppg): 0 > -1, 0 > -6, -4 > -6
+    assert [m[0] for m in _rliable_row(text, "final best return")] == [-2.5, -2.0, -3.5]
+    assert "pdo's final best return is above ppg's in 2 of 2 seeds\n  - P(pdo > ppg) = 0.75 [" in text
+    assert (out / "figures" / "profiles-hopper.png").exists() and "figures/profiles-hopper.png" in text
 
 
 ABLATION_SPEC = {"name": "fab-ablation", "report": "ablation", "ablation": "diversity epochs", "tasks": ["dogfight"],
@@ -307,17 +347,45 @@ ABLATION_RUNS = {  # min fitness: value 0: -10, -13; value 5: -14, -11; value 20
 def test_the_ablation_of_a_fabricated_experiment(tmp_path):
     out = tmp_path / "fab"
     _fabricate(out, ABLATION_SPEC, ABLATION_RUNS)
-    assert report.main([str(out), "--no-trajectories"]) == 0
+    assert report.main([str(out), "--no-trajectories", *FAST]) == 0
     text = (out / "report.md").read_text()
     for name in ("ablation-final-dogfight.png", "ablation-curves-dogfight.png"):
         assert (out / "figures" / name).exists()
     assert _table_row(text, "pdo-e20 (20)")[:3] == ["2", "0.0 ± 0.0", "-16.0 ± 5.7"]  # min fitness -20, -12
     assert "pdo-e5's coverage (elites) is above pbt's in 1 of 2 seeds (not in seed 1)" in text
     assert "pdo-e20's coverage (elites) is above pbt's in 2 of 2 seeds" in text
+    # P: coverage 8, 5 against 5, 6: 8 > 5, 8 > 6, 5 = 5 (one half) of 4 pairs; equal QD-scores: one half
+    assert "is above pbt's in 1 of 2 seeds (not in seed 1)\n  - P(pdo-e5 > pbt) = 0.62 [" in text
+    assert "  - P(pdo-e20 > pbt) = 0.50 [0.50, 0.50] (rliable's" in text
+    assert [m[0] for m in _rliable_row(text, "min fitness")] == [-11.5, -12.5, -16.0]
+    assert (out / "figures" / "profiles-dogfight.png").exists()
     # slopes of min fitness against 0, 5, 20: seed 0 (-10, -14, -20) falls, seed 1 (-13, -11, -12) rises
     # (+5 / 216.7); the means (-11.5, -12.5, -16) fall at -49.17 / 216.67 = -0.227 per epoch
     assert ("min fitness falls with diversity epochs (least-squares slope of that sign) in 1 of 2 seeds (not in "
             "seed 1); slope of the means over seeds: -0.227") in text
+
+
+SEEDS_SPEC = {**TABLE1_SPEC, "name": "fab-seeds", "seeds": [0, 1, 2, 3, 4, 5],
+              "methods": TABLE1_SPEC["methods"][:2]}
+SEEDS_RUNS = {f"pendulum-{m}-s{k}": {"stats": _stats(100.0 + 7.3 * k ** 1.5 + 11 * (m == "pdo"), 10 + 3 * k,
+                                                     500.0 + 97 * k ** 1.2, 900.0 - 13 * k)}
+              for m in ("pbt", "pdo") for k in range(6)}
+
+
+def test_the_report_is_the_same_when_generated_twice(tmp_path):
+    """Six seeds of spread values: bootstrap CIs that move with the draws, so only the seeding keeps them."""
+    out = tmp_path / "fab"
+    _fabricate(out, SEEDS_SPEC, SEEDS_RUNS)
+    assert report.main([str(out), "--no-trajectories", *FAST]) == 0
+    first, figure = (out / "report.md").read_text(), (out / "figures" / "profiles-pendulum.png").read_bytes()
+    np.random.random_sample(17)  # noqa: NPY002 - whatever the caller left in the global generator rliable uses
+    assert report.main([str(out), "--no-trajectories", *FAST]) == 0
+    assert (out / "report.md").read_text() == first
+    assert (out / "figures" / "profiles-pendulum.png").read_bytes() == figure
+    # six seeds: the IQM cuts one at each end (pbt's max fitness 100 + 7.3 k^1.5, k = 1..4 kept)
+    assert _rliable_row(first, "max fitness")[0][0] == pytest.approx(
+        np.mean([100 + 7.3 * k ** 1.5 for k in range(1, 5)]), abs=0.05)
+    assert "over all 6 x 6 pairs of runs" in first
 
 
 def test_a_folder_without_a_plan_is_refused(tmp_path):
@@ -467,7 +535,7 @@ def test_the_dynamics_figure_draws_the_diversity_terms_diagnostics(tmp_path):
     # s1 (1e-3 + 3e-3) / 2 = 2e-3 (the row without a reward norm left out): 1.275e-3 ± 1.03e-3
     assert table["dse-ucb"][7:] == ["5.2e-08 ± 2.4e-09", "0.025 ± 0.007", "0.0013 ± 0.001"]
 
-    assert report.main([str(out)]) == 0
+    assert report.main([str(out), *FAST]) == 0
     text = (out / "report.md").read_text()
     assert "| diversity / reward gradient (run mean) |" in text
     assert (out / "figures" / "dynamics-pendulum.png").stat().st_size > 1000
