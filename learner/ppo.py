@@ -58,7 +58,7 @@ def build_policy(config: RunConfig, obs_space: gym.Space, action_space: gym.Spac
         return CategoricalPolicy(obs_dim, int(action_space.n), ppo.hidden_sizes, ppo.activation, aux_value)
     action_dim = int(np.prod(action_space.shape))
     return GaussianPolicy(obs_dim, action_dim, ppo.hidden_sizes, ppo.activation, ppo.init_log_std, aux_value,
-                          ppo.max_log_std)
+                          ppo.max_log_std, ppo.state_std_range)
 
 
 @dataclass
@@ -231,9 +231,13 @@ class PPOLearner:
             norms[name] = math.sqrt(sum(float(g.square().sum()) for g in grads if g is not None))
         return norms
 
-    def mean_log_std(self) -> float | None:
-        """The policy's mean log std (None for a categorical policy, which has none)."""
-        return None if self.discrete else float(self.policy.log_std.detach().mean())
+    def mean_log_std(self, obs: torch.Tensor | None = None) -> float | None:
+        """The policy's mean log std, over ``obs`` where it depends on the state (None for a categorical
+        policy, which has none)."""
+        if self.discrete:
+            return None
+        with torch.no_grad():
+            return float(self.policy.log_std_at(obs).mean() if obs is not None else self.policy.log_std.mean())
 
     def _clip(self) -> None:
         for group in self._clip_groups:
@@ -286,7 +290,7 @@ class PPOLearner:
     def _iteration_measures(self, batch: dict[str, torch.Tensor], value_coef: float) -> dict[str, float]:
         """What every update reports besides its diagnostics: gradient norms on ``batch``, the mean log std."""
         measures = self._grad_norms(batch, value_coef)
-        log_std = self.mean_log_std()
+        log_std = self.mean_log_std(batch["obs"])
         return measures if log_std is None else measures | {"log_std": log_std}
 
     def train_iteration(self) -> tuple[Rollout, dict[str, float]]:

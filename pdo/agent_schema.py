@@ -46,7 +46,8 @@ class AgentSchema:
     def build(cls, config: RunConfig, obs_space: gym.Space, action_space: gym.Space) -> AgentSchema:
         ppo = config.learner.ppo
         obs_dim = int(np.prod(obs_space.shape))
-        policy = policy_layout(obs_dim, action_space, ppo.hidden_sizes, aux_value=config.learner.phasic)
+        policy = policy_layout(obs_dim, action_space, ppo.hidden_sizes, aux_value=config.learner.phasic,
+                               state_std=ppo.state_std_range is not None)
         value = mlp_layout("net", obs_dim, ppo.hidden_sizes, 1)
         exact: dict[str, tuple[tuple[int, ...], str]] = {}
         for prefix, layout in (("policy", policy), ("value", value)):
@@ -166,9 +167,11 @@ def mlp_layout(prefix: str, in_dim: int, hidden_sizes, out_dim: int) -> Layout:
     return layout
 
 
-def policy_layout(obs_dim: int, action_space: gym.Space, hidden_sizes, aux_value: bool) -> Layout:
+def policy_layout(obs_dim: int, action_space: gym.Space, hidden_sizes, aux_value: bool,
+                  state_std: bool = False) -> Layout:
     """:class:`pdo.nets.GaussianPolicy` / :class:`pdo.nets.CategoricalPolicy`: a module's own
-    parameters (the log std) come before its children's, in both ``state_dict`` and ``parameters()``."""
+    parameters (the log std) come before its children's, in both ``state_dict`` and ``parameters()``,
+    the children in the order the constructor makes them (trunk, mean head, aux head, std head)."""
     hidden_sizes = list(hidden_sizes)
     trunk = mlp_layout("trunk", obs_dim, hidden_sizes[:-1], hidden_sizes[-1])
     features = hidden_sizes[-1]
@@ -180,4 +183,6 @@ def policy_layout(obs_dim: int, action_space: gym.Space, hidden_sizes, aux_value
     layout = [*own, *trunk, (f"{head}.weight", (outputs, features)), (f"{head}.bias", (outputs,))]
     if aux_value:
         layout += [("aux_head.weight", (1, features)), ("aux_head.bias", (1,))]
+    if state_std and not isinstance(action_space, gym.spaces.Discrete):
+        layout += [("std_head.weight", (outputs, features)), ("std_head.bias", (outputs,))]
     return layout

@@ -110,6 +110,11 @@ class PPOConfig(StrictModel):
         "Applied as a projection: the parameter is clamped in place after every optimiser step (and on a loaded "
         "state), not in the forward pass, where a clamp zeroes its gradient above the bound and froze the noise "
         "there; so the log std can always move down again.")
+    state_std_range: float | None = Field(
+        None, gt=0, le=5, description="None: the log std is one parameter per action dimension (the paper's PPO). "
+        "A number c: each state adds c * tanh(head(features)) to it, a linear head on the policy trunk that starts "
+        "at zero (so training starts from the same noise), letting the noise be wide in some states and narrow in "
+        "others; max_log_std then bounds the shared part, the total at most c above it (issue 24).")
     compile: bool = Field(
         False, description="Compile the minibatch loss and its backward with torch.compile (inductor; needs a C++ "
         "compiler, falls back to eager with a warning without one). On CPU it cuts a small network's update by "

@@ -55,6 +55,11 @@ class GaussianPolicy(nn.Module):
     ever lower it again: the noise froze at the bound. With the projection the gradient always
     reaches the parameter, a step that pushes it down moves it below the bound at once, and a
     step that pushes it up ends at the bound.
+
+    ``state_std_range`` c (None: off): the log std of a state is ``log_std + c * tanh(std_head(f))``,
+    ``f`` the trunk's features and ``std_head`` a linear layer that starts at zero, so a new policy's
+    noise is the state-independent one; ``tanh`` keeps each state within c of the shared part and
+    passes gradient everywhere (no clamp).
     """
 
     discrete = False
@@ -68,14 +73,20 @@ class GaussianPolicy(nn.Module):
         init_log_std: float = 0.0,
         aux_value: bool = False,
         max_log_std: float | None = None,
+        state_std_range: float | None = None,
     ) -> None:
         super().__init__()
-        self.max_log_std = max_log_std
+        self.max_log_std, self.state_std_range = max_log_std, state_std_range
         self.trunk = mlp(obs_dim, hidden_sizes[:-1], hidden_sizes[-1], activation, math.sqrt(2.0))
         self.trunk.append(ACTIVATIONS[activation]())
         self.mean_head = _init(nn.Linear(hidden_sizes[-1], action_dim), 0.01)
         self.log_std = nn.Parameter(torch.full((action_dim,), float(init_log_std)))
         self.aux_head = _init(nn.Linear(hidden_sizes[-1], 1), 1.0) if aux_value else None
+        self.std_head = None
+        if state_std_range is not None:  # zero weights: every state starts at the shared log std
+            self.std_head = nn.Linear(hidden_sizes[-1], action_dim)
+            nn.init.zeros_(self.std_head.weight)
+            nn.init.zeros_(self.std_head.bias)
         self.project_log_std_()  # an init_log_std above the bound starts at the bound
 
     @torch.no_grad()
@@ -84,10 +95,23 @@ class GaussianPolicy(nn.Module):
         if self.max_log_std is not None:
             self.log_std.clamp_(max=self.max_log_std)
 
+    def _heads(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Means ``(..., action_dim)`` and log stds (``(action_dim,)``, or per state like the means)."""
+        features = self.trunk(obs)
+        mean = self.mean_head(features)
+        if self.std_head is None:
+            return mean, self.log_std
+        return mean, self.log_std + self.state_std_range * torch.tanh(self.std_head(features))
+
+    def log_std_at(self, obs: torch.Tensor) -> torch.Tensor:
+        """The log std at each of ``obs``, ``(..., action_dim)``."""
+        mean, log_std = self._heads(obs)
+        return log_std.expand_as(mean)
+
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(..., obs_dim)`` -> means and stds, each ``(..., action_dim)``."""
-        mean = self.mean_head(self.trunk(obs))
-        return mean, self.log_std.exp().expand_as(mean)
+        mean, log_std = self._heads(obs)
+        return mean, log_std.exp().expand_as(mean)
 
     def distribution(self, obs: torch.Tensor) -> Independent:
         mean, std = self(obs)
@@ -95,20 +119,20 @@ class GaussianPolicy(nn.Module):
 
     def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Actions and their log-probabilities (closed form: no distribution objects)."""
-        mean = self.mean_head(self.trunk(obs))
-        action = mean + self.log_std.exp() * torch.randn_like(mean)
-        return action, self._log_prob(mean, action)
+        mean, log_std = self._heads(obs)
+        action = mean + log_std.exp() * torch.randn_like(mean)
+        return action, self._log_prob(mean, log_std, action)
 
     def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Log-probabilities of ``actions`` and the entropy, both ``(...)``."""
-        mean = self.mean_head(self.trunk(obs))
-        entropy = (0.5 * _LOG_2PI_E + self.log_std).sum().expand(mean.shape[:-1])
-        return self._log_prob(mean, actions), entropy
+        mean, log_std = self._heads(obs)
+        entropy = (0.5 * _LOG_2PI_E + log_std).sum(-1).expand(mean.shape[:-1])
+        return self._log_prob(mean, log_std, actions), entropy
 
-    def _log_prob(self, mean: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        log_std = self.log_std
+    @staticmethod
+    def _log_prob(mean: torch.Tensor, log_std: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         z = (actions - mean) * torch.exp(-log_std)
-        return -0.5 * z.square().sum(-1) - log_std.sum() - 0.5 * mean.shape[-1] * _LOG_2PI
+        return -0.5 * z.square().sum(-1) - log_std.sum(-1) - 0.5 * mean.shape[-1] * _LOG_2PI
 
     def deterministic_action(self, obs: torch.Tensor) -> torch.Tensor:
         return self(obs)[0]

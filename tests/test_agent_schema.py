@@ -49,7 +49,9 @@ def test_the_schema_is_the_networks_layout(path):
 
 
 @pytest.mark.parametrize(("name", "sets"), [("ppo-pendulum", []), ("ppg-pendulum", []),
-                                           ("ddes-hopper", ["learner.ddes.base=ppg"])])
+                                           ("ddes-hopper", ["learner.ddes.base=ppg"]),
+                                           ("ppo-pendulum", ["learner.ppo.state_std_range=1.0"]),
+                                           ("ppg-pendulum", ["learner.ppo.state_std_range=1.0"])])
 def test_a_trained_learners_state_passes_the_schema_exactly(name, sets):
     config = load_config(ROOT / "configs" / "smoke" / f"{name}.yaml", ["budget.env_steps_per_learner=128", *sets])
     learner = make_learner(config, seed=0)
@@ -63,6 +65,7 @@ def test_a_trained_learners_state_passes_the_schema_exactly(name, sets):
     assert {k for k in state if k.split(".")[0] in ("policy", "value", "obs_norm", "reward_norm", "counters")} \
         == {k for k in schema.exact if not k.endswith(".lr") and k != "rng.numpy"}
     slots = [k for k in state if k.startswith(schema.optimizers) and not k.endswith(".lr")]
+    assert any(k.startswith("policy.std_head.") for k in state) == bool(sets and "state_std" in sets[0])
     if name == "ppo-pendulum":  # PPG: no aux-head slots before its auxiliary phase, an optional part
         assert len(slots) == 3 * len(schema.parameters)
     wrong = dict(state, **{"optim.0.exp_avg": np.zeros((1, 1), np.float32)})

@@ -151,3 +151,30 @@ def test_the_projection_registers_only_where_it_has_a_bounded_log_std_to_project
     optimizer.load_state_dict(optimizer.state_dict())  # the hook is not part of the state
     optimizer.step()  # no gradients: nothing moves but the projection
     assert torch.equal(bounded.log_std.detach(), torch.zeros(2))
+
+
+def test_a_state_dependent_std_starts_at_the_shared_one_and_every_part_of_it_trains():
+    """``state_std_range``: log std = shared + c tanh(head(features)), the head zero at the start."""
+    torch.manual_seed(0)
+    policy = GaussianPolicy(5, 3, (16, 16), init_log_std=-0.5, max_log_std=0.0, state_std_range=1.5)
+    obs, actions = torch.randn(11, 5), torch.randn(11, 3)
+    torch.testing.assert_close(policy.log_std_at(obs), torch.full((11, 3), -0.5))  # the same noise at the start
+    with torch.no_grad():  # a trained head: the noise differs between states
+        policy.std_head.weight.normal_(0, 1.0)
+    log_std = policy.log_std_at(obs)
+    assert log_std.std(0).min() > 0.05 and (log_std - policy.log_std).abs().max() <= 1.5
+    # closed forms against torch.distributions, with a std per state (an independent computation)
+    logp, entropy = policy.evaluate_actions(obs, actions)
+    reference = torch.distributions.Independent(torch.distributions.Normal(policy(obs)[0], log_std.exp()), 1)
+    torch.testing.assert_close(logp, reference.log_prob(actions))
+    torch.testing.assert_close(entropy, reference.entropy())
+    action, sampled = policy.sample(obs)
+    torch.testing.assert_close(sampled, reference.log_prob(action))
+    # the gradient of the log-likelihood reaches the shared log std, the head's weights and its bias
+    logp.sum().backward()
+    for tensor in (policy.log_std, policy.std_head.weight, policy.std_head.bias):
+        assert tensor.grad is not None and tensor.grad.abs().sum() > 0
+    fresh = GaussianPolicy(5, 3, (16, 16), init_log_std=-0.5, state_std_range=1.5)
+    fresh.evaluate_actions(obs, actions)[0].sum().backward()
+    assert fresh.std_head.weight.grad.abs().sum() > 0  # a zero-initialised head moves from its first step
+    assert GaussianPolicy(5, 3, (16,)).std_head is None  # off by default: the paper's state-independent noise
