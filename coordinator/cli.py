@@ -114,16 +114,17 @@ def discover_run(session: zenoh.Session, timeout: float = 5.0) -> str:
 
 
 def _keys(session: zenoh.Session, run_id: str | None) -> RunKeys:
-    """The named run's keys, once its coordinator answers; the first run that answers without a name."""
-    if run_id is None:
-        return RunKeys(discover_run(session))
-    runs = answering_runs(session)
-    if not runs:
-        raise TransportError("no PDO coordinator answered on this router")
-    if run_id not in runs:
-        raise TransportError(f"no run {run_id!r} answers on this router (runs that answer: {', '.join(runs)}); "
-                             "pass one of them to --run-id, or no --run-id for the first")
-    return RunKeys(run_id)
+    """The named run's keys; without a name, the first run whose coordinator answers."""
+    return RunKeys(run_id or discover_run(session))
+
+
+def _unknown_run(session: zenoh.Session, run_id: str | None, exc: TransportError) -> TransportError:
+    """A named run's coordinator did not answer: say which runs do, where others do."""
+    runs = answering_runs(session) if run_id is not None else []
+    if not runs or run_id in runs:
+        return exc
+    return TransportError(f"no run {run_id!r} answers on this router (runs that answer: {', '.join(runs)}); "
+                          "pass one of them to --run-id, or no --run-id for the first")
 
 
 def _add_connection_arguments(parser: argparse.ArgumentParser, offline: bool = False) -> None:
@@ -147,7 +148,10 @@ def status(args: argparse.Namespace) -> int:
     session = _session(args.connect, args.zenoh_config, _credentials(args))
     try:
         keys = _keys(session, args.run_id)
-        data = request_json(session, keys.coordinator_status)
+        try:
+            data = request_json(session, keys.coordinator_status)
+        except TransportError as exc:
+            raise _unknown_run(session, args.run_id, exc) from None
         if args.json:
             print(json.dumps(data, indent=2))
             return 0

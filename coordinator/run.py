@@ -287,8 +287,12 @@ class Coordinator:
             taken = (request_.role, 0) in self.alive
             index = 0
         else:
-            # busy: alive, running here, or handed out moments ago to a worker still starting up
-            busy = self.alive | self.joins.reserved(now) | {
+            # busy: alive, running here, handed out moments ago to a worker still starting up, or done (its
+            # budget reached: a second worker on that index would train it again, and leave a lower index
+            # the run waits for without a learner)
+            budget = self.config.budget.env_steps_per_learner
+            done = {("learner", i) for i, steps in self.keeper.learner_steps().items() if steps >= budget}
+            busy = self.alive | self.joins.reserved(now) | done | {
                 key for key, w in self.supervisor.workers.items() if w.running}
             free = [i for i in range(self.population) if ("learner", i) not in busy]
             following = max([self.population] + [i + 1 for role, i in busy if role == "learner"])

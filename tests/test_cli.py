@@ -180,7 +180,8 @@ def test_pdo_coordinator_alone_runs_the_embedded_default_as_pdo_run(fake_run):
     assert config == same_config == default_config()
     assert kwargs.pop("stop").is_set() and same_kwargs.pop("stop").is_set()  # SIGTERM sets the stop event
     assert kwargs == same_kwargs == {"mode": "processes", "run_dir": None, "local_learners": True,
-                                     "local_services": True, "max_restarts": 3, "resume": False}
+                                     "local_services": True, "max_restarts": 3, "resume": False,
+                                     "shared_run_dir": False}
 
 
 def test_pdo_run_passes_its_options_on(fake_run, tmp_path):

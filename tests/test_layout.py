@@ -7,7 +7,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SHELLS = {"service.py", "worker.py", "run.py", "serial.py", "cli.py", "supervisor.py", "train.py", "replay.py",
-          "lockstep_hub.py", "experiment.py", "router.py"}
+          "lockstep_hub.py", "experiment.py", "router.py", "slurm_launcher.py", "worker_command.py"}
 PURE_FILES = [
     *(ROOT / "pdo" / f for f in ("config.py", "config_loader.py", "diversity.py", "nets.py", "codec.py",
                                   "protocol.py", "keys.py", "files.py", "plots.py", "lockstep.py", "bandits.py",

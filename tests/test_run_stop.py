@@ -351,3 +351,22 @@ def test_a_worker_queued_behind_its_hosts_joins_waits_past_its_wait_for_the_rout
         assert reply.index == 0 and 1.0 < time.monotonic() - started < 30.0  # joined once the holds expired
     finally:
         coordinator.close()
+
+
+def test_a_finished_learners_index_is_not_handed_to_the_next_worker(tmp_path, free_port):
+    """The reproduced defect (tests/test_deploy.py, which hung): learner 0 trained its 1024 steps and
+    exited while the host's second learner waited its turn to join, which was then given index 0
+    again; learner 1 never came, and the run waited for it."""
+    config = load_config(SMOKE, [f"zenoh.listen=[tcp/127.0.0.1:{free_port}]", "run_id=done",
+                                 "budget.env_steps_per_learner=1024"])
+    coordinator = Coordinator(config, tmp_path, local_learners=False, local_services=False,
+                              console=Console(file=io.StringIO()))
+    try:
+        # learner 0's last status: at its budget, its token gone (what the keeper hears from a finished learner)
+        coordinator.keeper.learner_steps = lambda: {0: 1024}
+        reply = coordinator.join(JoinRequest(role="learner", host="h", pid=2))
+        assert reply.accepted and reply.index == 1
+        coordinator.keeper.learner_steps = lambda: {0: 512}  # not done: its index is free for a restart
+        assert coordinator.join(JoinRequest(role="learner", host="h2", pid=3)).index == 0
+    finally:
+        coordinator.close()
