@@ -199,6 +199,7 @@ def _until(predicate, timeout: float) -> bool:
 
 
 @pytest.mark.slow
+@pytest.mark.long  # 24 s of a served run; the serial test above covers the image path in the default suite
 def test_a_served_run_draws_its_archive_live_and_pdo_status_names_the_image(tmp_path, free_port, capsys):
     endpoint, result = f"tcp/127.0.0.1:{free_port}", {}
     thread = threading.Thread(target=lambda: result.update(summary=pdo.run(
