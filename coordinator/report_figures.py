@@ -76,14 +76,7 @@ def panels_figure(panels: Sequence[Panel], path: Path, columns: int = 4, title: 
         ax.grid(alpha=0.3)
         if panel.lines:
             ax.legend(fontsize=7)
-    for ax in list(axes.flat)[len(panels):]:
-        ax.set_visible(False)
-    if title:
-        figure.suptitle(title)
-    figure.tight_layout()
-    figure.savefig(path, dpi=DPI)
-    plt.close(figure)
-    return Path(path)
+    return _finish(figure, axes, len(panels), title, path)
 
 
 def archives_figure(images: Sequence[np.ndarray], titles: Sequence[str], limits: tuple[float, float], path: Path,
@@ -160,7 +153,12 @@ def profiles_figure(panels: Sequence[ProfilePanel], path: Path, columns: int = 3
         else:
             ax.text(0.5, 0.5, panel.note, ha="center", va="center", transform=ax.transAxes, fontsize=8)
         ax.set_title(panel.title, fontsize=10)
-    for ax in list(axes.flat)[len(panels):]:
+    return _finish(figure, axes, len(panels), title, path)
+
+
+def _finish(figure, axes, used: int, title: str | None, path: Path) -> Path:
+    """Hide the grid's unused axes, title the figure, save it and let it go."""
+    for ax in list(axes.flat)[used:]:
         ax.set_visible(False)
     if title:
         figure.suptitle(title)

@@ -26,3 +26,34 @@ def usage_error(capsys):
         return lines[0]
 
     return run
+
+
+@pytest.fixture
+def serve_queries():
+    """``stop = serve_queries(coordinator)``: answer a coordinator's queries (join, status) from a thread, as
+    its run loop does between rounds, until ``stop()`` (call it before closing the coordinator) or the end."""
+    import threading
+
+    started = []
+
+    def start(coordinator):
+        done = threading.Event()
+
+        def serve():
+            while not done.is_set():
+                coordinator.ports.server.poll(timeout=0.05)
+
+        thread = threading.Thread(target=serve, daemon=True)
+        thread.start()
+        started.append((done, thread))
+
+        def stop():
+            done.set()
+            thread.join()
+
+        return stop
+
+    yield start
+    for done, thread in started:
+        done.set()
+        thread.join()

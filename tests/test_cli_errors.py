@@ -4,7 +4,6 @@ flag, exit status 2. Real coordinators on 127.0.0.1, serving as their run loop d
 import io
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 import pytest
@@ -25,23 +24,15 @@ def _pdo(*argv: str) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture
-def acl_run(tmp_path, free_port):
+def acl_run(tmp_path, free_port, serve_queries):
     """A run whose workers all start on this host, so its router enforces the generated ACL (pdo/access.py);
     its queries answered from a thread, as the coordinator's run loop answers them between rounds."""
     config = load_config(SMOKE, [f"zenoh.listen=[tcp/127.0.0.1:{free_port}]", "run_id=errors"])
     coordinator = Coordinator(config, tmp_path / "run", console=Console(file=io.StringIO()))
     assert (tmp_path / "run" / "access" / "credentials.json").exists()  # the ACL is on
-    done = threading.Event()
-
-    def serve():
-        while not done.is_set():
-            coordinator.ports.server.poll(timeout=0.05)
-
-    server = threading.Thread(target=serve, daemon=True)
-    server.start()
+    stop = serve_queries(coordinator)
     yield f"tcp/127.0.0.1:{free_port}", tmp_path / "run"
-    done.set()
-    server.join()
+    stop()
     coordinator.close()
 
 

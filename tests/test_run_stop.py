@@ -313,7 +313,8 @@ def test_a_flood_of_joins_holds_a_few_indices_for_seconds_not_every_index(tmp_pa
         coordinator.close()
 
 
-def test_a_worker_queued_behind_its_hosts_joins_waits_past_its_wait_for_the_router(tmp_path, free_port):
+def test_a_worker_queued_behind_its_hosts_joins_waits_past_its_wait_for_the_router(tmp_path, free_port,
+                                                                                    serve_queries):
     """The fresh-clone failure under load: four workers of one host, two held as starting up, and the
     others gave up when --wait (meant for the router to come up) ran out while the coordinator kept
     saying "ask again". A live coordinator's "ask again" is now followed past --wait."""
@@ -333,20 +334,10 @@ def test_a_worker_queued_behind_its_hosts_joins_waits_past_its_wait_for_the_rout
         args = argparse.Namespace(role="learner", index=None, wait=0.3, connect=[f"tcp/127.0.0.1:{free_port}"],
                                   shared_run_dir=None,
                                   zenoh_config=None, run_id="queue")
-        done = threading.Event()
-
-        def serve():  # what the coordinator's run loop does between rounds
-            while not done.is_set():
-                coordinator.ports.server.poll(timeout=0.05)
-
-        server = threading.Thread(target=serve, daemon=True)
-        server.start()
+        stop = serve_queries(coordinator)
         started = time.monotonic()
-        try:
-            _keys, reply = _join(args)
-        finally:
-            done.set()
-            server.join()
+        _keys, reply = _join(args)
+        stop()
         assert reply.accepted, reply.reason
         assert reply.index == 0 and 1.0 < time.monotonic() - started < 30.0  # joined once the holds expired
     finally:

@@ -6,7 +6,6 @@ import io
 import json
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -39,22 +38,14 @@ def test_the_relays_may_join_or_relay_and_nothing_else():
 
 
 @pytest.fixture
-def shared_run(tmp_path):
+def shared_run(tmp_path, serve_queries):
     port, node_port = free_tcp_ports(2)
     config = load_config(SMOKE, [f"zenoh.listen=[tcp/127.0.0.1:{port}]", "run_id=shared"])
     coordinator = Coordinator(config, tmp_path / "run", local_learners=False, shared_run_dir=True,
                               console=Console(file=io.StringIO()))
-    done = threading.Event()
-
-    def serve():  # what the coordinator's run loop does between rounds
-        while not done.is_set():
-            coordinator.ports.server.poll(timeout=0.05)
-
-    server = threading.Thread(target=serve, daemon=True)
-    server.start()
+    stop = serve_queries(coordinator)
     yield port, node_port, tmp_path / "run"
-    done.set()
-    server.join()
+    stop()
     coordinator.close()
 
 
