@@ -183,6 +183,7 @@ EXPERIMENTS = ROOT / "configs" / "experiments"
     ("dogfight-table1", 30, 3_000_000, 5), ("dogfight-table1-small", 18, 61_440, 3),
     ("mujoco-curves", 120, 1_000_000, 5), ("mujoco-curves-small", 18, 81_920, 3),
     ("dogfight-ablation", 30, 3_000_000, 5), ("dogfight-ablation-small", 12, 102_400, 3),
+    ("pendulum-rliable-smoke", 15, 4_096, 2),
 ])
 def test_every_experiment_file_plans_at_its_budget(name, runs, budget, population):
     the_plan = plan(load_spec(EXPERIMENTS / f"{name}.yaml"), EXPERIMENTS)
