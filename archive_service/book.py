@@ -20,9 +20,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pdo import protocol
+from pdo.agent.layout import is_policy_part
 from pdo.config import ArchiveConfig, GridArchiveConfig
 from pdo.files import atomic_write_bytes
-from pdo.protocol import POLICY_PARTS as _POLICY_PARTS
 from pdo.protocol import (
     AgentSubmission,
     ArchiveStatsReply,
@@ -43,7 +43,7 @@ from .persistence import IncrementalEncoder, load_archive
 from .priority import PriorityArchive
 
 if TYPE_CHECKING:
-    from pdo.agent_schema import AgentSchema
+    from pdo.agent.schema import AgentSchema
 
 log = logging.getLogger(__name__)
 SNAPSHOT_NAME = "archive.pdoa"
@@ -53,10 +53,6 @@ PREVIOUS_JOURNAL_NAME = "archive.journal.prev"
 #: full states of elites lately handed out in part (to the diversifier), kept so that a diversified
 #: agent can be completed from its parent even when the parent was evicted during the phase
 HANDED_OUT_STATES = 64
-
-
-def is_policy_part(name: str) -> bool:
-    return name.startswith(_POLICY_PARTS)
 
 
 def make_archive(config: ArchiveConfig) -> Archive:

@@ -8,12 +8,13 @@ import time
 from pathlib import Path
 
 from pdo import protocol
-from pdo.agent_schema import AgentSchema
+from pdo.agent.schema import AgentSchema
 from pdo.bus import Bus
 from pdo.config import RunConfig
 from pdo.fair_queue import FairLimits
 from pdo.keys import RunKeys
 from pdo.protocol import ArchiveStatsReply
+from pdo.run_dir import RunDir
 from pdo.run_lock import RunLock
 from pdo.wiring import connect
 
@@ -35,9 +36,9 @@ class ArchiveService:
         # one archive per run: a quick restart waits for the old archive to drain and let go (it stops
         # zenoh.coordinator_timeout_s after its coordinator died)
         wait = (config.zenoh.coordinator_timeout_s or 0.0) + 30.0 if lock_wait_s is None else lock_wait_s
-        self.lock = RunLock(run_dir / "archive" / ".lock", "archive", wait_s=wait)
+        self.lock = RunLock(RunDir(run_dir).archive_lock, "archive", wait_s=wait)
         try:
-            self.book = ArchiveBook(config.archive, run_dir / "archive", seed=config.seed_for("archive"),
+            self.book = ArchiveBook(config.archive, RunDir(run_dir).archive, seed=config.seed_for("archive"),
                                     schema=AgentSchema.for_run(config))
         except BaseException:
             self.lock.release()
@@ -145,7 +146,7 @@ class ArchiveService:
         finally:
             self.ports.close()
             self.lock.release()
-        log.info("archive service stopped; snapshot in %s", self.run_dir / "archive")
+        log.info("archive service stopped; snapshot in %s", RunDir(self.run_dir).archive)
 
 
 def serve_archive(config: RunConfig, run_dir: Path, bus: Bus, stop: threading.Event) -> None:

@@ -28,7 +28,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pdo import protocol
-from pdo.agent_schema import AgentSchema
+from pdo.agent.schema import AgentSchema
 from pdo.archive_service.book import ArchiveBook
 from pdo.config_loader import load_config, save_config
 from pdo.keys import RunKeys

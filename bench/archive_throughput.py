@@ -37,7 +37,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pdo import protocol
-from pdo.agent_schema import AgentSchema
+from pdo.agent.schema import AgentSchema
 from pdo.config import RunConfig
 from pdo.config_loader import save_config
 from pdo.keys import RunKeys

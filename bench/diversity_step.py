@@ -17,8 +17,8 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
+from pdo.agent.nets import GaussianPolicy, population_outputs
 from pdo.diversity import kernel_matrix_gaussian, surrogate_logdet
-from pdo.nets import GaussianPolicy, population_outputs
 
 
 def time_step(m: int, args: argparse.Namespace) -> tuple[float, float]:

@@ -22,6 +22,7 @@ import pdo.envs  # noqa: F401  (registers the dogfight)
 from pdo.config_loader import config_from_mapping
 from pdo.learner.factory import make_learner
 from pdo.learner.state import checkpoint_file, load_checkpoint, load_learner_state
+from pdo.run_dir import TrainDir
 
 REMOVED = {"learner": ("device",), "logging": ("csv",)}  # fields older run configs still hold
 
@@ -43,7 +44,7 @@ def main() -> None:
     raw["env"]["num_envs"] = 1
     config = config_from_mapping(raw)
     learner = make_learner(config, 0)
-    path = checkpoint_file(args.run_dir / "checkpoints", args.checkpoint)
+    path = checkpoint_file(TrainDir(args.run_dir).checkpoints / f"{args.checkpoint}.safetensors")
     if path is None:
         raise SystemExit(f"{args.run_dir}/checkpoints holds no {args.checkpoint} checkpoint")
     load_learner_state(learner, load_checkpoint(path))

@@ -18,8 +18,8 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
+from pdo.agent.evaluation import env_action, evaluate_policy
 from pdo.config_loader import load_config
-from pdo.learner.evaluation import env_action, evaluate_policy
 from pdo.learner.factory import make_learner
 
 

@@ -26,10 +26,11 @@ from rich.console import Console
 from rich.table import Table
 
 import pdo.envs  # noqa: F401  (registers the dogfight)
+from pdo.agent.evaluation import evaluate_policy
+from pdo.agent.policy import policy_from_state
 from pdo.api import load_run
 from pdo.config import RunConfig
-from pdo.diversifier.phase import diversify, policy_from_state
-from pdo.learner.evaluation import evaluate_policy
+from pdo.diversifier.phase import diversify
 
 ARMS = {"per_state + det (the authors')": ("per_state", "det"), "pooled + log det": ("pooled", "logdet")}
 

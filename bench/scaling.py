@@ -106,7 +106,7 @@ def learner_settings(steps: int) -> list[str]:
 def alone_rate(steps: int, tmp: Path) -> float:
     """The same learner with no service at all (``pdo train``): the baseline of every learner's rate."""
     sets = [*learner_settings(steps), "method=ppo", "population=1", "diversity.enabled=false"]
-    subprocess.run([sys.executable, "-m", "pdo.learner.train", str(SMOKE), "--run-dir", str(tmp / "alone"),
+    subprocess.run([sys.executable, "-m", "pdo.coordinator.cli", "train", str(SMOKE), "--run-dir", str(tmp / "alone"),
                     *[f"--set={s}" for s in sets]], check=True, capture_output=True)
     rows = read_rows(tmp / "alone" / "metrics.csv")
     first, last = rows[0], rows[-1]

@@ -33,7 +33,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pdo import access, protocol
-from pdo.agent_schema import AgentSchema
+from pdo.agent.schema import AgentSchema
 from pdo.archive_service.book import ArchiveBook
 from pdo.bus import decode_any
 from pdo.config_loader import load_config, save_config

@@ -58,7 +58,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         sets = lambda extra: [f"--set={o}" for o in [*common, *extra]]  # noqa: E731
-        _run([sys.executable, "-m", "pdo.learner.train", smoke, "--run-dir", str(tmp / "alone"),
+        _run([sys.executable, "-m", "pdo.coordinator.cli", "train", smoke, "--run-dir", str(tmp / "alone"),
               *sets(["method=ppo", "population=1", "diversity.enabled=false"])])
         _run([sys.executable, "-m", "pdo.coordinator.cli", "run", smoke, "--run-dir", str(tmp / "service"),
               *sets(["method=pbt", "population=1", "diversity.enabled=false"])])

@@ -10,7 +10,7 @@
 
 ``pdo evaluate``, ``pdo train``, ``pdo demo`` and ``pdo dogfight-replay`` keep their parsers and
 actions beside their code (``add_arguments(parser)`` and ``command(args) -> int`` in
-``pdo.coordinator.evaluate``, ``pdo.learner.train``, ``pdo.diversifier.demo`` and
+``pdo.coordinator.evaluate``, ``pdo.learner.train``, ``pdo.coordinator.demo`` and
 ``pdo.envs.dogfight.replay``); those modules are imported only
 when their subcommand is chosen, so ``pdo status`` starts without torch. The config file and
 ``--set`` are parsed by :mod:`pdo.cli_args` for every subcommand. The old script names
@@ -42,6 +42,7 @@ from pdo.config import ZenohConfig
 from pdo.config_loader import ConfigError
 from pdo.keys import ANY_RUN_STATUS, RunKeys
 from pdo.protocol import EliteBatchReply
+from pdo.run_dir import CONFIG, RunDir
 from pdo.run_lock import RunDirLocked
 from pdo.transport import RouterStartError, TransportError, open_client, request, request_json
 
@@ -91,10 +92,10 @@ def _credentials(args: argparse.Namespace) -> Path | None:
     """--credentials, else the run directory's own file (none where the run has no generated ACL)."""
     if args.credentials is not None or args.run_dir is None:
         return args.credentials
-    if not (args.run_dir / "config.yaml").exists():
-        raise SystemExit(f"pdo {args.command}: {args.run_dir} is not a run directory (no config.yaml): pass the "
+    if not RunDir(args.run_dir).is_run():
+        raise SystemExit(f"pdo {args.command}: {args.run_dir} is not a run directory (no {CONFIG}): pass the "
                          "folder `pdo run` wrote (its --run-dir), or --credentials FILE")
-    path = args.run_dir / access.CREDENTIALS
+    path = RunDir(args.run_dir).credentials
     return path if path.exists() else None
 
 
@@ -225,7 +226,7 @@ def _run_config(run_dir: Path | None):
     """The run's config.yaml (what an exported elite embeds), or None where there is none."""
     from pdo.config_loader import load_config
 
-    path = None if run_dir is None else run_dir / "config.yaml"
+    path = None if run_dir is None else RunDir(run_dir).config
     return load_config(path) if path is not None and path.exists() else None
 
 
@@ -242,11 +243,11 @@ def archive_offline(args: argparse.Namespace) -> int:
         raise SystemExit(f"{name}: {', '.join(live_only)} only with --connect")
     config = _run_config(args.run_dir)
     if config is None:
-        raise SystemExit(f"{name}: {args.run_dir} is not a run directory (no config.yaml)")
-    if not (args.run_dir / "archive").is_dir():
+        raise SystemExit(f"{name}: {args.run_dir} is not a run directory (no {CONFIG})")
+    if not RunDir(args.run_dir).archive.is_dir():
         raise SystemExit(f"{name}: {args.run_dir} holds no archive (no archive/ folder)")
     try:
-        archive = ArchiveBook.read(config.archive, args.run_dir / "archive")
+        archive = ArchiveBook.read(config.archive, RunDir(args.run_dir).archive)
     except ValueError as exc:  # a damaged snapshot
         raise SystemExit(f"{name}: {exc}") from None
     # the service's own reply builders (they read only .config and .archive), so the JSON is the live one
@@ -262,7 +263,7 @@ def archive_offline(args: argparse.Namespace) -> int:
 
 def _export(out: Path, listing: dict, elites: Iterable[tuple[dict, dict]], config) -> int:
     """elites.json, and one agent file per elite: ``<id>.safetensors`` with the run's config when known."""
-    from pdo.safetensors_io import save_agent
+    from pdo.agent.safetensors_io import save_agent
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "elites.json").write_text(json.dumps(listing, indent=2))
@@ -374,10 +375,10 @@ def run_command(args: argparse.Namespace) -> int:
     if args.resume is not None:
         if getattr(args, "config", None) or getattr(args, "set", None) or args.run_dir:
             raise SystemExit("pdo run: --resume takes the run's own config.yaml; give no config, --set or --run-dir")
-        if not (args.resume / "config.yaml").exists():
-            raise SystemExit(f"pdo run: {args.resume} holds no config.yaml: not a run directory")
+        if not RunDir(args.resume).is_run():
+            raise SystemExit(f"pdo run: {args.resume} holds no {CONFIG}: not a run directory")
         args.run_dir = args.resume
-        config = api.resolve_config(args.resume / "config.yaml")
+        config = api.resolve_config(RunDir(args.resume).config)
     else:
         config = config_from_args(args)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s coordinator %(levelname)s %(message)s")
@@ -448,7 +449,7 @@ SUBCOMMANDS = (
                "descriptor; --video, --acmi", module="pdo.coordinator.evaluate"),
     Subcommand("train", "train one learner alone (PPO or PPG) with progress, TensorBoard, CSV and checkpoints",
                module="pdo.learner.train"),
-    Subcommand("demo", "one diversity phase of PDO on a real task, in one process", module="pdo.diversifier.demo"),
+    Subcommand("demo", "one diversity phase of PDO on a real task, in one process", module="pdo.coordinator.demo"),
     Subcommand("dogfight-replay", "fly one scripted dogfight episode; write its 3-D picture and Tacview file",
                module="pdo.envs.dogfight.replay"),
     Subcommand("config", "show a run config resolved, with every field's description", _add_config),
@@ -516,6 +517,26 @@ def coordinator_alias(argv: Sequence[str] | None = None) -> int:
 def worker(argv: Sequence[str] | None = None) -> int:
     """``pdo-worker``: ``pdo worker``."""
     return _alias("worker", argv)
+
+
+def train_alias(argv: Sequence[str] | None = None) -> int:
+    """``pdo-train``: ``pdo train``."""
+    return _alias("train", argv)
+
+
+def demo_alias(argv: Sequence[str] | None = None) -> int:
+    """``pdo-demo``: ``pdo demo``."""
+    return _alias("demo", argv)
+
+
+def dogfight_replay_alias(argv: Sequence[str] | None = None) -> int:
+    """``pdo-dogfight-replay``: ``pdo dogfight-replay``."""
+    return _alias("dogfight-replay", argv)
+
+
+def experiment_alias(argv: Sequence[str] | None = None) -> int:
+    """``pdo-experiment``: ``pdo experiment``."""
+    return _alias("experiment", argv)
 
 
 if __name__ == "__main__":

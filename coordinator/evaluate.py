@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from pdo.safetensors_io import AgentFileError, load_agent
+from pdo.agent.safetensors_io import AgentFileError, load_agent
+from pdo.run_dir import RunDir
 
 EPILOG = """\
 PATH is an agent file (a learner checkpoint, *.safetensors, or an older *.pdoc; an exported elite)
@@ -83,8 +84,8 @@ def _config(text_or_path: str | Path, overrides: list[str]):
 def _run_config_near(path: Path) -> Path | None:
     """The config.yaml of the run directory a file lies in (checkpoints/, learners/<i>/)."""
     for directory in list(path.resolve().parents)[:3]:
-        if (directory / "config.yaml").exists():
-            return directory / "config.yaml"
+        if RunDir(directory).is_run():
+            return RunDir(directory).config
     return None
 
 
@@ -131,8 +132,8 @@ def _from_run_dir(run_dir: Path, which: str, overrides: list[str]) -> Target:
     if record.archive is None:
         raise SystemExit(f"pdo evaluate: {run_dir} holds no archive; give one of its checkpoints instead")
     elite = choose_elite(record.archive, which)
-    config = _config(run_dir / "config.yaml", overrides) if overrides else record.config
-    return Target(f"{run_dir} elite {elite.id}", elite.agent["state"], config, str(run_dir / "config.yaml"),
+    config = _config(RunDir(run_dir).config, overrides) if overrides else record.config
+    return Target(f"{run_dir} elite {elite.id}", elite.agent["state"], config, str(RunDir(run_dir).config),
                   elite_info(elite).model_dump(mode="json"))
 
 
@@ -192,14 +193,14 @@ def evaluate_state(config, state: dict[str, np.ndarray], episodes: int | None = 
     episodes from ``seed`` (default the run's evaluation seed), observation statistics frozen."""
     import torch
 
-    from pdo.agent_schema import AgentSchema
-    from pdo.diversifier.phase import policy_from_state
-    from pdo.learner.evaluation import evaluate_policy
+    from pdo.agent.evaluation import evaluate_policy
+    from pdo.agent.layout import policy_part
+    from pdo.agent.policy import policy_from_state
+    from pdo.agent.schema import AgentSchema
 
     obs_space, action_space, _ = _spaces(config)
-    policy_part = {k: v for k, v in state.items() if k.startswith(("policy.", "obs_norm."))}
     try:
-        AgentSchema.build(config, obs_space, action_space).check_state(policy_part, part="policy")
+        AgentSchema.build(config, obs_space, action_space).check_state(policy_part(state), part="policy")
     except ValueError as exc:
         raise SystemExit(f"pdo evaluate: the agent does not fit the run's networks: {exc}") from None
     policy, normalizer = policy_from_state(config, state, obs_space, action_space)

@@ -33,7 +33,6 @@ from rich.table import Table
 
 from pdo.config_loader import ConfigError
 from pdo.experiment import (
-    PLAN_FILE,
     Plan,
     PlannedRun,
     can_resume,
@@ -46,12 +45,11 @@ from pdo.experiment import (
     usable_cores,
 )
 from pdo.files import atomic_write_bytes
-from pdo.run_lock import COORDINATOR_LOCK, RunDirLocked, RunLock
+from pdo.run_dir import ExperimentDir, RunDir
+from pdo.run_lock import RunDirLocked, RunLock
 from pdo.runlog import read_rows
 from pdo.transport import free_tcp_ports
 
-STATUS_FILE = "status.json"
-LOCK_FILE = ".experiment.lock"
 # a stopping run stops its learners, diversifier and archive in turn (up to 30 s each), then writes
 # its figures and summary: give it that before killing what is left
 STOP_GRACE_S = 150.0
@@ -94,7 +92,7 @@ def _command(run: PlannedRun, directory: Path, mode: str, endpoint: str) -> list
     base = [sys.executable, "-m", "pdo.coordinator.cli", "run"]
     if can_resume(directory, mode):
         # --resume takes the run's own config.yaml; only its router endpoint is new (the old port may be taken)
-        config_file = directory / "config.yaml"
+        config_file = RunDir(directory).config
         config = yaml.safe_load(config_file.read_text())
         config.setdefault("zenoh", {})["listen"] = [endpoint]
         config.setdefault("logging", {})["progress"] = False
@@ -102,7 +100,7 @@ def _command(run: PlannedRun, directory: Path, mode: str, endpoint: str) -> list
         return [*base, "--resume", str(directory)]
     if directory.exists():
         # a serial run, or one that never reached its first round: start over, unless it is alive
-        RunLock(directory / COORDINATOR_LOCK, "coordinator").release()  # RunDirLocked if its pdo run lives
+        RunLock(RunDir(directory).coordinator_lock, "coordinator").release()  # RunDirLocked if its pdo run lives
         shutil.rmtree(directory)
     sets = [*run.overrides, f"zenoh.listen=[{endpoint}]", "logging.progress=false"]
     return [*base, run.config, "--run-dir", str(directory), "--mode", mode, *(f"--set={s}" for s in sets)]
@@ -111,7 +109,7 @@ def _command(run: PlannedRun, directory: Path, mode: str, endpoint: str) -> list
 def _tail(directory: Path) -> dict[str, str]:
     """The last row of a run's metrics.csv; a torn or unreadable file reads as no row."""
     try:
-        rows = read_rows(directory / "metrics.csv")
+        rows = read_rows(RunDir(directory).metrics)
     except (OSError, csv.Error, UnicodeDecodeError):
         return {}
     return {k: v for k, v in rows[-1].items() if isinstance(k, str) and isinstance(v, str)} if rows else {}
@@ -136,13 +134,13 @@ def _kill_workers(directory: Path) -> None:
 
 class ExperimentRunner:
     def __init__(self, the_plan: Plan, out: Path, jobs: int | None = None, console: Console | None = None) -> None:
-        self.plan, self.out = the_plan, out
+        self.plan, self.out, self.paths = the_plan, out, ExperimentDir(out)
         self.console = console or Console()
         self.budgets = {r.name: r.resolve().budget.env_steps_per_learner for r in the_plan.runs}
         populations = [r.resolve().population for r in the_plan.runs]
         per_run = the_plan.spec.cores_per_run or max(populations)
         cores = usable_cores()
-        self.progress = Progress.load(out / STATUS_FILE, {r.name: run_state(run_dir(out, r)) for r in the_plan.runs})
+        self.progress = Progress.load(self.paths.status, {r.name: run_state(run_dir(out, r)) for r in the_plan.runs})
         todo = sum(state != "done" for state in self.progress.state.values())
         self.slots = [Slot(c) for c in core_sets(cores, jobs or jobs_for(len(cores), per_run, max(1, todo)))]
         # set by a signal handler: a plain flag, since an Event's lock may be held by the interrupted wait
@@ -174,7 +172,7 @@ class ExperimentRunner:
             self.console.print(f"stopped: {len(failed)} runs unfinished; the same command resumes them")
             return 130
         if failed:
-            self.console.print(f"{len(failed)} runs did not finish: {', '.join(failed)} (logs in {self.out / 'logs'})")
+            self.console.print(f"{len(failed)} runs did not finish: {', '.join(failed)} (logs in {self.paths.logs})")
             return 1
         self.console.print(f"every run finished; next: pdo report {self.out}")
         return 0
@@ -189,10 +187,10 @@ class ExperimentRunner:
         except RunDirLocked as exc:  # its pdo run is alive (another runner's, or one left over): leave it be
             self.console.print(f"{time.strftime('%H:%M:%S')} skip {run.name}: {exc}")
             self.progress.state[run.name] = "failed"
-            self.progress.save(self.out / STATUS_FILE)
+            self.progress.save(self.paths.status)
             return
-        (self.out / "logs").mkdir(parents=True, exist_ok=True)
-        slot.log = (self.out / "logs" / f"{run.name}.log").open("ab")
+        self.paths.logs.mkdir(parents=True, exist_ok=True)
+        slot.log = self.paths.run_log(run.name).open("ab")
         # its own process group: a Ctrl-C in the terminal reaches the runner, which stops each run in order
         slot.process = subprocess.Popen(command, stdout=slot.log, stderr=subprocess.STDOUT, start_new_session=True)
         if hasattr(os, "sched_setaffinity"):  # before the run spawns its workers, which inherit it
@@ -203,7 +201,7 @@ class ExperimentRunner:
         self.console.print(f"{time.strftime('%H:%M:%S')} start {run.name} on cores {slot.cores}{resumed}")
         self.progress.state[run.name] = "running"
         self.progress.attempts[run.name] = self.progress.attempts.get(run.name, 0) + 1
-        self.progress.save(self.out / STATUS_FILE)
+        self.progress.save(self.paths.status)
 
     def _finished(self, slot: Slot) -> None:
         run, code = slot.run, slot.process.returncode
@@ -219,7 +217,7 @@ class ExperimentRunner:
         self.console.print(f"{time.strftime('%H:%M:%S')} {self.progress.state[run.name]} {run.name} (exit {code})")
         slot.log.close()
         slot.run = slot.process = slot.log = None
-        self.progress.save(self.out / STATUS_FILE)
+        self.progress.save(self.paths.status)
 
     def _stop_all(self) -> None:
         for slot in self.slots:
@@ -256,7 +254,7 @@ def prepare(spec_path: Path, out: Path | None) -> tuple[Plan, Path]:
     """Validate the spec and every run config; refuse a folder that holds another experiment's plan."""
     the_plan = plan(load_spec(spec_path), spec_path.resolve().parent)
     out = out or Path("runs") / "experiments" / the_plan.spec.name
-    existing = out / PLAN_FILE
+    existing = ExperimentDir(out).plan
     if existing.exists():
         try:
             old = Plan.from_json(existing.read_text())
@@ -296,7 +294,7 @@ def command(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         raise SystemExit(f"pdo experiment: {exc}") from None
     try:  # one runner per experiment folder
-        lock = RunLock(out / LOCK_FILE, "pdo experiment")
+        lock = RunLock(ExperimentDir(out).lock, "pdo experiment")
     except RunDirLocked as exc:
         raise SystemExit(f"pdo experiment: {exc}") from None
     if args.launcher == "slurm":

@@ -22,10 +22,10 @@ from pdo.archive_image import archive_picture, png_bytes
 from pdo.bus import TransportError
 from pdo.files import atomic_write_bytes
 from pdo.protocol import ArchiveImageInfo
+from pdo.run_dir import ARCHIVE_LIVE_PNG, RunDir
 from pdo.runlog import RunLog
 
 log = logging.getLogger(__name__)
-LIVE_PNG = "archive-live.png"
 COST_FACTOR = 10.0
 #: after a listing or a picture that failed, seconds before the next try
 RETRY_S = 10.0
@@ -39,7 +39,7 @@ class LiveArchive:
     """The latest picture of the archive; ``info`` is what the coordinator's status reports."""
 
     def __init__(self, run_dir: Path, metrics: RunLog) -> None:
-        self.path, self.metrics = Path(run_dir) / LIVE_PNG, metrics
+        self.path, self.metrics = RunDir(run_dir).archive_live_png, metrics
         self.info: ArchiveImageInfo | None = None
         self.seconds: float | None = None  # what the latest picture took, drawn and written
         self._round, self._drawn_at, self._retry_at, self._shown, self._failures = 0, 0.0, 0.0, None, 0
@@ -81,7 +81,7 @@ class LiveArchive:
         except OSError as exc:  # a full disk: TensorBoard's copy may still have gone out
             self._failed(f"{self.path.name} not written: {exc}")
             return
-        self.info = ArchiveImageInfo(path=LIVE_PNG, round=round_number, env_steps=env_steps)
+        self.info = ArchiveImageInfo(path=ARCHIVE_LIVE_PNG, round=round_number, env_steps=env_steps)
         self._shown = _elite_ids(listing)
         self._drawn_at = time.monotonic()
         self.seconds = self._drawn_at - started

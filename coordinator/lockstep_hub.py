@@ -20,6 +20,7 @@ from pdo.config import RunConfig
 from pdo.keys import RunKeys
 from pdo.lockstep import HubSettings, LockstepHub
 from pdo.protocol import DIAGNOSTICS, LockstepInfo
+from pdo.run_dir import RunDir
 from pdo.runlog import RunLog
 from pdo.user_packages import load_user_packages
 from pdo.wiring import connect
@@ -54,7 +55,7 @@ class HubThread:
         self.hub = LockstepHub(hub_settings(config), np.random.default_rng(config.seed_for("lockstep")),
                                started=time.monotonic())
         self.ports = connect(bus, "lockstep_hub", RunKeys(config.run_id))
-        self.log = RunLog(run_dir / "lockstep.csv", LOCKSTEP)
+        self.log = RunLog(RunDir(run_dir).lockstep, LOCKSTEP)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="lockstep-hub", daemon=True)
         self.errors = 0

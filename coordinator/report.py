@@ -40,6 +40,7 @@ from pdo.paper_results import (
     PAPER_TABLES,
     PaperTable,
 )
+from pdo.run_dir import ExperimentDir, RunDir
 from pdo.runlog import read_rows
 
 from .report_archives import archive_seed, archives_section, trajectories_section
@@ -77,9 +78,6 @@ from .report_tables import (
     trend_sentence,
 )
 
-REPORT_FILE = "report.md"
-FIGURES_DIR = "figures"
-REPRODUCE_FILE = "reproduce.yaml"
 DOGFIGHT_ID = "pdo/Dogfight-v0"
 ABLATION_METRICS = ("max_fitness", "min_fitness", "num_elites", "qd_score")
 STATE_WORDS = {"done": "finished", "partial": "unfinished", "pending": "not started"}
@@ -135,7 +133,7 @@ def reproduce_commands(ctx: Context) -> list[str]:
     out = shlex.quote(shown_path(ctx.out))  # from where the user stands, as every path in the report
     lines = []
     if spec is not None:
-        path = ctx.out / REPRODUCE_FILE
+        path = ExperimentDir(ctx.out).reproduce
         path.write_text("# the experiment's spec as plan.json holds it, configs relative to this file (pdo report)\n"
                         + yaml.safe_dump(spec, sort_keys=False))
         lines += [f"python -m pdo.coordinator.experiment {shlex.quote(shown_path(path))} --out {out}"
@@ -306,7 +304,7 @@ def curves_section(ctx: Context) -> str:
 
 
 def _metric_curve(info: RunInfo, metric: str) -> tuple[np.ndarray, np.ndarray]:
-    rows = read_rows(info.directory / "metrics.csv")
+    rows = read_rows(RunDir(info.directory).metrics)
     return last_per_x([r.get("min_learner_steps") for r in rows], [r.get(metric) for r in rows])
 
 
@@ -362,7 +360,7 @@ def write_report(experiment_dir: Path, trajectories: bool = True, seed: int | No
     """Read the folder, write DIR/report.md and its figures; returns the report's path."""
     experiment_dir = Path(experiment_dir)
     the_plan, infos = read_experiment(experiment_dir)
-    figures = experiment_dir / FIGURES_DIR
+    figures = ExperimentDir(experiment_dir).figures
     figures.mkdir(exist_ok=True)
     ctx = Context(the_plan, infos, experiment_dir, figures, reps=reps)
     if trajectory_method is not None and trajectory_method not in ctx.entries:
@@ -387,7 +385,7 @@ def write_report(experiment_dir: Path, trajectories: bool = True, seed: int | No
     parts.append("## Definitions\n\n" + DEFINITIONS + "\n")
     if ctx.notes:
         parts.append("## Notes\n\n" + "\n".join(f"- {n}" for n in ctx.notes) + "\n")
-    path = experiment_dir / REPORT_FILE
+    path = ExperimentDir(experiment_dir).report
     path.write_text("\n".join(parts))
     return path
 
@@ -420,8 +418,9 @@ def command(args: argparse.Namespace) -> int:
     except FileNotFoundError as exc:
         raise SystemExit(f"pdo report: {exc}") from None
     text = path.read_text()
-    figures = sorted((path.parent / FIGURES_DIR).glob("*.png"))
-    print(f"{path} ({len(text.splitlines())} lines, {len(figures)} figures in {path.parent / FIGURES_DIR})")
+    folder = ExperimentDir(path.parent).figures
+    figures = sorted(folder.glob("*.png"))
+    print(f"{path} ({len(text.splitlines())} lines, {len(figures)} figures in {folder})")
     return 0
 
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from pdo.run_dir import ExperimentDir
+
 from .report_folder import Context, RunInfo, image_link
 from .report_tables import farthest_cells, fmt, grid_image, markdown_table, shared_limits
-
-TRAJECTORIES_DIR = "trajectories"
 
 
 def archive_seed(ctx: Context, task: str, wanted: int | None) -> int | None:
@@ -119,7 +119,7 @@ def trajectories_section(ctx: Context, task: str, seed: int | None, entry: str |
     coords = np.array([np.unravel_index(el.cell, archive.dims) for el in elites])
     chosen = [elites[k] for k in farthest_cells(coords, [el.fitness for el in elites], cells)]
     seed_eval = info.config.seed_for("eval")
-    folder = ctx.out / TRAJECTORIES_DIR
+    folder = ExperimentDir(ctx.out).trajectories
     folder.mkdir(exist_ok=True)
     pictures, rows = [], []
     for elite in chosen:

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from pdo.protocol import DIAGNOSTICS
+from pdo.run_dir import RunDir
 from pdo.runlog import read_rows
 
 from .report_folder import Context, RunInfo, image_link
@@ -57,12 +58,12 @@ def _last_of(rows: Sequence[dict], name: str) -> float:
 
 
 def _phases(info: RunInfo) -> list[dict]:
-    return read_rows(info.directory / "diversifier" / "phases.csv")
+    return read_rows(RunDir(info.directory).diversifier.phases)
 
 
 def _exploit_curve(info: RunInfo) -> tuple[np.ndarray, np.ndarray]:
-    steps = [number(r.get("env_steps")) for path in sorted((info.directory / "learners").glob("*/exploits.csv"))
-             for r in read_rows(path)]
+    steps = [number(r.get("env_steps")) for learner in RunDir(info.directory).learner_dirs()
+             for r in read_rows(learner.exploits)]
     x, y = cumulative(steps)
     end = max(info.summary.learner_env_steps) if info.summary and info.summary.learner_env_steps else None
     xs, ys = [0.0, *x.tolist()], [0.0, *y.tolist()]
@@ -105,12 +106,12 @@ def dynamics_panels(ctx: Context, task: str):
         if bandit:
             curves = []
             for i in infos:
-                r = read_rows(i.directory / "rounds.csv")
+                r = read_rows(RunDir(i.directory).rounds)
                 curves.append(last_per_x([x.get("round") for x in r], [x.get("lambda") for x in r]))
             b = band([c for c in curves if len(c[0])])
             if len(b.x):
                 lambdas.append(Line(ctx.label(e), b.x, b.mean, b.std, steps=False, colour_of=e))
-        metrics = [read_rows(i.directory / "metrics.csv") for i in infos]
+        metrics = [read_rows(RunDir(i.directory).metrics) for i in infos]
         per_run = [diagnostic_curves(m) for m in metrics]
         for lines, (_, _, columns, _) in zip(diagnostics, DIAGNOSTIC_PANELS, strict=True):
             for k, name in enumerate(columns):

@@ -11,6 +11,7 @@ import numpy as np
 
 from pdo.experiment import Plan, PlannedRun, run_dir, run_state
 from pdo.paper_results import canonical_method
+from pdo.run_dir import RunDir
 from pdo.runlog import read_rows
 
 from .report_stats import REPS
@@ -43,8 +44,8 @@ class RunInfo:
 def submissions(directory: Path) -> list[tuple[float, float]]:
     """(env steps, fitness) of every evaluation of every learner of a run."""
     points = []
-    for path in sorted((directory / "learners").glob("*/submissions.csv")):
-        points += [(number(r.get("env_steps")), number(r.get("fitness"))) for r in read_rows(path)]
+    for learner in RunDir(directory).learner_dirs():
+        points += [(number(r.get("env_steps")), number(r.get("fitness"))) for r in read_rows(learner.submissions)]
     return points
 
 
@@ -54,11 +55,12 @@ def read_run(experiment_dir: Path, run: PlannedRun) -> RunInfo:
 
     directory = run_dir(experiment_dir, run)
     info = RunInfo(run, directory, run_state(directory))
-    if (directory / "summary.json").exists():
+    paths = RunDir(directory)
+    if paths.summary.exists():
         with contextlib.suppress(ValueError, OSError):  # an unreadable summary: an unfinished run
             info.summary = Summary.load(directory)
     try:
-        info.config = load_config(directory / "config.yaml") if (directory / "config.yaml").exists() else run.resolve()
+        info.config = load_config(paths.config) if paths.is_run() else run.resolve()
     except (ConfigError, OSError):
         info.config = None
     info.curve = best_so_far(submissions(directory))

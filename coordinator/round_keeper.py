@@ -21,6 +21,7 @@ from pdo.bus import TransportError
 from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.identity import by_learner
 from pdo.protocol import ArchiveStatsReply, BanditInfo, Command, LearnerStatus, RoundStatus, SelectRequest
+from pdo.run_dir import RunDir
 from pdo.runlog import RunLog, read_rows
 from pdo.wiring import Ports
 
@@ -42,7 +43,7 @@ class RoundKeeper:
     def __init__(self, config: RunConfig, ports: Ports, run_dir: Path, event: Event) -> None:
         self.config, self.ports, self.event = config, ports, event
         self.schedule = RoundSchedule(config, config.population)
-        self.rounds = RunLog(run_dir / "rounds.csv", ROUNDS)
+        self.rounds = RunLog(RunDir(run_dir).rounds, ROUNDS)
         self.exploitations = 0  # reported by the learners as done
         self.pending_exploits: set[int] = set()  # rounds whose exploit command is not reported on yet
         self.stats: ArchiveStatsReply | None = None

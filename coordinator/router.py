@@ -25,6 +25,7 @@ from pathlib import Path
 
 from pdo import access
 from pdo.config import ZenohConfig
+from pdo.run_dir import RunDir
 from pdo.transport import Login, RouterAccess, RouterStartError, open_router
 
 
@@ -45,11 +46,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _run_access(run_dir: Path, wait_s: float, stop: threading.Event) -> tuple[RouterAccess, Login]:
     """The run's dictionary (for this router's clients) and its router login, once the coordinator
     has written them (it may start after this router)."""
-    credentials, dictionary = run_dir / access.CREDENTIALS, run_dir / access.DICTIONARY
+    credentials, dictionary = RunDir(run_dir).credentials, RunDir(run_dir).dictionary
     deadline = time.monotonic() + wait_s
     while not (credentials.exists() and dictionary.exists()):
         if time.monotonic() > deadline or stop.is_set():
-            raise SystemExit(f"pdo router: no run credentials in {run_dir / access.ACCESS_DIR} after {wait_s:.0f} s "
+            raise SystemExit(f"pdo router: no run credentials in {RunDir(run_dir).access} after {wait_s:.0f} s "
                              "(is the coordinator up with --shared-run-dir, and the folder shared with this host?)")
         time.sleep(0.5)
     return RouterAccess(None, dictionary.resolve()), access.load_login(credentials, "router")

@@ -46,7 +46,8 @@ from pdo.protocol import (
     RunStatus,
 )
 from pdo.provenance import source_revision
-from pdo.run_lock import COORDINATOR_LOCK, RunLock
+from pdo.run_dir import RunDir
+from pdo.run_lock import RunLock
 from pdo.runlog import RunLog, read_rows
 from pdo.summary import Summary
 from pdo.transport import ZenohBus, open_router
@@ -68,7 +69,8 @@ ARCHIVE_SCALARS = ("num_elites", "coverage", "qd_score", "qd_score_raw", "qd_sco
 
 def open_metrics(config: RunConfig, run_dir: Path) -> RunLog:
     """metrics.csv, and the archive's figures as TensorBoard scalars keyed by the slowest learner's env steps."""
-    return RunLog(run_dir / "metrics.csv", METRICS, run_dir / "tb" if config.logging.tensorboard else None,
+    paths = RunDir(run_dir)
+    return RunLog(paths.metrics, METRICS, paths.tb if config.logging.tensorboard else None,
                   scalars=ARCHIVE_SCALARS, tb_prefix="archive")
 
 
@@ -128,9 +130,10 @@ def _progress(status: LearnerStatus | None) -> dict:
 def finish_figures(run_dir: Path, listing: dict | None) -> list[str]:
     """The run's figures that were saved; one that cannot be (a full disk) is logged and left out, so
     the summary is written all the same."""
-    figures = [_figure(metric_curves, run_dir / "metrics.csv", run_dir / "metrics.png")]
+    paths = RunDir(run_dir)
+    figures = [_figure(metric_curves, paths.metrics, paths.metrics_png)]
     if listing is not None:
-        figures.append(_figure(archive_heatmap, listing, run_dir / "archive.png"))
+        figures.append(_figure(archive_heatmap, listing, paths.archive_png))
     return [shown_path(f) for f in figures if f is not None]
 
 
@@ -171,7 +174,7 @@ class Coordinator:
         self.console = console or Console()
         self.keys = RunKeys(config.run_id)
         run_dir.mkdir(parents=True, exist_ok=True)
-        self.lock = RunLock(run_dir / COORDINATOR_LOCK, "coordinator")  # before anything is written
+        self.lock = RunLock(RunDir(run_dir).coordinator_lock, "coordinator")  # before anything is written
         try:
             self._open(config, run_dir, max_restarts, resume)
         except BaseException:
@@ -181,7 +184,7 @@ class Coordinator:
     def _open(self, config: RunConfig, run_dir: Path, max_restarts: int, resume: bool) -> None:
         apply_message_caps(config)
         self.low_disk = check_free_space(run_dir, config.logging.min_free_disk_mb, self.console)
-        self.config_path = save_config(config, run_dir / "config.yaml")
+        self.config_path = save_config(config, RunDir(run_dir).config)
         # per-run identities and the ACL the router enforces (pdo.access); workers started here log in
         # from run_dir/access/, which they cannot do from other hosts
         remote_workers = not (self.local_learners and self.local_services)
@@ -199,7 +202,7 @@ class Coordinator:
         self.stopping = False  # the run is over: joins are refused
         self._disk_errors: dict[int, str] = {}  # learners that report a full disk, as last logged
         self.supervisor = Supervisor(self.config_path, run_dir, config.zenoh.listen, max_restarts)
-        self.events = RunLog(run_dir / "events.csv", EVENTS)
+        self.events = RunLog(RunDir(run_dir).events, EVENTS)
         self.keeper = RoundKeeper(config, self.ports, run_dir, self.event)
         self.started = time.time()
         if resume:
@@ -207,7 +210,7 @@ class Coordinator:
             self.event("resume", "coordinator", 0, f"after round {rounds}")
             # elapsed time goes on from the last row the killed session wrote, so curves stay monotone
             # and the summary's wall time counts each session once
-            self.started -= previous_elapsed(run_dir / "metrics.csv")
+            self.started -= previous_elapsed(RunDir(run_dir).metrics)
         self.metrics = open_metrics(config, run_dir)
         self.live = LiveArchive(run_dir, self.metrics)  # the archive's picture each round
         # the DvD methods' minibatch lockstep, in this process (docs/methods/dvd.md); imported here

@@ -31,7 +31,8 @@ from pdo.learner.worker import LearnerWorker
 from pdo.process import apply_message_caps
 from pdo.protocol import ActorInfo, JoinReply, RunStatus
 from pdo.provenance import source_revision
-from pdo.run_lock import COORDINATOR_LOCK, RunLock
+from pdo.run_dir import RunDir
+from pdo.run_lock import RunLock
 from pdo.runlog import RunLog
 from pdo.summary import Summary
 from pdo.wiring import connect
@@ -74,12 +75,12 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
     stop, console = stop or threading.Event(), console or Console()
     apply_message_caps(config)  # the in-process bus encodes and decodes as the wire does
     run_dir.mkdir(parents=True, exist_ok=True)
-    lock = RunLock(run_dir / COORDINATOR_LOCK, "coordinator")  # one runner per run directory
-    save_config(config, run_dir / "config.yaml")
+    lock = RunLock(RunDir(run_dir).coordinator_lock, "coordinator")  # one runner per run directory
+    save_config(config, RunDir(run_dir).config)
     threads = torch.get_num_threads()
     torch.set_num_threads(config.learner.torch_threads)  # as in the workers; also keeps the run reproducible
     bus, started = LocalBus(), time.time()
-    events = RunLog(run_dir / "events.csv", EVENTS)
+    events = RunLog(RunDir(run_dir).events, EVENTS)
 
     def event(*args) -> None:
         write_event(events, *args)

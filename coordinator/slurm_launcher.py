@@ -32,12 +32,11 @@ from rich.live import Live
 
 from pdo.experiment import Plan, PlannedRun, run_dir, run_state
 from pdo.files import atomic_write_bytes
+from pdo.run_dir import ExperimentDir
 from pdo.transport import free_tcp_ports
 
-from .experiment import STATUS_FILE, ExperimentRunner, _command
+from .experiment import ExperimentRunner, _command
 
-SLURM_DIR = "slurm"
-JOBS_FILE = f"{SLURM_DIR}/jobs.json"  # run name -> the id of the job last submitted for it
 #: squeue states of a job that is not over (the rest: it left the queue, or is about to)
 LIVE_STATES = {"PENDING", "CONFIGURING", "RUNNING", "COMPLETING", "SUSPENDED", "REQUEUED", "REQUEUE_HOLD",
                "RESIZING", "SIGNALING", "STAGE_OUT", "PREEMPTED"}
@@ -93,13 +92,13 @@ class SlurmRunner(ExperimentRunner):
         self.poll_s = poll_s
         self.jobs: dict[str, str] = {}
         with contextlib.suppress(OSError, ValueError):
-            self.jobs = {str(k): str(v) for k, v in json.loads((out / JOBS_FILE).read_text()).items()}
+            self.jobs = {str(k): str(v) for k, v in json.loads(ExperimentDir(out).slurm_jobs.read_text()).items()}
 
     def _executor(self):
         import submitit  # only this launcher needs it
 
         spec = self.plan.spec
-        executor = submitit.SlurmExecutor(folder=self.out / SLURM_DIR / "%j", python=sys.executable)
+        executor = submitit.SlurmExecutor(folder=self.paths.slurm / "%j", python=sys.executable)
         executor.update_parameters(mem=f"{int(spec.slurm.mem_gb * 1024)}M", time=spec.slurm.time_min,
                                    signal_delay_s=SIGNAL_DELAY_S, stderr_to_stdout=True,
                                    additional_parameters=dict(spec.slurm.sbatch),
@@ -112,7 +111,7 @@ class SlurmRunner(ExperimentRunner):
         executor.update_parameters(job_name=run.name, cpus_per_task=cpus)
         job = executor.submit(run_in_job, run, str(run_dir(self.out, run)), spec.mode)
         self.jobs[run.name] = str(job.job_id)
-        atomic_write_bytes(self.out / JOBS_FILE, (json.dumps(self.jobs, indent=2) + "\n").encode())
+        atomic_write_bytes(self.paths.slurm_jobs, (json.dumps(self.jobs, indent=2) + "\n").encode())
         self.progress.state[run.name] = "queued"
         self.progress.attempts[run.name] = self.progress.attempts.get(run.name, 0) + 1
         self.console.print(f"{time.strftime('%H:%M:%S')} submitted {run.name}: job {job.job_id}, {cpus} cpus")
@@ -130,7 +129,7 @@ class SlurmRunner(ExperimentRunner):
                 executor = executor or self._executor()
                 self._submit(executor, run)
             watched[run.name] = self.jobs[run.name]
-        self.progress.save(self.out / STATUS_FILE)
+        self.progress.save(self.paths.status)
         self.console.print(f"experiment {self.plan.spec.name}: {len(self.plan.runs)} runs, "
                            f"{len(self.plan.runs) - len(todo)} already finished, {len(watched)} on the cluster; "
                            f"folder {self.out}")
@@ -143,7 +142,7 @@ class SlurmRunner(ExperimentRunner):
                     else:
                         self._left_queue(name, job)
                         del watched[name]
-                self.progress.save(self.out / STATUS_FILE)
+                self.progress.save(self.paths.status)
                 live.update(self._table())
                 self._sleep(self.poll_s)
             live.update(self._table())
@@ -154,7 +153,7 @@ class SlurmRunner(ExperimentRunner):
         failed = [n for n, s in self.progress.state.items() if s != "done"]
         if failed:
             self.console.print(f"{len(failed)} runs did not finish: {', '.join(failed)} (logs in "
-                               f"{self.out / SLURM_DIR}/JOB_ID/); the same command resubmits them")
+                               f"{self.paths.slurm}/JOB_ID/); the same command resubmits them")
             return 1
         self.console.print(f"every run finished; next: pdo report {self.out}")
         return 0

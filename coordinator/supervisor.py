@@ -16,6 +16,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pdo.run_dir import RunDir
+
 log = logging.getLogger(__name__)
 MODULES = {"archive": "pdo.archive_service.worker", "learner": "pdo.learner.worker",
            "diversifier": "pdo.diversifier.worker"}
@@ -47,7 +49,7 @@ class Supervisor:
         self.config_path, self.run_dir, self.connect = config_path, run_dir, connect
         self.max_restarts = max_restarts
         self.workers: dict[tuple[str, int], Worker] = {}
-        (run_dir / "logs").mkdir(parents=True, exist_ok=True)
+        RunDir(run_dir).logs.mkdir(parents=True, exist_ok=True)
 
     def start(self, role: str, index: int = 0) -> Worker:
         command = [sys.executable, "-m", MODULES[role], "--config", str(self.config_path), "--run-dir",
@@ -56,7 +58,8 @@ class Supervisor:
             command += ["--index", str(index)]
         for endpoint in self.connect:
             command += ["--connect", endpoint]
-        worker = Worker(role, index, command, self.run_dir / "logs" / f"{role}-{index}.log")
+        worker = Worker(role, index, command, RunDir(self.run_dir).worker_log(role, index)
+)
         self.workers[(role, index)] = worker
         self._spawn(worker)
         return worker

@@ -17,9 +17,9 @@ from pathlib import Path
 import yaml
 import zenoh
 
-from pdo import access
 from pdo.keys import RunKeys
 from pdo.protocol import JoinReply, JoinRequest
+from pdo.run_dir import RunDir
 from pdo.transport import RefusedError, TransportError, request
 
 from .cli import _keys, _session
@@ -41,7 +41,7 @@ def _join(args: argparse.Namespace) -> tuple[RunKeys, JoinReply]:
     queue_deadline = time.monotonic() + max(args.wait, JOIN_QUEUE_WAIT_S)
     while True:
         try:
-            shared = None if args.shared_run_dir is None else args.shared_run_dir / access.CREDENTIALS
+            shared = None if args.shared_run_dir is None else RunDir(args.shared_run_dir).credentials
             if shared is not None and not shared.exists():  # the coordinator writes them when it starts
                 raise TransportError(f"no run credentials at {shared} (yet)")
             session = _session(args.connect, args.zenoh_config, shared, as_user="joiner")
@@ -95,14 +95,14 @@ def command(args: argparse.Namespace) -> int:
         raise SystemExit(JOIN_REFUSED)  # raised, not returned: `python -c "...; worker()"` exits with it too
     if args.shared_run_dir is not None:  # the coordinator's own folder: its config, credentials, layout
         run_dir = args.shared_run_dir
-        config_file = run_dir / "config.yaml"
+        config_file = RunDir(run_dir).config
     else:
         run_dir = args.run_dir or Path("runs") / f"{keys.run_id}-{socket.gethostname()}-{args.role}-{reply.index}"
         run_dir.mkdir(parents=True, exist_ok=True)
         config = yaml.safe_load(reply.config_yaml)
         # the router's own Zenoh file (its TLS keys) means nothing here: use this host's
         config.setdefault("zenoh", {})["config_file"] = str(args.zenoh_config.resolve()) if args.zenoh_config else None
-        config_file = run_dir / "config.yaml"
+        config_file = RunDir(run_dir).config
         config_file.write_text(yaml.safe_dump(config, sort_keys=False))
     command = [sys.executable, "-m", MODULES[args.role], "--config", str(config_file), "--run-dir", str(run_dir)]
     if args.role == "learner":

@@ -6,7 +6,7 @@ a fresh Adam (``diversity.learning_rate``) runs ``diversity.epochs`` steps maxim
 ``det(beta K + (1 - beta) I)`` (``diversity.objective``; the paper's J_D and the public code's
 objective) of the configured kernel, each step on a fresh draw of ``states_per_batch`` states
 (with replacement, as the public code draws); a bounded log std is projected back to
-``max_log_std`` after each step (pdo/nets.py). Only the policy networks move: an agent here is
+``max_log_std`` after each step (pdo/agent/nets.py). Only the policy networks move: an agent here is
 its ``policy.*`` and ``obs_norm.*`` tensors, all the phase reads or changes.
 
 The log-determinant before and after the phase is measured on one draw of states, the same for
@@ -21,11 +21,12 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from pdo.agent.layout import POLICY, key
+from pdo.agent.nets import population_outputs, project_log_std_after_steps
+from pdo.agent.normalization import ObservationNormalizer
+from pdo.agent.policy import policy_from_state
 from pdo.config import RunConfig
 from pdo.diversity import mean_pairwise_distance, population_kernel, surrogate_logdet
-from pdo.learner.normalization import ObservationNormalizer
-from pdo.learner.ppo import build_policy
-from pdo.nets import population_outputs, project_log_std_after_steps
 
 
 @dataclass
@@ -41,17 +42,6 @@ class PhaseResult:
     grad_norms: list[float] = field(default_factory=list)
     distance_before: float = float("nan")
     distance_after: float = float("nan")
-
-
-def policy_from_state(config: RunConfig, state: dict[str, np.ndarray], obs_space, action_space):
-    policy = build_policy(config, obs_space, action_space, aux_value=config.learner.phasic)
-    weights = {k[len("policy."):]: torch.as_tensor(v) for k, v in state.items() if k.startswith("policy.")}
-    policy.load_state_dict(weights)
-    if hasattr(policy, "project_log_std_"):  # an older agent may sit above max_log_std (pdo/nets.py)
-        policy.project_log_std_()
-    normalizer = ObservationNormalizer(obs_space.shape, config.learner.ppo.obs_clip, config.learner.ppo.normalize_obs)
-    normalizer.stats.load_state_dict({k: state[f"obs_norm.{k}"] for k in ("mean", "var", "count")})
-    return policy, normalizer
 
 
 #: relative size of the perturbation that separates exact copies (see _break_ties)
@@ -119,7 +109,7 @@ def diversify(config: RunConfig, agents: list[dict[str, np.ndarray]], states: np
     _break_ties(policies, rng)
     parameters = [p for policy in policies for p in policy.parameters()]
     optimizer = torch.optim.Adam(parameters, lr=config.diversity.learning_rate)
-    project_log_std_after_steps(optimizer, *policies)  # max_log_std holds after each step (pdo/nets.py)
+    project_log_std_after_steps(optimizer, *policies)  # max_log_std holds after each step (pdo/agent/nets.py)
     div = config.diversity
 
     def draw() -> np.ndarray:
@@ -141,7 +131,7 @@ def diversify(config: RunConfig, agents: list[dict[str, np.ndarray]], states: np
     for agent, policy in zip(agents, policies, strict=True):
         updated = dict(agent)
         for name, tensor in policy.state_dict().items():
-            updated[f"policy.{name}"] = tensor.detach().numpy().copy()
+            updated[key(POLICY, name)] = tensor.detach().numpy().copy()
         new_states.append(updated)
     return PhaseResult(new_states, policies, normalizers, logdets, before, after, grad_norms, distance_before,
                        distance_after)

@@ -28,13 +28,14 @@ import numpy as np
 
 import pdo.envs  # noqa: F401  (registers the dogfight)
 from pdo import protocol
-from pdo.agent_schema import AgentSchema
+from pdo.agent.evaluation import evaluate_policy
+from pdo.agent.schema import AgentSchema
 from pdo.bus import Bus, RefusedError, TransportError
 from pdo.config import RunConfig
 from pdo.keys import RunKeys
-from pdo.learner.evaluation import evaluate_policy
 from pdo.process import run_worker, worker_arguments
 from pdo.protocol import AgentSubmission, DiversifierStatus, EliteInfo, SelectRequest
+from pdo.run_dir import RunDir
 from pdo.runlog import RunLog, read_rows
 from pdo.user_packages import load_user_packages
 from pdo.wiring import connect
@@ -55,8 +56,8 @@ class DiversifierWorker:
     def __init__(self, config: RunConfig, run_dir: Path, bus: Bus, stop: threading.Event,
                  deterministic_ids: bool = False) -> None:
         self.config, self.stop, self.deterministic_ids = config, stop, deterministic_ids
-        self.dir = run_dir / "diversifier"
-        self.dir.mkdir(parents=True, exist_ok=True)
+        self.paths = RunDir(run_dir).diversifier
+        self.paths.root.mkdir(parents=True, exist_ok=True)
         self.states = collections.deque(maxlen=config.diversity.state_buffer_size)
         self.ports = connect(bus, "diversifier", RunKeys(config.run_id))
         self.rng = np.random.default_rng(config.seed_for("diversifier"))
@@ -66,12 +67,11 @@ class DiversifierWorker:
         self.schema = AgentSchema.build(config, *self.spaces)
         self.phase = 0
         self.ledger = PhaseLedger()
-        rows = read_rows(self.dir / "phases.csv")
+        rows = read_rows(self.paths.phases)
         if rows:  # a restart goes on from where it was, owing no phase for rounds already answered
             self.phase, self.ledger.answered_due = int(rows[-1]["phase"]) + 1, int(rows[-1]["phases_due"])
         # TensorBoard: each phase's log-determinants, keyed by the round it answers
-        self.phases = RunLog(self.dir / "phases.csv", PHASES_CSV,
-                             self.dir / "tb" if config.logging.tensorboard else None)
+        self.phases = RunLog(self.paths.phases, PHASES_CSV, self.paths.tb if config.logging.tensorboard else None)
         self.stopped = False
         self.failed_phases = 0  # phases that raised (logged, their round skipped)
         self.last_status: DiversifierStatus | None = None  # the serial runner's metrics read it

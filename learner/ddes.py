@@ -114,7 +114,8 @@ class PriorPolicyBuffer:
     def add(self, policy: nn.Module, iteration: int, performance: float | None = None) -> PriorPolicy:
         """Store a frozen copy of ``policy`` (evicting the oldest when full) and return it."""
         if not hasattr(policy, "discrete"):
-            raise TypeError(f"expected a pdo.nets policy (with a 'discrete' attribute), got {type(policy).__name__}")
+            raise TypeError(f"expected a pdo.agent.nets policy (with a 'discrete' attribute), "
+                            f"got {type(policy).__name__}")
         if self._priors and bool(policy.discrete) != self.discrete:
             raise ValueError("cannot mix Gaussian and categorical policies in one buffer")
         if isinstance(iteration, bool) or not isinstance(iteration, int | np.integer):

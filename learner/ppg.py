@@ -14,8 +14,8 @@ import math
 
 import torch
 
+from pdo.agent.nets import project_log_std_after_steps
 from pdo.config import RunConfig
-from pdo.nets import project_log_std_after_steps
 
 from .batches import minibatches
 from .losses import ppg_aux_loss

@@ -17,16 +17,17 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from pdo.agent.evaluation import Evaluation, env_action, evaluate_policy
+from pdo.agent.nets import ValueNet, project_log_std_after_steps
+from pdo.agent.normalization import ObservationNormalizer, RewardScaler
+from pdo.agent.policy import build_policy
 from pdo.config import RunConfig
-from pdo.nets import CategoricalPolicy, GaussianPolicy, ValueNet, project_log_std_after_steps
 
 from .batches import minibatches
 from .compiled import CompiledOrEager
-from .evaluation import Evaluation, env_action, evaluate_policy
 from .gae import compute_gae
 from .gradients import clip_grad_norm
 from .losses import clipped_policy_loss, normalize_advantages, value_loss
-from .normalization import ObservationNormalizer, RewardScaler
 
 DIAGNOSTICS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")
 #: per iteration, the gradient norm of each term of the loss on one minibatch (PPOLearner._grad_norms)
@@ -49,16 +50,6 @@ def make_vector_env(config: RunConfig, num_envs: int, seed: int) -> gym.vector.S
     env = gym.vector.SyncVectorEnv(fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
     env.action_space.seed(seed)
     return env
-
-
-def build_policy(config: RunConfig, obs_space: gym.Space, action_space: gym.Space, aux_value: bool = False):
-    ppo = config.learner.ppo
-    obs_dim = int(np.prod(obs_space.shape))
-    if isinstance(action_space, gym.spaces.Discrete):
-        return CategoricalPolicy(obs_dim, int(action_space.n), ppo.hidden_sizes, ppo.activation, aux_value)
-    action_dim = int(np.prod(action_space.shape))
-    return GaussianPolicy(obs_dim, action_dim, ppo.hidden_sizes, ppo.activation, ppo.init_log_std, aux_value,
-                          ppo.max_log_std, ppo.state_std_range)
 
 
 @dataclass
@@ -100,7 +91,7 @@ class PPOLearner:
         # fused Adam: one kernel for all tensors; on CPU the per-tensor loop costs a fifth of the update
         self.optimizer = torch.optim.Adam(self._parameters, lr=ppo.learning_rate, eps=ppo.adam_eps, fused=True,
                                           weight_decay=ppo.weight_decay)
-        project_log_std_after_steps(self.optimizer, self.policy)  # max_log_std, after each step (pdo/nets.py)
+        project_log_std_after_steps(self.optimizer, self.policy)  # max_log_std, after each step (pdo/agent/nets.py)
         # the minibatch loss, through torch.compile when the config asks (learner/compiled.py)
         self._minibatch_loss = CompiledOrEager(self._ppo_loss, ppo.compile)
         self.obs_normalizer = ObservationNormalizer(obs_space.shape, ppo.obs_clip, ppo.normalize_obs)

@@ -6,7 +6,7 @@ Names: ``policy.*`` and ``value.*`` (network weights), ``<optimiser>.<param inde
 statistics, the running return included), ``counters.env_steps`` / ``counters.iteration``, and
 ``rng.numpy`` / ``rng.torch`` (uint8 bytes). The dict goes over the wire as
 :func:`pdo.protocol.tensor_dict` (msgpack) and to disk with :func:`save_checkpoint` (a safetensors
-file with the run's config in its metadata, :mod:`pdo.safetensors_io`); neither pickles.
+file with the run's config in its metadata, :mod:`pdo.agent.safetensors_io`); neither pickles.
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from pdo.safetensors_io import LEGACY_SUFFIX, SUFFIX, load_agent, save_agent
+from pdo.agent.layout import COUNTERS, OBS_NORM, POLICY, REWARD_NORM, RNG_NUMPY, RNG_TORCH, VALUE, key, section
+from pdo.agent.safetensors_io import LEGACY_SUFFIX, SUFFIX, load_agent, save_agent
 
 if TYPE_CHECKING:
     from pdo.config import RunConfig
@@ -52,29 +53,25 @@ def _restore_numpy_rng(rng: np.random.Generator, data: np.ndarray) -> None:
 def learner_state(learner: PPOLearner) -> dict[str, np.ndarray]:
     """Snapshot everything that defines the learner's future, as numpy arrays."""
     out: dict[str, np.ndarray] = {}
-    for prefix, module in (("policy", learner.policy), ("value", learner.value)):
+    for prefix, module in ((POLICY, learner.policy), (VALUE, learner.value)):
         for name, tensor in module.state_dict().items():
-            out[f"{prefix}.{name}"] = tensor.detach().cpu().numpy().copy()
+            out[key(prefix, name)] = tensor.detach().cpu().numpy().copy()
     for prefix, optimizer in learner.optimizers().items():
         optim = optimizer.state_dict()
         for index, slots in optim["state"].items():
-            for key, tensor in slots.items():
-                out[f"{prefix}.{index}.{key}"] = torch.as_tensor(tensor).detach().cpu().numpy().copy()
+            for slot, tensor in slots.items():
+                out[f"{prefix}.{index}.{slot}"] = torch.as_tensor(tensor).detach().cpu().numpy().copy()
         out[f"{prefix}.lr"] = np.array([group["lr"] for group in optim["param_groups"]], np.float64)
-    normalisers = (("obs_norm", learner.obs_normalizer.stats), ("reward_norm", learner.reward_scaler.stats))
+    normalisers = ((OBS_NORM, learner.obs_normalizer.stats), (REWARD_NORM, learner.reward_scaler.stats))
     for prefix, stats in normalisers:
-        for key, value in stats.state_dict().items():
-            out[f"{prefix}.{key}"] = np.asarray(value, np.float64)
-    out["reward_norm.returns"] = learner.reward_scaler.returns.copy()
-    out["counters.env_steps"] = np.array(learner.env_steps, np.int64)
-    out["counters.iteration"] = np.array(learner.iteration, np.int64)
-    out["rng.numpy"] = _numpy_rng_bytes(learner.rng)
-    out["rng.torch"] = torch.get_rng_state().numpy().copy()
+        for name, value in stats.state_dict().items():
+            out[key(prefix, name)] = np.asarray(value, np.float64)
+    out[key(REWARD_NORM, "returns")] = learner.reward_scaler.returns.copy()
+    out[key(COUNTERS, "env_steps")] = np.array(learner.env_steps, np.int64)
+    out[key(COUNTERS, "iteration")] = np.array(learner.iteration, np.int64)
+    out[RNG_NUMPY] = _numpy_rng_bytes(learner.rng)
+    out[RNG_TORCH] = torch.get_rng_state().numpy().copy()
     return out
-
-
-def _section(state: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:
-    return {k[len(prefix) + 1 :]: v for k, v in state.items() if k.startswith(prefix + ".")}
 
 
 def _flat_params(optim_state: dict) -> list[int]:
@@ -91,22 +88,22 @@ def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray], exploi
     Everything is validated against the learner's own shapes before anything changes, so a
     state from an incompatible network raises ValueError and leaves the learner untouched.
     """
-    policy = {k: torch.as_tensor(v) for k, v in _section(state, "policy").items()}
-    value = {k: torch.as_tensor(v) for k, v in _section(state, "value").items()}
+    policy = {k: torch.as_tensor(v) for k, v in section(state, POLICY).items()}
+    value = {k: torch.as_tensor(v) for k, v in section(state, VALUE).items()}
     for name, module, given in (("policy", learner.policy, policy), ("value", learner.value, value)):
         own = module.state_dict()
         if set(own) != set(given) or any(own[k].shape != given[k].shape for k in own):
             raise ValueError(f"the {name} tensors do not match this learner's network")
-    obs_norm = _section(state, "obs_norm")
+    obs_norm = section(state, OBS_NORM)
     if np.shape(obs_norm.get("mean")) != learner.obs_normalizer.stats.mean.shape:
         raise ValueError("the observation statistics do not match this learner's observations")
     optimizer_states = {}
     for prefix, optimizer in learner.optimizers().items():
         optim = optimizer.state_dict()
         slots: dict[int, dict[str, torch.Tensor]] = {}
-        for key, tensor in _section(state, prefix).items():
-            if key != "lr":
-                index, slot = key.split(".", 1)
+        for name, tensor in section(state, prefix).items():
+            if name != "lr":
+                index, slot = name.split(".", 1)
                 slots.setdefault(int(index), {})[slot] = torch.as_tensor(tensor).clone()
         if f"{prefix}.lr" not in state:
             raise ValueError(f"the state has no {prefix} optimiser")
@@ -118,31 +115,30 @@ def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray], exploi
         optim["state"] = slots
         optimizer_states[prefix] = optim
     learner.policy.load_state_dict(policy)
-    if hasattr(learner.policy, "project_log_std_"):  # an older state may sit above max_log_std (pdo/nets.py)
+    if hasattr(learner.policy, "project_log_std_"):  # an older state may sit above max_log_std (pdo/agent/nets.py)
         learner.policy.project_log_std_()
     learner.value.load_state_dict(value)
     for prefix, optimizer in learner.optimizers().items():
         optimizer.load_state_dict(optimizer_states[prefix])
     learner.obs_normalizer.stats.load_state_dict(obs_norm)
-    reward = _section(state, "reward_norm")
+    reward = section(state, REWARD_NORM)
     learner.reward_scaler.stats.load_state_dict({k: reward[k] for k in ("mean", "var", "count")})
     learner.reward_scaler.returns = np.asarray(reward["returns"], np.float64).copy()
     learner.state_replaced()  # data kept across iterations (PPG's auxiliary buffer) belongs to the old state
     if exploit:
         return
-    learner.env_steps = int(state["counters.env_steps"])
-    learner.iteration = int(state["counters.iteration"])
-    _restore_numpy_rng(learner.rng, state["rng.numpy"])
-    torch.set_rng_state(torch.as_tensor(state["rng.torch"], dtype=torch.uint8))
+    learner.env_steps = int(state[key(COUNTERS, "env_steps")])
+    learner.iteration = int(state[key(COUNTERS, "iteration")])
+    _restore_numpy_rng(learner.rng, state[RNG_NUMPY])
+    torch.set_rng_state(torch.as_tensor(state[RNG_TORCH], dtype=torch.uint8))
 
 
-def checkpoint_file(directory: str | Path, name: str) -> Path | None:
-    """The checkpoint ``name`` (``last``, ``best``) in ``directory``: ``NAME.safetensors``, else one
-    of the older ``NAME.pdoc`` (runs from before format 1), else None."""
-    for suffix in (SUFFIX, LEGACY_SUFFIX):
-        path = Path(directory) / f"{name}{suffix}"
-        if path.exists():
-            return path
+def checkpoint_file(path: str | Path) -> Path | None:
+    """The checkpoint at ``path`` (``NAME.safetensors``, as pdo/run_dir.py names it), else the older
+    ``NAME.pdoc`` beside it (runs from before format 1), else None."""
+    for candidate in (Path(path).with_suffix(SUFFIX), Path(path).with_suffix(LEGACY_SUFFIX)):
+        if candidate.exists():
+            return candidate
     return None
 
 
@@ -155,5 +151,5 @@ def save_checkpoint(state: dict[str, np.ndarray], path: str | Path, config: RunC
 
 def load_checkpoint(path: str | Path) -> dict[str, np.ndarray]:
     """A learner state from a checkpoint or an exported elite (an older ``.pdoc`` too); ValueError
-    (:class:`pdo.safetensors_io.AgentFileError`) with the reason for anything else."""
+    (:class:`pdo.agent.safetensors_io.AgentFileError`) with the reason for anything else."""
     return load_agent(path).state

@@ -25,6 +25,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from pdo.config import RunConfig
 from pdo.config_loader import save_config
 from pdo.plots import plot_learning_curve
+from pdo.run_dir import TrainDir
 from pdo.runlog import RunLog
 
 from .factory import make_learner
@@ -41,22 +42,23 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, console: Conso
     """Train one learner to its budget; returns the final evaluation and throughput."""
     console = console or Console()
     torch.set_num_threads(config.learner.torch_threads)
-    checkpoints = run_dir / "checkpoints"
-    last = checkpoint_file(checkpoints, "last")  # an older run's last.pdoc too
+    paths = TrainDir(run_dir)
+    checkpoints = paths.checkpoints
+    last = checkpoint_file(paths.last)  # an older run's last.pdoc too
     if last is not None and not resume:
         raise SystemExit(f"{run_dir} already holds a checkpoint: pass --resume, or choose another --run-dir")
     checkpoints.mkdir(parents=True, exist_ok=True)
-    save_config(config, run_dir / "config.yaml")
+    save_config(config, paths.config)
     learner = make_learner(config, config.seed_for("learner", 0))
     wall_offset, best = 0.0, -np.inf
     if resume:
         if last is None:
-            raise SystemExit(f"{run_dir} holds no checkpoint to resume (checkpoints/last.safetensors)")
+            raise SystemExit(f"{run_dir} holds no checkpoint to resume ({paths.last.relative_to(paths.root)})")
         state = load_checkpoint(last)
         wall_offset = float(state.pop(WALL_TIME_KEY, 0.0))
         load_learner_state(learner, state)
         console.print(f"resumed from {last} at {learner.env_steps} env steps")
-    logger = RunLog(run_dir / "metrics.csv", CSV_FIELDS, run_dir / "tb" if config.logging.tensorboard else None)
+    logger = RunLog(paths.metrics, CSV_FIELDS, paths.tb if config.logging.tensorboard else None)
     budget = config.budget.env_steps_per_learner
     started = time.perf_counter()
     first_steps = learner.env_steps
@@ -76,17 +78,17 @@ def train(config: RunConfig, run_dir: Path, resume: bool = False, console: Conso
             done = learner.env_steps >= budget
             if learner.iteration % config.learner.eval_interval == 0 or done:
                 evaluation = learner.evaluate()
-                best = _record(learner, evaluation, logger, checkpoints, wall_offset + elapsed, best)
+                best = _record(learner, evaluation, logger, paths, wall_offset + elapsed, best)
             last = f"eval {evaluation.fitness:.1f}" if evaluation else "eval -"
             progress.update(task, completed=learner.env_steps, status=f"{fps:.0f} steps/s  {last}")
     logger.close()
     learner.close()
-    plot_learning_curve(logger.path, run_dir / "learning_curve.png", title=config.run_id)
+    plot_learning_curve(logger.path, paths.learning_curve, title=config.run_id)
     return {"env_steps": learner.env_steps, "eval_return": evaluation.fitness if evaluation else None,
             "steps_per_s": (learner.env_steps - first_steps) / max(time.perf_counter() - started, 1e-9)}
 
 
-def _record(learner: PPOLearner, evaluation, logger: RunLog, checkpoints: Path, wall: float,
+def _record(learner: PPOLearner, evaluation, logger: RunLog, paths: TrainDir, wall: float,
             best: float) -> float:
     descriptor = "" if evaluation.descriptor is None else " ".join(f"{d:.4f}" for d in evaluation.descriptor)
     logger.write({
@@ -103,9 +105,9 @@ def _record(learner: PPOLearner, evaluation, logger: RunLog, checkpoints: Path, 
     state = learner_state(learner) | {WALL_TIME_KEY: np.array(wall)}
     descriptor = None if evaluation.descriptor is None else [float(d) for d in evaluation.descriptor]
     info = {"fitness": evaluation.fitness, "descriptor": descriptor, "step": learner.env_steps}
-    save_checkpoint(state, checkpoints / "last.safetensors", learner.config, info)
+    save_checkpoint(state, paths.last, learner.config, info)
     if evaluation.fitness > best:
-        save_checkpoint(state, checkpoints / "best.safetensors", learner.config, info)
+        save_checkpoint(state, paths.best, learner.config, info)
         best = evaluation.fitness
     return best
 
@@ -151,14 +153,6 @@ def command(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``pdo-train``, an alias: ``pdo train`` with ``argv``."""
-    import sys
-
-    from pdo.coordinator.cli import main as pdo
-
-    return pdo(["train", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+if __name__ == "__main__":  # the body of a `pdo` command: its parser, errors and aliases are the CLI's
+    raise SystemExit("run `pdo train` (or python -m pdo.coordinator.cli train): "
+                     "this module is that command's body")

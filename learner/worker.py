@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from pdo import protocol
-from pdo.agent_schema import AgentSchema
+from pdo.agent.layout import LOG_STD
+from pdo.agent.schema import AgentSchema
 from pdo.bus import Bus, RefusedError, TransportError
 from pdo.config import BANDIT_METHODS, RunConfig
 from pdo.files import DISK_WAIT_S, atomic_write_bytes
@@ -40,6 +41,7 @@ from pdo.protocol import (
     StateSample,
     SubmitReply,
 )
+from pdo.run_dir import RunDir
 from pdo.run_lock import RunLock
 from pdo.runlog import RunLog
 from pdo.user_packages import load_user_packages
@@ -79,8 +81,9 @@ class LearnerWorker:
                  deterministic_ids: bool = False) -> None:
         self.config, self.index = config, index
         self.deterministic_ids = deterministic_ids
-        self.dir = run_dir / "learners" / str(index)
-        self.pending = self.dir / "pending"
+        self.paths = RunDir(run_dir).learner(index)
+        self.dir = self.paths.root
+        self.pending = self.paths.pending
         self.pending.mkdir(parents=True, exist_ok=True)
         # a full disk: submissions whose pending file could not be written, the checkpoint still to
         # write (state, info), and what failed
@@ -90,20 +93,19 @@ class LearnerWorker:
         self._retrying: set[str] = set()  # submissions already logged as not stored (one line each)
         # one learner per index and run directory: a resumed run's learner waits for the killed
         # coordinator's to save its state and go (it stops after zenoh.coordinator_timeout_s)
-        self.lock = RunLock(self.dir / ".lock", f"learner {index}",
+        self.lock = RunLock(self.paths.lock, f"learner {index}",
                             wait_s=(config.zenoh.coordinator_timeout_s or 0.0) + GONE_GRACE_S + 30.0)
-        self.submissions = RunLog(self.dir / "submissions.csv", SUBMISSIONS)  # what became of each evaluated agent
+        self.submissions = RunLog(self.paths.submissions, SUBMISSIONS)  # what became of each evaluated agent
         # training times, for overlap checks; TensorBoard scalars keyed by env steps (as pdo train's)
-        self.progress = RunLog(self.dir / "progress.csv", PROGRESS,
-                               self.dir / "tb" if config.logging.tensorboard else None)
-        self.exploits = RunLog(self.dir / "exploits.csv", EXPLOITS)
+        self.progress = RunLog(self.paths.progress, PROGRESS, self.paths.tb if config.logging.tensorboard else None)
+        self.exploits = RunLog(self.paths.exploits, EXPLOITS)
         self.learner = make_learner(config, config.seed_for("learner", index))
         self.schema = AgentSchema.build(config, self.learner.envs.single_observation_space,
                                         self.learner.envs.single_action_space)
         self.fitness: float | None = None
         self.from_archive = False  # a late joiner that started from an archive sample
         self.stopped = False  # told to stop by the coordinator
-        checkpoint = checkpoint_file(self.dir, "last")  # an older run's last.pdoc too
+        checkpoint = checkpoint_file(self.paths.checkpoint)  # an older run's last.pdoc too
         self.restarted = checkpoint is not None
         if checkpoint is not None:
             load_learner_state(self.learner, load_checkpoint(checkpoint))
@@ -323,7 +325,7 @@ class LearnerWorker:
         if self._checkpoint_due is not None:
             state, info = self._checkpoint_due
             try:
-                save_checkpoint(state, self.dir / "last.safetensors", self.config, info)
+                save_checkpoint(state, self.paths.checkpoint, self.config, info)
             except OSError as exc:
                 self._cannot_write("checkpoint", exc)
                 return
@@ -403,7 +405,7 @@ class LearnerWorker:
         """A refused or unreadable submission: out of the retry queue, kept in refused/ for a look."""
         self.unsaved.pop(name, None)
         self._retrying.discard(name)
-        target = self.dir / "refused" / f"{name}.msg"
+        target = self.paths.refused / f"{name}.msg"
         try:
             target.parent.mkdir(exist_ok=True)
             if path is not None:
@@ -415,7 +417,7 @@ class LearnerWorker:
 
     def _record_outcome(self, submission: AgentSubmission, reply: SubmitReply) -> None:
         info = submission.info
-        log_std = submission.state.get("policy.log_std")  # absent for a discrete policy
+        log_std = submission.state.get(LOG_STD)  # absent for a discrete policy
         self.submissions.write({"id": info.id, "env_steps": info.step, "fitness": f"{info.fitness:.6f}",
                                 "inserted": int(reply.inserted), "cell": reply.cell,
                                 "log_std": None if log_std is None else f"{float(log_std.to_numpy().mean()):.6f}"})

@@ -45,6 +45,7 @@ import zenoh
 from .config import BANDIT_METHODS, RunConfig
 from .files import atomic_write_bytes
 from .keys import ANY_RUN_STATUS, RunKeys
+from .run_dir import RunDir
 from .transport import Login, RouterAccess
 from .wiring import WIRING, Port
 
@@ -58,10 +59,6 @@ RELAYS = ("joiner", "router")
 #: what a router identity may relay, in both directions: every kind of message on the run's own keys
 RELAYED = ("put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
            "declare_liveliness_subscriber", "liveliness_query")
-ACCESS_DIR = "access"
-CREDENTIALS = f"{ACCESS_DIR}/credentials.json"  # run id and every identity's password (0600)
-DICTIONARY = f"{ACCESS_DIR}/usrpwd.txt"  # the router's usrpwd dictionary_file (0600)
-ACL_FILE = f"{ACCESS_DIR}/acl.json"  # what the router enforces, for reading
 ANY = "*"  # the learner index of a certificate's identity: any learner
 #: the queries a viewer may send: these ports, asked instead of served (the bare keys: the archive gives
 #: them one shared queue; the roles ask on keys naming themselves, archive/select/<role>/<i>, each granted
@@ -217,7 +214,8 @@ def prepare(config: RunConfig, run_dir: Path, remote_workers: bool = False,
     not get back in, and a router without a dictionary refuses clients that offer credentials.
     ``shared_run_dir``: the workers of other hosts read their credentials from ``run_dir`` (a
     filesystem they share: a Slurm job's), so per-run users work for them too."""
-    directory = run_dir / ACCESS_DIR
+    paths = RunDir(run_dir)
+    directory = paths.access
     shutil.rmtree(directory, ignore_errors=True)
     mode = "off" if not config.zenoh.access_control else "certs" if config.zenoh.config_file else (
         "off" if remote_workers and not shared_run_dir else "users")
@@ -229,13 +227,13 @@ def prepare(config: RunConfig, run_dir: Path, remote_workers: bool = False,
     directory.mkdir(mode=0o700)
     os.chmod(directory, 0o700)  # whatever the umask
     acl = access_control(config, relays=shared_run_dir)
-    _write_private(run_dir / ACL_FILE, json.dumps(acl, indent=1))
+    _write_private(paths.acl, json.dumps(acl, indent=1))
     if mode == "certs":  # the user's Zenoh file authenticates (mutual TLS): subjects by common name
         return RouterAccess(acl)
     issued = credentials(config, relays=shared_run_dir)
-    _write_private(run_dir / DICTIONARY, "".join(f"{user}:{pw}\n" for user, pw in issued["users"].items()))
-    _write_private(run_dir / CREDENTIALS, json.dumps(issued, indent=1))
-    return RouterAccess(acl, (run_dir / DICTIONARY).resolve())
+    _write_private(paths.dictionary, "".join(f"{user}:{pw}\n" for user, pw in issued["users"].items()))
+    _write_private(paths.credentials, json.dumps(issued, indent=1))
+    return RouterAccess(acl, paths.dictionary.resolve())
 
 
 def load_login(path: Path, role: str, index: int = 0) -> Login:
@@ -249,5 +247,5 @@ def load_login(path: Path, role: str, index: int = 0) -> Login:
 
 def login(run_dir: Path, role: str, index: int = 0) -> Login | None:
     """A worker's credentials from its run directory; None when the run has none (no generated ACL)."""
-    path = Path(run_dir) / CREDENTIALS
+    path = RunDir(run_dir).credentials
     return load_login(path, role, index) if path.exists() else None

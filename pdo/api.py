@@ -21,31 +21,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 from .config import BANDIT_METHODS, RunConfig
-from .config_loader import config_from_mapping, load_config
+from .config_loader import load_config, resolve_config
+from .run_dir import CONFIG, RunDir
 from .runlog import read_rows
-from .summary import SUMMARY_FILE, Summary
+from .summary import Summary
 
 if TYPE_CHECKING:
     from pdo.archive_service import Archive
 
 Mode = Literal["processes", "serial"]
 MODES: tuple[str, ...] = ("processes", "serial")
-
-
-def resolve_config(config: RunConfig | str | Path | dict | None = None, overrides: Sequence[str] = ()) -> RunConfig:
-    """A RunConfig from a file, a mapping, a RunConfig, or None (the embedded default), with ``--set`` overrides."""
-    from .config_loader import apply_overrides
-
-    if isinstance(config, (str, Path)):
-        return load_config(config, list(overrides))
-    if config is None:
-        from pdo.coordinator.defaults import default_config
-
-        config, source = default_config(), "embedded default"
-    else:
-        source = "mapping" if isinstance(config, dict) else "RunConfig"
-    mapping = config.model_dump(mode="json") if isinstance(config, RunConfig) else dict(config)
-    return config_from_mapping(apply_overrides(mapping, list(overrides)), source=source)
 
 
 def run(config: RunConfig | str | Path | dict | None = None, mode: Mode = "processes", *,
@@ -105,11 +90,11 @@ def load_run(run_dir: str | Path) -> RunRecord:
     """Read a finished (or interrupted) run: the archive as its snapshot plus journal say, and the CSVs."""
     from pdo.archive_service.book import ArchiveBook
 
-    directory = Path(run_dir)
-    if not (directory / "config.yaml").exists():
-        raise FileNotFoundError(f"{directory} is not a run directory (no config.yaml)")
-    config = load_config(directory / "config.yaml")
-    summary = Summary.load(directory) if (directory / SUMMARY_FILE).exists() else None
-    archive = ArchiveBook.read(config.archive, directory / "archive") if (directory / "archive").exists() else None
-    return RunRecord(run_dir=directory, config=config, summary=summary, archive=archive,
-                     metrics=read_rows(directory / "metrics.csv"), rounds=read_rows(directory / "rounds.csv"))
+    paths = RunDir(run_dir)
+    if not paths.is_run():
+        raise FileNotFoundError(f"{paths.root} is not a run directory (no {CONFIG})")
+    config = load_config(paths.config)
+    summary = Summary.load(paths.root) if paths.summary.exists() else None
+    archive = ArchiveBook.read(config.archive, paths.archive) if paths.archive.exists() else None
+    return RunRecord(run_dir=paths.root, config=config, summary=summary, archive=archive,
+                     metrics=read_rows(paths.metrics), rounds=read_rows(paths.rounds))

@@ -8,7 +8,7 @@ value replaces). Errors name the file and the dotted path of every offending fie
 from __future__ import annotations
 
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -117,6 +117,20 @@ def load_config(path: str | Path, overrides: Iterable[str] = ()) -> RunConfig:
     """Load, merge ``extends`` parents, apply overrides and validate a run config file."""
     data = apply_overrides(resolve_file(path), overrides)
     return config_from_mapping(data, source=str(path))
+
+
+def resolve_config(config: RunConfig | str | Path | dict | None = None, overrides: Sequence[str] = ()) -> RunConfig:
+    """A RunConfig from a file, a mapping, a RunConfig, or None (the embedded default), with ``--set`` overrides."""
+    if isinstance(config, (str, Path)):
+        return load_config(config, list(overrides))
+    if config is None:
+        from .defaults import default_config
+
+        config, source = default_config(), "embedded default"
+    else:
+        source = "mapping" if isinstance(config, dict) else "RunConfig"
+    mapping = config.model_dump(mode="json") if isinstance(config, RunConfig) else dict(config)
+    return config_from_mapping(apply_overrides(mapping, list(overrides)), source=source)
 
 
 def dump_config(config: RunConfig) -> str:

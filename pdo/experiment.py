@@ -28,11 +28,10 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from .config import BANDIT_METHODS, RunConfig, StrictModel
 from .config_loader import ConfigError, format_validation_error, load_config
-from .summary import SUMMARY_FILE, Summary
+from .run_dir import ExperimentDir, RunDir
+from .summary import Summary
 from .user_packages import check_task
 
-PLAN_FILE = "plan.json"  # the expanded matrix, written when an experiment starts; `pdo report` reads it
-RUNS_DIR = "runs"
 _NAME = r"^[A-Za-z0-9_.-]+$"
 
 
@@ -137,9 +136,9 @@ class Plan:
 
     @classmethod
     def read(cls, experiment_dir: Path) -> Plan:
-        path = Path(experiment_dir) / PLAN_FILE
+        path = ExperimentDir(experiment_dir).plan
         if not path.exists():
-            raise FileNotFoundError(f"{experiment_dir} is not an experiment folder (no {PLAN_FILE})")
+            raise FileNotFoundError(f"{experiment_dir} is not an experiment folder (no {path.name})")
         return cls.from_json(path.read_text())
 
 
@@ -187,14 +186,14 @@ RunState = Literal["pending", "partial", "done"]
 
 
 def run_dir(experiment_dir: Path, run: PlannedRun) -> Path:
-    return Path(experiment_dir) / RUNS_DIR / run.name
+    return ExperimentDir(experiment_dir).run(run.name).root
 
 
 def run_state(directory: Path) -> RunState:
     """done: its summary says every learner reached the budget; partial: started, not done."""
-    if not (directory / "config.yaml").exists():
+    if not RunDir(directory).is_run():
         return "pending"
-    if (directory / SUMMARY_FILE).exists():
+    if RunDir(directory).summary.exists():
         try:
             if Summary.load(directory).complete:
                 return "done"
@@ -205,7 +204,7 @@ def run_state(directory: Path) -> RunState:
 
 def can_resume(directory: Path, mode: str) -> bool:
     """A partial processes-mode run continues from its checkpoints; serial runs start again."""
-    return mode == "processes" and (directory / "rounds.csv").exists()
+    return mode == "processes" and RunDir(directory).rounds.exists()
 
 
 def jobs_for(cores: int, cores_per_run: int, runs: int) -> int:

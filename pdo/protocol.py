@@ -191,14 +191,11 @@ class EliteListing(Message):
     elites: list[EliteInfo] = Field(default_factory=list)
 
 
-#: tensor-name prefixes of the part of an agent the diversity phase reads and changes
-POLICY_PARTS = ("policy.", "obs_norm.")
-
 
 class SelectRequest(Message):
     """Read agents: ``sample`` (exploitation), ``top`` or ``clustered`` (the diversifier).
 
-    ``parts``: ``full`` states, only the ``policy`` part (:data:`POLICY_PARTS`), or ``info``
+    ``parts``: ``full`` states, only the ``policy`` part (``pdo.agent.layout.POLICY_PREFIXES``), or ``info``
     (ids and fitness, no tensors). ``clusters``: for ``clustered``, the number of k-means
     clusters (default ``k``); with fewer places than clusters, ``k`` of the cluster bests are
     drawn uniformly."""

@@ -12,8 +12,6 @@ import os
 import time
 from pathlib import Path
 
-COORDINATOR_LOCK = ".coordinator.lock"  # in a run directory: held by its pdo run (either mode)
-
 
 class RunDirLocked(RuntimeError):
     """Another live process holds this run directory's lock."""

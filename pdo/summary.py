@@ -15,12 +15,12 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from .files import atomic_write_bytes
 from .protocol import ArchiveStatsReply
+from .run_dir import RunDir
 
 if TYPE_CHECKING:
     from .config import RunConfig
 
 log = logging.getLogger(__name__)
-SUMMARY_FILE = "summary.json"
 #: distributions whose versions a summary records (what decides the numbers a run produces)
 VERSIONED = ("pdo", "torch", "numpy", "gymnasium", "mujoco", "jsbsim", "eclipse-zenoh", "msgpack", "pydantic")
 # fields that name where a run lives, not what it computes: two runs that differ only here share a hash
@@ -84,7 +84,7 @@ class Summary(BaseModel):
                    versions=package_versions(), **fields)
 
     def save(self, run_dir: Path) -> Path:
-        path = Path(run_dir) / SUMMARY_FILE
+        path = RunDir(run_dir).summary
         # atomic: an experiment runner takes a present summary.json as a finished run
         atomic_write_bytes(path, (json.dumps(self.model_dump(mode="json"), indent=2) + "\n").encode())
         return path
@@ -98,7 +98,7 @@ class Summary(BaseModel):
             except OSError as exc:
                 last = attempt == attempts
                 log.log(logging.ERROR if last else logging.WARNING, "%s not written (try %d of %d): %s%s",
-                        Path(run_dir) / SUMMARY_FILE, attempt, attempts, exc,
+                        RunDir(run_dir).summary, attempt, attempts, exc,
                         "; the run's summary is only in this output" if last else f"; again in {wait_s:g} s")
                 if not last:
                     time.sleep(wait_s)
@@ -106,4 +106,4 @@ class Summary(BaseModel):
 
     @classmethod
     def load(cls, run_dir: Path) -> Summary:
-        return cls.model_validate_json((Path(run_dir) / SUMMARY_FILE).read_text())
+        return cls.model_validate_json(RunDir(run_dir).summary.read_text())

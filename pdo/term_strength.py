@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import torch
 
+from .agent.nets import GaussianPolicy
 from .joint_diversity import joint_output_gradients
-from .nets import GaussianPolicy
 
 
 def ratio_floor(batch_size: int, minibatch_size: int, update_epochs: int, eval_interval: int) -> float:

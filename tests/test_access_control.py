@@ -21,6 +21,7 @@ from pdo.config_loader import load_config
 from pdo.coordinator import cli
 from pdo.keys import RunKeys
 from pdo.protocol import ArchiveStatsReply, Command, LearnerStatus
+from pdo.run_dir import RunDir
 from pdo.transport import TransportError, open_client, open_router, request_json
 from pdo.wiring import WIRING
 
@@ -75,18 +76,19 @@ def test_the_acl_gives_each_role_its_own_keys_only():
 def test_the_credentials_are_private_fresh_and_gone_when_access_control_is_off(tmp_path):
     config = load_config(SMOKE, ["max_population=3"])
     first = access.prepare(config, tmp_path)
-    creds = json.loads((tmp_path / access.CREDENTIALS).read_text())
+    creds = json.loads(RunDir(tmp_path).credentials.read_text())
     assert set(creds["users"]) == {"learner-0", "learner-1", "learner-2", "diversifier", "archive", "coordinator",
                                    "viewer"}
     assert first.dictionary_file.read_text().splitlines() == [f"{u}:{p}" for u, p in creds["users"].items()]
-    assert stat.S_IMODE((tmp_path / access.ACCESS_DIR).stat().st_mode) == 0o700
-    for name in (access.CREDENTIALS, access.DICTIONARY, access.ACL_FILE):
-        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o600
+    assert stat.S_IMODE(RunDir(tmp_path).access.stat().st_mode) == 0o700
+    paths = RunDir(tmp_path)
+    for path in (paths.credentials, paths.dictionary, paths.acl):
+        assert stat.S_IMODE(path.stat().st_mode) == 0o600
     access.prepare(config, tmp_path)
     assert access.login(tmp_path, "viewer") != ("viewer", creds["users"]["viewer"])  # a new password each start
     assert access.prepare(config.model_copy(update={"zenoh": config.zenoh.model_copy(
         update={"access_control": False})}), tmp_path) is None
-    assert not (tmp_path / access.ACCESS_DIR).exists() and access.login(tmp_path, "viewer") is None
+    assert not RunDir(tmp_path).access.exists() and access.login(tmp_path, "viewer") is None
 
 
 @pytest.fixture
@@ -185,7 +187,7 @@ def test_over_tls_each_roles_certificate_is_its_identity(tmp_path, free_port, mo
     config = load_config(SMOKE, [f"zenoh.listen=[{endpoint[0]}]", f"zenoh.config_file={files / 'router.json5'}"])
     (tmp_path / "run").mkdir()
     router_access = access.prepare(config, tmp_path / "run")
-    assert router_access.dictionary_file is None and not (tmp_path / "run" / access.CREDENTIALS).exists()
+    assert router_access.dictionary_file is None and not (RunDir(tmp_path / "run").credentials).exists()
     keys, sessions = RunKeys(config.run_id), [open_router(config.zenoh, router_access)]
 
     def client(role: str) -> zenoh.Session:
@@ -222,7 +224,7 @@ def test_a_run_with_its_generated_credentials_fills_its_archive_and_pdo_status_r
         overrides=["budget.env_steps_per_learner=256", f"zenoh.listen=[{endpoint}]"])))
     thread.start()
     try:
-        assert _until(lambda: (tmp_path / access.CREDENTIALS).exists(), 30.0)
+        assert _until(lambda: RunDir(tmp_path).credentials.exists(), 30.0)
         assert _until(lambda: status("--run-dir", str(tmp_path)) == 0, 30.0)  # the run's viewer reads its status
         assert json.loads(capsys.readouterr().out)["run_id"] == "smoke-pendulum"
         assert status() == 1  # without the credentials: refused

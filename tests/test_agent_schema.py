@@ -1,4 +1,4 @@
-"""The torch-free agent schema (pdo/agent_schema.py) against the real networks and learners: for
+"""The torch-free agent schema (pdo/agent/schema.py) against the real networks and learners: for
 every run config under configs/, the names, shapes and dtypes of ``state_dict`` and the order of
 ``parameters()`` (which the optimiser slots are indexed by)."""
 
@@ -10,12 +10,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from pdo.agent_schema import AgentSchema
+from pdo.agent.nets import ValueNet
+from pdo.agent.policy import build_policy
+from pdo.agent.schema import AgentSchema
 from pdo.config_loader import load_config
 from pdo.learner.factory import make_learner
-from pdo.learner.ppo import build_policy
 from pdo.learner.state import learner_state
-from pdo.nets import ValueNet
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted(p for folder in ("smoke", "dogfight", "mujoco")
@@ -75,7 +75,7 @@ def test_a_trained_learners_state_passes_the_schema_exactly(name, sets):
 
 def test_the_archive_and_the_coordinator_start_without_torch(tmp_path):
     code = ("import sys, pdo.archive_service.worker, pdo.coordinator.run, pdo.coordinator.cli\n"
-            "from pdo.agent_schema import AgentSchema\nfrom pdo.config import RunConfig\n"
+            "from pdo.agent.schema import AgentSchema\nfrom pdo.config import RunConfig\n"
             "AgentSchema.for_run(RunConfig())\nprint(sorted(m for m in ('torch', 'matplotlib') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr

@@ -1,13 +1,13 @@
-"""An agent's values are checked for sense, not only its layout (pdo/agent_sense.py; issue 29,
+"""An agent's values are checked for sense, not only its layout (pdo/agent/sense.py; issue 29,
 item 2). The roles skipping such agents: tests/test_roles_local.py."""
 
 import numpy as np
 import pytest
 
-from pdo.agent_schema import AgentSchema
-from pdo.agent_sense import check_values
+from pdo.agent.normalization import RunningMeanStd
+from pdo.agent.schema import AgentSchema
+from pdo.agent.sense import check_values
 from pdo.config import RunConfig
-from pdo.learner.normalization import RunningMeanStd
 from pdo.protocol import tensor_dict
 
 SCHEMA = AgentSchema.for_run(RunConfig())

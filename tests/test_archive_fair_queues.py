@@ -13,7 +13,7 @@ import pytest
 import zenoh
 
 from pdo import access, protocol
-from pdo.agent_schema import AgentSchema
+from pdo.agent.schema import AgentSchema
 from pdo.archive_service.book import ArchiveBook
 from pdo.archive_service.service import ArchiveService
 from pdo.bus import RefusedError, TransportError, decode_any

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pdo import codec, protocol
-from pdo.agent_schema import AgentSchema
+from pdo.agent.schema import AgentSchema
 from pdo.archive_service.book import ArchiveBook
 from pdo.archive_service.priority import PriorityArchive
 from pdo.archive_service.service import ArchiveService

@@ -21,8 +21,9 @@ from pdo.archive_service.book import ArchiveBook
 from pdo.bus import TransportError
 from pdo.config_loader import load_config
 from pdo.coordinator import cli, live_archive
-from pdo.coordinator.live_archive import LIVE_PNG, heading
+from pdo.coordinator.live_archive import heading
 from pdo.protocol import EliteInfo, EliteListing
+from pdo.run_dir import ARCHIVE_LIVE_PNG as LIVE_PNG
 from pdo.runlog import read_rows
 
 SMOKE = Path(__file__).resolve().parents[1] / "configs" / "smoke" / "pdo-pendulum.yaml"

@@ -7,7 +7,7 @@ import time
 import pytest
 
 from pdo import protocol
-from pdo.agent_schema import AgentSchema
+from pdo.agent.schema import AgentSchema
 from pdo.archive_service.service import serve_archive
 from pdo.config import RunConfig
 from pdo.keys import RunKeys

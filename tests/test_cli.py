@@ -17,7 +17,7 @@ from pdo import cli_args
 from pdo.config import RunConfig
 from pdo.config_loader import load_config
 from pdo.coordinator import cli, supervisor
-from pdo.coordinator.defaults import default_config
+from pdo.defaults import default_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
@@ -214,13 +214,13 @@ def test_the_config_arguments_are_parsed_in_one_place(tmp_path):
 
 
 def test_demo_takes_the_config_positionally_and_by_its_old_option(monkeypatch):
-    from pdo.diversifier import demo
+    from pdo.coordinator import demo
 
     seen = []
     monkeypatch.setattr(demo, "run_demo", lambda config, console: seen.append(config) or
                         {"logdet_start": 0.0, "logdet_end": 1.0, "inserted": 0.0})
     assert cli.main(["demo", str(SMOKE), "--set", "population=3"]) == 0
-    assert demo.main(["--config", str(SMOKE)]) == 0
+    assert cli.demo_alias(["--config", str(SMOKE)]) == 0
     assert cli.main(["demo", "--env", "Pendulum-v1", "--population", "4", "--steps", "7"]) == 0
     assert [(c.run_id, c.population) for c in seen] == [("smoke-pendulum", 3), ("smoke-pendulum", 2), ("demo", 4)]
     assert (seen[2].env.id, seen[2].diversity.epochs) == ("Pendulum-v1", 7)

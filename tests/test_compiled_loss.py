@@ -85,7 +85,7 @@ def test_an_error_of_the_function_itself_still_surfaces():
 
 
 def test_the_compiled_loss_reads_the_raw_log_std_with_no_clamp_on_it():
-    """max_log_std is a projection after the optimiser step (pdo/nets.py), so the graph torch.compile
+    """max_log_std is a projection after the optimiser step (pdo/agent/nets.py), so the graph torch.compile
     captures of the minibatch loss uses the log-std parameter as it is: no clamp (which would zero
     its gradient at the bound) among the parameter's direct users. Captured with a backend that only
     records the graph, so it needs no C++ compiler."""

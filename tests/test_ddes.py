@@ -7,6 +7,7 @@ import pytest
 import torch
 from torch.distributions import Categorical, Normal, kl_divergence
 
+from pdo.agent.nets import CategoricalPolicy, GaussianPolicy
 from pdo.learner.ddes import (
     DistanceBasedAlpha,
     PerformanceBasedAlpha,
@@ -16,7 +17,6 @@ from pdo.learner.ddes import (
     gaussian_kl,
     policy_distance,
 )
-from pdo.nets import CategoricalPolicy, GaussianPolicy
 
 
 def _jitter(policy: torch.nn.Module, scale: float, seed: int) -> torch.nn.Module:
@@ -265,7 +265,7 @@ def test_bad_buffer_and_schedule_input_is_refused():
         buffer.add(_categorical(0), 4)
     with pytest.raises(ValueError, match="performance must be finite"):
         buffer.add(_gaussian(0), 4, performance=float("inf"))
-    with pytest.raises(TypeError, match=r"pdo\.nets policy"):
+    with pytest.raises(TypeError, match=r"pdo\.agent\.nets policy"):
         buffer.add(torch.nn.Linear(3, 2), 4)
     with pytest.raises(ValueError, match="without a performance"):
         buffer.performances()

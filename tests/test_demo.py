@@ -9,16 +9,17 @@ import numpy as np
 import torch
 from rich.console import Console
 
+from pdo.agent.nets import population_outputs
+from pdo.agent.policy import policy_from_state
 from pdo.config_loader import apply_overrides, config_from_mapping
-from pdo.diversifier import demo
-from pdo.diversifier.phase import _kernel, policy_from_state
+from pdo.coordinator import demo
+from pdo.diversifier.phase import _kernel
 from pdo.diversity import surrogate_logdet
-from pdo.nets import population_outputs
 
 
 def test_demo_entry_point_runs_a_diversity_phase():
-    # the module's own main: the `pdo-demo` alias, which runs `pdo demo`
-    command = [sys.executable, "-m", "pdo.diversifier.demo", "--env", "Pendulum-v1", "--population", "3",
+    # `python -m pdo.coordinator.demo`: the `pdo-demo` alias, which runs `pdo demo`
+    command = [sys.executable, "-m", "pdo.coordinator.demo", "--env", "Pendulum-v1", "--population", "3",
                "--steps", "10", "--set", "diversity.learning_rate=0.01"]
     result = subprocess.run(command, capture_output=True, text=True, timeout=300, env=dict(os.environ, COLUMNS="160"))
     assert result.returncode == 0, result.stdout + result.stderr

@@ -54,7 +54,7 @@ def test_kernel_must_fit_the_action_space():
 
 
 def test_a_phase_keeps_a_bounded_log_std_at_or_below_its_bound():
-    """max_log_std is a projection after each step (pdo/nets.py): an agent loaded with a log std
+    """max_log_std is a projection after each step (pdo/agent/nets.py): an agent loaded with a log std
     above the bound starts at it, and the phase's Adam steps (include_std: the kernel reads the
     stds) never leave the policies above it."""
     config = RunConfig(method="pdo", population=2, env={"id": "Pendulum-v1", "num_envs": 2, "eval_episodes": 1},

@@ -12,6 +12,7 @@ from hypothesis.extra.numpy import arrays
 from scipy.linalg import sqrtm
 from scipy.spatial.distance import jensenshannon
 
+from pdo.agent.nets import GaussianPolicy, population_outputs
 from pdo.config import RunConfig
 from pdo.diversifier.phase import diversify
 from pdo.diversity import (
@@ -27,7 +28,6 @@ from pdo.diversity import (
 )
 from pdo.learner.ppo import PPOLearner
 from pdo.learner.state import learner_state
-from pdo.nets import GaussianPolicy, population_outputs
 
 
 def _simplex(rng, *shape):

@@ -9,11 +9,11 @@ import pytest
 import torch
 
 import pdo.envs  # noqa: F401  (registers pdo/Dogfight-v0)
+from pdo.agent import evaluation
+from pdo.agent.evaluation import evaluate_policy
+from pdo.agent.normalization import ObservationNormalizer
+from pdo.agent.policy import build_policy
 from pdo.config import RunConfig
-from pdo.learner import evaluation
-from pdo.learner.evaluation import evaluate_policy
-from pdo.learner.normalization import ObservationNormalizer
-from pdo.learner.ppo import build_policy
 
 CASES = {  # env id, kwargs, descriptor: short episodes of different lengths where the env allows
     "hopper": ("Hopper-v5", {}, "mean_action"),
@@ -94,7 +94,7 @@ def test_envs_are_closed_even_when_an_episode_raises(monkeypatch):
 
 
 def test_episode_counters_average_the_integer_counts_that_every_final_info_holds():
-    from pdo.learner.evaluation import episode_counters
+    from pdo.agent.evaluation import episode_counters
 
     infos = [{"red_lock_count": 3, "blue_lock_count": 10, "red_locks_blue": True, "range_m": 5.0, "x_count": 1.5},
              {"red_lock_count": 0, "blue_lock_count": 4, "red_locks_blue": False, "range_m": 2.0, "x_count": 2.5,

@@ -30,8 +30,10 @@ from pdo.coordinator.run import Coordinator
 from pdo.keys import RunKeys
 from pdo.learner.state import load_checkpoint
 from pdo.learner.worker import LearnerWorker
+from pdo.run_dir import SUMMARY as SUMMARY_FILE
+from pdo.run_dir import RunDir
 from pdo.runlog import RunLog, read_rows
-from pdo.summary import SUMMARY_FILE, Summary
+from pdo.summary import Summary
 from pdo.transport import TransportError, open_client, request_json
 from pdo.wiring import connect
 
@@ -216,7 +218,7 @@ def _viewer(run_dir: Path, port: int, deadline_s: float = 300.0) -> zenoh.Sessio
     deadline = time.monotonic() + deadline_s
     while True:
         try:
-            login = access.load_login(run_dir / access.CREDENTIALS, "viewer")
+            login = access.load_login(RunDir(run_dir).credentials, "viewer")
             return open_client(ZenohConfig(), [f"tcp/127.0.0.1:{port}"], login)
         except (OSError, ValueError, zenoh.ZError):
             if time.monotonic() > deadline:
@@ -305,7 +307,7 @@ def test_the_archive_answers_not_stored_when_its_recovery_snapshot_cannot_be_wri
     aside: reloading what the disk holds then tried to fold it into a snapshot, which raised again, and
     the senders got 'internal error: OSError' (the learners kept retrying only by chance). Now the
     batch is answered 'not stored', the set-aside journal stays for the next snapshot, nothing is lost."""
-    from pdo.agent_schema import AgentSchema
+    from pdo.agent.schema import AgentSchema
     from pdo.archive_service.book import PREVIOUS_JOURNAL_NAME, ArchiveBook
     from pdo.protocol import AgentSubmission, EliteInfo, ErrorReply, SubmitReply, tensor_dict
 

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from rich.console import Console
 
 from pdo import codec, protocol
-from pdo.agent_schema import AgentSchema
+from pdo.agent.schema import AgentSchema
 from pdo.archive_service.service import serve_archive
 from pdo.config import ZenohConfig
 from pdo.config_loader import load_config

@@ -12,7 +12,7 @@ import pytest
 from rich.console import Console
 
 from pdo import access, protocol
-from pdo.agent_schema import AgentSchema
+from pdo.agent.schema import AgentSchema
 from pdo.archive_service.service import serve_archive
 from pdo.bus import RefusedError, TransportError
 from pdo.config_loader import load_config

@@ -5,9 +5,9 @@ import math
 import pytest
 import torch
 
+from pdo.agent.nets import CategoricalPolicy, GaussianPolicy
 from pdo.diversity import population_kernel, surrogate_det
 from pdo.joint_diversity import apply_output_gradient, joint_output_gradients
-from pdo.nets import CategoricalPolicy, GaussianPolicy
 
 BETA, WEIGHT = 0.99, 0.5
 

@@ -1,18 +1,22 @@
-"""The package layout: role folders import under the pdo namespace; pure modules use no transport."""
+"""The package layout: role folders import under the pdo namespace; pure modules use no transport;
+the import-linter contracts of pyproject.toml (the layers) hold."""
 
 import ast
+import os
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SHELLS = {"service.py", "worker.py", "run.py", "serial.py", "cli.py", "supervisor.py", "train.py", "replay.py",
           "lockstep_hub.py", "experiment.py", "router.py", "slurm_launcher.py", "worker_command.py"}
 PURE_FILES = [
-    *(ROOT / "pdo" / f for f in ("config.py", "config_loader.py", "diversity.py", "nets.py", "codec.py",
+    *(ROOT / "pdo" / f for f in ("config.py", "config_loader.py", "diversity.py", "codec.py",
                                   "protocol.py", "keys.py", "files.py", "plots.py", "lockstep.py", "bandits.py",
                                   "joint_diversity.py", "experiment.py", "summary.py",
-                                  "wire_tensor.py")),
+                                  "wire_tensor.py", "run_dir.py", "defaults.py")),
+    *(p for p in sorted((ROOT / "pdo" / "agent").glob("*.py"))),
     *(p for folder in ("archive_service", "learner", "diversifier", "coordinator", "envs", "envs/dogfight")
       for p in sorted((ROOT / folder).glob("*.py")) if p.name not in SHELLS),
 ]
@@ -49,3 +53,38 @@ def test_role_packages_import_from_any_directory_without_loading_zenoh(tmp_path)
         "print(pdo.learner.__name__, 'zenoh' in sys.modules)"
     )
     assert _run(code, tmp_path).strip() == "pdo.learner False"
+
+
+PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
+LINT = ("import sys\nfrom importlinter.cli import lint_imports\n"
+        "sys.exit(lint_imports(config_filename=sys.argv[1], no_cache=True))")
+
+
+def _installed_tree(tmp_path: Path) -> Path:
+    """The pdo package laid out as an install lays it out, role folders inside it (symlinks): grimp
+    finds a package's modules in its folder, and the editable install maps pdo.learner from ./learner."""
+    tree = tmp_path / "tree"
+    (tree / "pdo").mkdir(parents=True)
+    for path in (ROOT / "pdo").iterdir():
+        (tree / "pdo" / path.name).symlink_to(path)
+    for package, folder in PYPROJECT["tool"]["setuptools"]["package-dir"].items():
+        if package != "pdo":
+            (tree / package.replace(".", "/")).symlink_to(ROOT / folder)
+    return tree
+
+
+def test_the_import_contracts_hold(tmp_path):
+    """lint-imports on pyproject.toml's contracts: one-way imports between the layers."""
+    tree = _installed_tree(tmp_path)
+    result = subprocess.run([sys.executable, "-c", LINT, str(ROOT / "pyproject.toml")], cwd=tmp_path,
+                            env=os.environ | {"PYTHONPATH": str(tree)}, capture_output=True, text=True, timeout=300)
+    contracts = PYPROJECT["tool"]["importlinter"]["contracts"]
+    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
+    assert f"Contracts: {len(contracts)} kept, 0 broken." in result.stdout
+
+
+def test_the_core_contract_covers_every_flat_module():
+    """A module added to pdo/ falls under the core's contract: the list names all of them."""
+    core = next(c for c in PYPROJECT["tool"]["importlinter"]["contracts"] if c["name"].startswith("The core"))
+    flat = {f"pdo.{p.stem}" for p in (ROOT / "pdo").glob("*.py") if p.stem not in ("__init__", "api")}
+    assert set(core["source_modules"]) == flat

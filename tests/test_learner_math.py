@@ -8,9 +8,9 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pdo.agent.normalization import ObservationNormalizer, RewardScaler, RunningMeanStd
 from pdo.learner.gae import compute_gae
 from pdo.learner.losses import clipped_policy_loss, normalize_advantages, ppg_aux_loss, value_loss
-from pdo.learner.normalization import ObservationNormalizer, RewardScaler, RunningMeanStd
 
 
 def test_gae_by_hand():

@@ -6,7 +6,7 @@ import math
 import pytest
 import torch
 
-from pdo.nets import CategoricalPolicy, GaussianPolicy, population_outputs, project_log_std_after_steps
+from pdo.agent.nets import CategoricalPolicy, GaussianPolicy, population_outputs, project_log_std_after_steps
 
 
 def test_gaussian_fast_paths_match_torch_distributions():

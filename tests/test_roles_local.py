@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from pdo import protocol
-from pdo.agent_schema import AgentSchema
+from pdo.agent.schema import AgentSchema
 from pdo.archive_service.service import ArchiveService
 from pdo.bus import LocalBus, RefusedError
 from pdo.config import RunConfig

@@ -12,12 +12,12 @@ import yaml
 from safetensors import safe_open
 from safetensors.numpy import save_file
 
+from pdo.agent.safetensors_io import AgentFileError, agent_metadata, load_agent, save_agent
 from pdo.codec import encode_value, pack
 from pdo.config import RunConfig
 from pdo.config_loader import config_from_mapping
 from pdo.learner.ppo import PPOLearner
 from pdo.learner.state import checkpoint_file, learner_state, load_checkpoint, save_checkpoint
-from pdo.safetensors_io import AgentFileError, agent_metadata, load_agent, save_agent
 
 
 def _config():
@@ -95,15 +95,15 @@ def test_a_file_another_tool_wrote_with_our_metadata_loads(state, tmp_path):
 
 def test_older_pdoc_checkpoints_still_load_and_the_new_file_is_preferred(state, tmp_path):
     (tmp_path / "last.pdoc").write_bytes(pack(encode_value(state)))  # what save_checkpoint wrote before
-    assert checkpoint_file(tmp_path, "last") == tmp_path / "last.pdoc"
+    assert checkpoint_file(tmp_path / "last.safetensors") == tmp_path / "last.pdoc"
     back = load_checkpoint(tmp_path / "last.pdoc")
     for name, array in state.items():
         assert back[name].dtype == array.dtype and back[name].shape == array.shape
         np.testing.assert_array_equal(back[name], array)
     assert load_agent(tmp_path / "last.pdoc").kind == "legacy"
     save_checkpoint(state, tmp_path / "last.safetensors")
-    assert checkpoint_file(tmp_path, "last") == tmp_path / "last.safetensors"
-    assert checkpoint_file(tmp_path, "best") is None
+    assert checkpoint_file(tmp_path / "last.safetensors") == tmp_path / "last.safetensors"
+    assert checkpoint_file(tmp_path / "best.safetensors") is None
 
 
 class _Tripwire:

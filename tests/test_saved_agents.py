@@ -15,6 +15,7 @@ import imageio.v2 as imageio
 import pytest
 
 import pdo
+from pdo.agent.safetensors_io import load_agent
 from pdo.archive_service.service import ArchiveService
 from pdo.config import ZenohConfig
 from pdo.config_loader import load_config
@@ -22,7 +23,6 @@ from pdo.coordinator import cli
 from pdo.learner.factory import make_learner
 from pdo.learner.state import learner_state, save_checkpoint
 from pdo.protocol import ArchiveStatsReply, EliteListing
-from pdo.safetensors_io import load_agent
 from pdo.transport import ZenohBus, open_router
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -244,7 +244,7 @@ def test_acmi_records_each_dogfight_episode(tmp_path, capsys, hopper_checkpoint,
 def test_a_files_own_config_imports_nothing_unless_trusted(run, capsys, tmp_path, usage_error):
     """An agent file from elsewhere whose embedded config names modules to import is refused; the
     user's --trust-config or --config lets it run."""
-    from pdo.safetensors_io import save_agent
+    from pdo.agent.safetensors_io import save_agent
 
     run_dir, _ = run
     config = load_config(run_dir / "config.yaml")

@@ -18,6 +18,7 @@ from pdo.config import ZenohConfig
 from pdo.config_loader import load_config
 from pdo.coordinator.run import Coordinator
 from pdo.keys import RunKeys
+from pdo.run_dir import RunDir
 from pdo.transport import free_tcp_ports, open_client, request_json
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -73,7 +74,7 @@ def _status_through(node_port: int, login) -> dict | None:
 
 def test_a_hosts_router_logs_in_with_the_shared_credentials_and_admits_only_the_runs_users(shared_run):
     port, node_port, run_dir = shared_run
-    users = json.loads((run_dir / access.CREDENTIALS).read_text())["users"]
+    users = json.loads(RunDir(run_dir).credentials.read_text())["users"]
     router = _router("--listen", f"tcp/127.0.0.1:{node_port}", "--connect", f"tcp/127.0.0.1:{port}",
                      "--shared-run-dir", str(run_dir))
     try:
@@ -88,7 +89,7 @@ def test_a_hosts_router_logs_in_with_the_shared_credentials_and_admits_only_the_
 
 def test_a_router_without_the_runs_credentials_cannot_peer(shared_run):
     port, node_port, run_dir = shared_run
-    users = json.loads((run_dir / access.CREDENTIALS).read_text())["users"]
+    users = json.loads(RunDir(run_dir).credentials.read_text())["users"]
     router = _router("--listen", f"tcp/127.0.0.1:{node_port}", "--connect", f"tcp/127.0.0.1:{port}")
     try:
         assert "listening on" in router.stdout.readline()

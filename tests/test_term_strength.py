@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 import torch
 
+from pdo.agent.nets import GaussianPolicy
 from pdo.api import resolve_config
 from pdo.diversity import population_kernel, surrogate_det
-from pdo.nets import GaussianPolicy
 from pdo.term_strength import ratio_floor, term_strength, trained_like
 
 ROOT = Path(__file__).resolve().parents[1]

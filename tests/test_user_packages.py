@@ -154,7 +154,7 @@ def test_a_serial_run_imports_env_packages_and_uses_the_users_descriptor(tmp_pat
     every descriptor the archive holds came from the user's function, resolved by import."""
     from gymnasium.envs.registration import registry
 
-    import pdo.learner.evaluation as evaluation
+    import pdo.agent.evaluation as evaluation
 
     forget_demo_task(monkeypatch)
     seen, resolve = [], evaluation.get_descriptor

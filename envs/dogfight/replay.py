@@ -57,14 +57,6 @@ def command(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``pdo-dogfight-replay``, an alias: ``pdo dogfight-replay`` with ``argv``."""
-    import sys
-
-    from pdo.coordinator.cli import main as pdo
-
-    return pdo(["dogfight-replay", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+if __name__ == "__main__":  # the body of a `pdo` command: its parser, errors and aliases are the CLI's
+    raise SystemExit("run `pdo dogfight-replay` (or python -m pdo.coordinator.cli dogfight-replay): "
+                     "this module is that command's body")

@@ -18,14 +18,14 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
+from pdo.agent.evaluation import evaluate_policy
+from pdo.agent.layout import OBS_NORM, POLICY, key
+from pdo.agent.normalization import ObservationNormalizer
+from pdo.agent.policy import build_policy, policy_from_state
 from pdo.archive_service import PriorityArchive
 from pdo.config import RunConfig
+from pdo.diversifier.phase import diversify
 from pdo.diversity import surrogate_logdet_bound
-from pdo.learner.evaluation import evaluate_policy
-from pdo.learner.normalization import ObservationNormalizer
-from pdo.learner.ppo import build_policy
-
-from .phase import diversify, policy_from_state
 
 
 def collect_states(env: gym.Env, count: int, seed: int) -> np.ndarray:
@@ -46,8 +46,8 @@ def fresh_agent(config: RunConfig, env: gym.Env, states: np.ndarray) -> dict[str
     policy = build_policy(config, env.observation_space, env.action_space, aux_value=config.learner.phasic)
     normalizer = ObservationNormalizer(env.observation_space.shape, config.learner.ppo.obs_clip)
     normalizer.stats.update(states)
-    agent = {f"policy.{k}": v.detach().numpy().copy() for k, v in policy.state_dict().items()}
-    agent |= {f"obs_norm.{k}": np.asarray(v) for k, v in normalizer.stats.state_dict().items()}
+    agent = {key(POLICY, k): v.detach().numpy().copy() for k, v in policy.state_dict().items()}
+    agent |= {key(OBS_NORM, k): np.asarray(v) for k, v in normalizer.stats.state_dict().items()}
     return agent
 
 
@@ -157,14 +157,7 @@ def command(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``pdo-demo``, an alias: ``pdo demo`` with ``argv``."""
-    import sys
+if __name__ == "__main__":  # python -m pdo.coordinator.demo: `pdo demo`
+    from .cli import demo_alias
 
-    from pdo.coordinator.cli import main as pdo
-
-    return pdo(["demo", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(demo_alias())

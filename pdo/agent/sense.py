@@ -1,6 +1,6 @@
 """Whether an agent's values make sense, beyond its layout (pure numpy; issue 29, item 2).
 
-:class:`pdo.agent_schema.AgentSchema` checks names, shapes and dtypes; an agent of the right
+:class:`pdo.agent.schema.AgentSchema` checks names, shapes and dtypes; an agent of the right
 layout can still hold values no learner produces and every role then fails on: a normaliser that
 never counted (``count = 0``: its ``load_state_dict`` raises), weights of 3e38 (the policies'
 outputs overflow and the diversity kernel is NaN), a negative Adam second moment (NaN steps). The
@@ -15,6 +15,8 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+
+from .layout import LOG_STD
 
 WEIGHT_BOUND = 1e4  # |network weight| and |Adam first moment|
 LOG_STD_RANGE = (-20.0, 10.0)  # a Gaussian policy's log std (std 2e-9 .. 2.2e4)
@@ -40,7 +42,7 @@ def _rule(name: str) -> tuple[float, float, str] | None:
     """(low, high, wording) for a tensor's values, by its name; None: not checked (bytes, counters)."""
     section, _, rest = name.partition(".")
     slot = rest.rsplit(".", 1)[-1]
-    if name == "policy.log_std":
+    if name == LOG_STD:
         return (*LOG_STD_RANGE, f"the log std range [{LOG_STD_RANGE[0]:g}, {LOG_STD_RANGE[1]:g}]")
     if section in ("policy", "value"):
         return -WEIGHT_BOUND, WEIGHT_BOUND, f"the weight bound +-{WEIGHT_BOUND:g}"

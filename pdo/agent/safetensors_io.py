@@ -28,11 +28,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .codec import CodecError, decode_value, tensor_view, unpack
-from .files import atomic_write_bytes
+from ..codec import CodecError, decode_value, tensor_view, unpack
+from ..files import atomic_write_bytes
 
 if TYPE_CHECKING:
-    from .config import RunConfig
+    from ..config import RunConfig
 
 FORMAT = "pdo-agent"
 FORMAT_VERSION = 1
@@ -118,7 +118,7 @@ def agent_metadata(kind: str, config: RunConfig | None = None, info: Mapping[str
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     metadata = {"format": FORMAT, "format_version": str(FORMAT_VERSION), "kind": kind}
     if config is not None:
-        from .config_loader import dump_config
+        from ..config_loader import dump_config
 
         metadata |= {"run_id": config.run_id, "method": config.method, "algo": config.learner.algo,
                      "env_id": config.env.id, "config": dump_config(config)}

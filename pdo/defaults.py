@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pdo.config import RunConfig
+from .config import RunConfig
 
 
 def default_config() -> RunConfig:

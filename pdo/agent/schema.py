@@ -1,11 +1,11 @@
 """The run's agent schema: every tensor name, shape and dtype a learner state of this run may hold.
 
 Built from the run's config and its spaces by computing the shapes the learner's networks
-(:mod:`pdo.nets`) and statistics give, without torch: the archive and the coordinator do not load
+(:mod:`pdo.agent.nets`) and statistics give, without torch: the archive and the coordinator do not load
 it (about 2.5 s of CPU at each process start). ``tests/test_agent_schema.py`` checks the layout
 against the real networks' ``state_dict`` and ``parameters()`` for every config under configs/.
 
-The archive checks each submission against it, and its values for sense (:mod:`pdo.agent_sense`),
+The archive checks each submission against it, and its values for sense (:mod:`pdo.agent.sense`),
 and refuses the rest with a reason; the diversifier and the learners check what they load, so an
 agent of another run, or a forged one, is skipped instead of crashing ``load_state_dict`` for the
 rest of the run.
@@ -28,10 +28,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .agent_sense import check_values
-from .config import RunConfig
+from ..config import RunConfig
+from .layout import COUNTERS, OBS_NORM, POLICY, REWARD_NORM, RNG_NUMPY, RNG_TORCH, VALUE, is_policy_part, key
+from .sense import check_values
 
-POLICY_PREFIXES = ("policy.", "obs_norm.")
 ADAM_SLOTS = ("exp_avg", "exp_avg_sq", "step")
 RNG_TORCH_MAX = 1 << 16  # bytes of torch's CPU generator state (5056 today)
 
@@ -50,16 +50,16 @@ class AgentSchema:
                                state_std=ppo.state_std_range is not None)
         value = mlp_layout("net", obs_dim, ppo.hidden_sizes, 1)
         exact: dict[str, tuple[tuple[int, ...], str]] = {}
-        for prefix, layout in (("policy", policy), ("value", value)):
+        for prefix, layout in ((POLICY, policy), (VALUE, value)):
             for name, shape in layout:
                 exact[f"{prefix}.{name}"] = (shape, "float32")
-        for prefix, shape in (("obs_norm", tuple(obs_space.shape)), ("reward_norm", ())):
-            # RunningMeanStd.state_dict() of learner/normalization.py
+        for prefix, shape in ((OBS_NORM, tuple(obs_space.shape)), (REWARD_NORM, ())):
+            # RunningMeanStd.state_dict() of pdo/agent/normalization.py
             exact.update({f"{prefix}.mean": (shape, "float64"), f"{prefix}.var": (shape, "float64"),
                           f"{prefix}.count": ((), "float64")})
-        exact["reward_norm.returns"] = ((config.env.num_envs,), "float64")
-        exact["counters.env_steps"] = exact["counters.iteration"] = ((), "int64")
-        exact["rng.numpy"] = ((37,), "uint8")
+        exact[key(REWARD_NORM, "returns")] = ((config.env.num_envs,), "float64")
+        exact[key(COUNTERS, "env_steps")] = exact[key(COUNTERS, "iteration")] = ((), "int64")
+        exact[RNG_NUMPY] = ((37,), "uint8")
         parameters = tuple(shape for _, shape in [*policy, *value])
         optimizers = ("optim", "aux_optim") if config.learner.phasic else ("optim",)
         for optimizer in optimizers:  # one parameter group each
@@ -68,17 +68,17 @@ class AgentSchema:
 
     def example(self, part: str = "full") -> dict[str, np.ndarray]:
         """A sane state of this layout, for tests and tools: zero weights (std 1), fresh normalisers
-        (count 1e-4, variance 1, as learner/normalization.py starts), the optimisers before their first
+        (count 1e-4, variance 1, as pdo/agent/normalization.py starts), the optimisers before their first
         step at a learning rate of 3e-4. It passes :meth:`check_state`."""
         state = {name: np.zeros(shape, dtype) for name, (shape, dtype) in self.exact.items()
-                 if part == "full" or name.startswith(POLICY_PREFIXES)}
+                 if part == "full" or is_policy_part(name)}
         for name in state:
-            if name.endswith((".var", ".count")) and name.startswith(("obs_norm.", "reward_norm.")):
+            if name.endswith((".var", ".count")) and name.startswith((f"{OBS_NORM}.", f"{REWARD_NORM}.")):
                 state[name] = np.full_like(state[name], 1.0 if name.endswith(".var") else 1e-4)
             elif name.endswith(".lr"):
                 state[name] = np.full_like(state[name], 3e-4)
         if part == "full":
-            state["rng.torch"] = np.zeros(16, np.uint8)
+            state[RNG_TORCH] = np.zeros(16, np.uint8)
         return state
 
     @classmethod
@@ -92,7 +92,7 @@ class AgentSchema:
     def check(self, shapes: Mapping[str, tuple[tuple[int, ...], str]], part: str = "full") -> None:
         """``shapes``: name -> (shape, dtype) of a state. ValueError naming the first misfit."""
         if part == "policy":
-            wanted = {k: v for k, v in self.exact.items() if k.startswith(POLICY_PREFIXES)}
+            wanted = {k: v for k, v in self.exact.items() if is_policy_part(k)}
             if set(shapes) != set(wanted):
                 raise ValueError(_names_differ(set(shapes), set(wanted)))
         elif part == "full":
@@ -113,7 +113,7 @@ class AgentSchema:
 
     def _optional(self, name: str) -> tuple[tuple[int, ...] | None, str] | None:
         """Optimiser slots, learning rates and the torch generator: their shape from the name."""
-        if name == "rng.torch":
+        if name == RNG_TORCH:
             return None, "uint8"  # its length is checked by check_state
         optimizer, _, rest = name.partition(".")
         if optimizer not in self.optimizers:
@@ -134,17 +134,17 @@ class AgentSchema:
                 continue
             shape = tuple(value.shape)
             if (expected[0] is not None and shape != expected[0]) or (
-                    name == "rng.torch" and (len(shape) != 1 or shape[0] > RNG_TORCH_MAX)):
+                    name == RNG_TORCH and (len(shape) != 1 or shape[0] > RNG_TORCH_MAX)):
                 continue
             kept[name] = value
         return kept
 
     def check_state(self, state: Mapping[str, Any], part: str = "full") -> None:
         """The same check on a ``{name: ndarray or WireTensor}`` state, then its values' sense
-        (:func:`pdo.agent_sense.check_values`: finite weights within a bound, counts > 0, ...)."""
+        (:func:`pdo.agent.sense.check_values`: finite weights within a bound, counts > 0, ...)."""
         shapes = {name: (tuple(value.shape), str(value.dtype)) for name, value in state.items()}
         self.check(shapes, part)
-        torch_rng = shapes.get("rng.torch")
+        torch_rng = shapes.get(RNG_TORCH)
         if torch_rng is not None and (len(torch_rng[0]) != 1 or torch_rng[0][0] > RNG_TORCH_MAX):
             raise ValueError(f"tensor 'rng.torch' must be at most {RNG_TORCH_MAX} bytes")
         check_values(state)
@@ -159,7 +159,7 @@ Layout = list[tuple[str, tuple[int, ...]]]  # (state_dict name, shape), in param
 
 
 def mlp_layout(prefix: str, in_dim: int, hidden_sizes, out_dim: int) -> Layout:
-    """:func:`pdo.nets.mlp`: an ``nn.Sequential`` whose Linear layers sit at the even indices."""
+    """:func:`pdo.agent.nets.mlp`: an ``nn.Sequential`` whose Linear layers sit at the even indices."""
     layout, width = [], in_dim
     for index, units in enumerate([*hidden_sizes, out_dim]):
         layout += [(f"{prefix}.{2 * index}.weight", (units, width)), (f"{prefix}.{2 * index}.bias", (units,))]
@@ -169,7 +169,7 @@ def mlp_layout(prefix: str, in_dim: int, hidden_sizes, out_dim: int) -> Layout:
 
 def policy_layout(obs_dim: int, action_space: gym.Space, hidden_sizes, aux_value: bool,
                   state_std: bool = False) -> Layout:
-    """:class:`pdo.nets.GaussianPolicy` / :class:`pdo.nets.CategoricalPolicy`: a module's own
+    """:class:`pdo.agent.nets.GaussianPolicy` / :class:`pdo.agent.nets.CategoricalPolicy`: a module's own
     parameters (the log std) come before its children's, in both ``state_dict`` and ``parameters()``,
     the children in the order the constructor makes them (trunk, mean head, aux head, std head)."""
     hidden_sizes = list(hidden_sizes)
