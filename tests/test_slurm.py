@@ -83,6 +83,7 @@ def test_one_run_spans_two_srun_steps_with_a_router_each(cluster, tmp_path):
         assert time.monotonic() < deadline, (tmp_path / "job.log").read_text()[-3000:]
         time.sleep(0.5)
     log = (tmp_path / "job.log").read_text()
+    print(f"job {job}: steps {sorted(steps)}, {_job_state(job, env)}\n{log}")  # the issue's log, under pytest -s
     assert _job_state(job, env) == "COMPLETED", log[-3000:]
     assert {f"{job}.0", f"{job}.1"} <= steps, steps  # the coordinator's step and the workers' step
     assert f"pdo router: listening on tcp/127.0.0.1:{node_port}; peered with tcp/" in log
