@@ -26,7 +26,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pdo.config import BANDIT_METHODS
-from pdo.experiment import load_spec, plan
+from pdo.experiments.spec import load_spec, plan
 from pdo.learner.factory import make_learner
 from pdo.learner.state import load_checkpoint, load_learner_state
 

@@ -89,7 +89,7 @@ def main() -> None:
     first, second, third = free_tcp_ports(3)
     endpoints = [f"tcp/127.0.0.1:{p}" for p in (first, second, third)]
     router = open_router(ZenohConfig(listen=[endpoints[0]]))
-    cli = [sys.executable, "-m", "pdo.coordinator.cli", "router"]
+    cli = [sys.executable, "-m", "pdo.cli", "router"]
     others = [subprocess.Popen([*cli, "--listen", endpoints[1], "--connect", endpoints[0]]),
               subprocess.Popen([*cli, "--listen", endpoints[2], "--connect", endpoints[1]])]
     receiver = subprocess.Popen([sys.executable, "-c", BARE_SERVER, endpoints[0], KEY])

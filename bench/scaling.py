@@ -106,7 +106,7 @@ def learner_settings(steps: int) -> list[str]:
 def alone_rate(steps: int, tmp: Path) -> float:
     """The same learner with no service at all (``pdo train``): the baseline of every learner's rate."""
     sets = [*learner_settings(steps), "method=ppo", "population=1", "diversity.enabled=false"]
-    subprocess.run([sys.executable, "-m", "pdo.coordinator.cli", "train", str(SMOKE), "--run-dir", str(tmp / "alone"),
+    subprocess.run([sys.executable, "-m", "pdo.cli", "train", str(SMOKE), "--run-dir", str(tmp / "alone"),
                     *[f"--set={s}" for s in sets]], check=True, capture_output=True)
     rows = read_rows(tmp / "alone" / "metrics.csv")
     first, last = rows[0], rows[-1]
@@ -121,14 +121,14 @@ def one_size(m: int, namespaces: Namespaces, steps: int, per_namespace_router: b
             f"zenoh.listen=[tcp/0.0.0.0:{PORT}]", "zenoh.access_control=false"]
     if m == 1:
         sets.append("diversity.enabled=false")
-    coordinator = subprocess.Popen([sys.executable, "-m", "pdo.coordinator.cli", "run", str(SMOKE),
+    coordinator = subprocess.Popen([sys.executable, "-m", "pdo.cli", "run", str(SMOKE),
                                     "--run-dir", str(run), "--no-local-learners", *[f"--set={s}" for s in sets]],
                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     routers, learners = [], []
     count = len(namespaces.names)
     for k, name in enumerate(namespaces.names[:m]):
         if per_namespace_router:
-            routers.append(subprocess.Popen(["ip", "netns", "exec", name, sys.executable, "-m", "pdo.coordinator.cli",
+            routers.append(subprocess.Popen(["ip", "netns", "exec", name, sys.executable, "-m", "pdo.cli",
                                              "router", "--listen", f"tcp/127.0.0.1:{PORT}", "--connect",
                                              f"tcp/{namespaces.host_ip(k)}:{PORT}"],
                                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
@@ -136,7 +136,7 @@ def one_size(m: int, namespaces: Namespaces, steps: int, per_namespace_router: b
         k = i % count
         endpoint = f"tcp/127.0.0.1:{PORT}" if per_namespace_router else f"tcp/{namespaces.host_ip(k)}:{PORT}"
         learners.append(subprocess.Popen(["ip", "netns", "exec", namespaces.names[k], sys.executable, "-m",
-                                          "pdo.coordinator.cli", "worker", "--connect", endpoint, "--role", "learner",
+                                          "pdo.cli.app", "worker", "--connect", endpoint, "--role", "learner",
                                           "--run-dir", str(tmp / f"m{m}-learner{i}"), "--wait", "120"],
                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
     samples: list[tuple[float, dict[int, tuple[str, float]]]] = []  # (time, pid -> (role, CPU s so far))

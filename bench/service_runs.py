@@ -58,13 +58,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         sets = lambda extra: [f"--set={o}" for o in [*common, *extra]]  # noqa: E731
-        _run([sys.executable, "-m", "pdo.coordinator.cli", "train", smoke, "--run-dir", str(tmp / "alone"),
+        _run([sys.executable, "-m", "pdo.cli", "train", smoke, "--run-dir", str(tmp / "alone"),
               *sets(["method=ppo", "population=1", "diversity.enabled=false"])])
-        _run([sys.executable, "-m", "pdo.coordinator.cli", "run", smoke, "--run-dir", str(tmp / "service"),
+        _run([sys.executable, "-m", "pdo.cli", "run", smoke, "--run-dir", str(tmp / "service"),
               *sets(["method=pbt", "population=1", "diversity.enabled=false"])])
         alone = _alone_rate(tmp / "alone" / "metrics.csv")
         inside = _progress_rate(tmp / "service" / "learners" / "0" / "progress.csv")
-        _run([sys.executable, "-m", "pdo.coordinator.cli", "run", smoke, "--run-dir", str(tmp / "pdo"),
+        _run([sys.executable, "-m", "pdo.cli", "run", smoke, "--run-dir", str(tmp / "pdo"),
               *sets(["method=pdo", "population=2", "diversity.enabled=true", "diversity.include_std=false"])])
         with open(tmp / "pdo" / "diversifier" / "phases.csv") as handle:
             phases = [(float(r["started_at"]), float(r["ended_at"])) for r in csv.DictReader(handle)]

@@ -16,9 +16,9 @@ from rich.console import Console
 
 import pdo
 from pdo import access, protocol
+from pdo.cli import app as cli
 from pdo.config import ZenohConfig
 from pdo.config_loader import load_config
-from pdo.coordinator import cli
 from pdo.keys import RunKeys
 from pdo.protocol import ArchiveStatsReply, Command, LearnerStatus
 from pdo.run_dir import RunDir

@@ -74,7 +74,7 @@ def test_a_trained_learners_state_passes_the_schema_exactly(name, sets):
 
 
 def test_the_archive_and_the_coordinator_start_without_torch(tmp_path):
-    code = ("import sys, pdo.archive_service.worker, pdo.coordinator.run, pdo.coordinator.cli\n"
+    code = ("import sys, pdo.archive_service.worker, pdo.coordinator.run, pdo.cli.app\n"
             "from pdo.agent.schema import AgentSchema\nfrom pdo.config import RunConfig\n"
             "AgentSchema.for_run(RunConfig())\nprint(sorted(m for m in ('torch', 'matplotlib') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)

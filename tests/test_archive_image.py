@@ -19,8 +19,9 @@ import pdo
 from pdo.archive_image import ORIGIN_COLOURS, TAGS, archive_picture, grid_values, png_bytes
 from pdo.archive_service.book import ArchiveBook
 from pdo.bus import TransportError
+from pdo.cli import app as cli
 from pdo.config_loader import load_config
-from pdo.coordinator import cli, live_archive
+from pdo.coordinator import live_archive
 from pdo.coordinator.live_archive import heading
 from pdo.protocol import EliteInfo, EliteListing
 from pdo.run_dir import ARCHIVE_LIVE_PNG as LIVE_PNG

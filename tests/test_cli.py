@@ -13,10 +13,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from pdo import cli_args
+from pdo.cli import app as cli
+from pdo.cli import args as cli_args
 from pdo.config import RunConfig
 from pdo.config_loader import load_config
-from pdo.coordinator import cli, supervisor
+from pdo.coordinator import supervisor
 from pdo.defaults import default_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,10 +67,10 @@ def test_pdo_help_lists_every_subcommand_without_loading_torch():
     for alias in ("pdo-coordinator", "pdo-worker", "pdo-train", "pdo-demo", "pdo-dogfight-replay", "pdo-experiment"):
         assert alias in result.stdout
     # the subcommands' modules load only when chosen: `pdo status` is a light client
-    code = ("import sys\nfrom pdo.coordinator.cli import main\n"
+    code = ("import sys\nfrom pdo.cli.app import main\n"
             "for argv in (['--help'], ['status', '--help'], ['config', 'show', '--help']):\n"
             "    try:\n        main(argv)\n    except SystemExit:\n        pass\n"
-            "print(sorted(m for m in ('torch', 'gymnasium', 'pdo.learner.train') if m in sys.modules))")
+            "print(sorted(m for m in ('torch', 'gymnasium', 'pdo.cli.train') if m in sys.modules))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert loaded.returncode == 0, loaded.stderr
     assert loaded.stdout.strip().splitlines()[-1] == "[]"
@@ -214,7 +215,7 @@ def test_the_config_arguments_are_parsed_in_one_place(tmp_path):
 
 
 def test_demo_takes_the_config_positionally_and_by_its_old_option(monkeypatch):
-    from pdo.coordinator import demo
+    from pdo.cli import demo
 
     seen = []
     monkeypatch.setattr(demo, "run_demo", lambda config, console: seen.append(config) or
@@ -227,7 +228,7 @@ def test_demo_takes_the_config_positionally_and_by_its_old_option(monkeypatch):
 
 
 def test_the_worker_role_map_is_the_supervisor_s(capsys):
-    from pdo.coordinator import worker_command
+    from pdo.cli import worker as worker_command
 
     assert worker_command.MODULES is supervisor.MODULES
     text = _help(capsys, cli.worker, "--help")
@@ -263,7 +264,7 @@ def test_the_installed_alias_scripts_run_the_app(script, usage):
 
 
 def test_pdo_worker_refused_exits_3_and_accepted_becomes_the_role_module(monkeypatch, tmp_path, capsys):
-    from pdo.coordinator import worker_command
+    from pdo.cli import worker as worker_command
     from pdo.keys import RunKeys
     from pdo.protocol import JoinReply
 

@@ -19,7 +19,7 @@ NEEDS_LOGIN = ("pdo status: the router at {endpoint} refused a session without c
 
 
 def _pdo(*argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pdo.coordinator.cli", *argv], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "pdo.cli", *argv], capture_output=True, text=True,
                           timeout=60)
 
 

@@ -11,15 +11,15 @@ from rich.console import Console
 
 from pdo.agent.nets import population_outputs
 from pdo.agent.policy import policy_from_state
+from pdo.cli import demo
 from pdo.config_loader import apply_overrides, config_from_mapping
-from pdo.coordinator import demo
 from pdo.diversifier.phase import _kernel
 from pdo.diversity import surrogate_logdet
 
 
 def test_demo_entry_point_runs_a_diversity_phase():
-    # `python -m pdo.coordinator.demo`: the `pdo-demo` alias, which runs `pdo demo`
-    command = [sys.executable, "-m", "pdo.coordinator.demo", "--env", "Pendulum-v1", "--population", "3",
+    # `python -m pdo.cli.demo`: the `pdo-demo` alias, which runs `pdo demo`
+    command = [sys.executable, "-m", "pdo.cli.demo", "--env", "Pendulum-v1", "--population", "3",
                "--steps", "10", "--set", "diversity.learning_rate=0.01"]
     result = subprocess.run(command, capture_output=True, text=True, timeout=300, env=dict(os.environ, COLUMNS="160"))
     assert result.returncode == 0, result.stdout + result.stderr

@@ -77,13 +77,13 @@ def test_workers_on_another_host_reach_each_other_only_through_the_router(tmp_pa
             sh("ip", "netns", "exec", ns, "ip", "link", "set", dev, "up")
             sh("ip", "netns", "exec", ns, "ip", "link", "set", "lo", "up")
         run = tmp_path / "router-host"
-        coordinator = in_ns(router_ns, sys.executable, "-m", "pdo.coordinator.cli", "run", str(SMOKE),
+        coordinator = in_ns(router_ns, sys.executable, "-m", "pdo.cli", "run", str(SMOKE),
                             "--no-local-workers",
                             "--run-dir", str(run), f"--set=zenoh.listen=[{endpoint}]", "--set=run_id=netns",
                             "--set=budget.env_steps_per_learner=1024")
         # no waiting: workers retry until the router and coordinator are up, and two learners
         # asking at once get different indices
-        workers = [in_ns(host_ns, sys.executable, "-c", "from pdo.coordinator.cli import worker; worker()",
+        workers = [in_ns(host_ns, sys.executable, "-c", "from pdo.cli.app import worker; worker()",
                          "--connect", endpoint, "--role", role, "--run-dir", str(tmp_path / f"worker-host-{role}-{i}"))
                    for i, role in enumerate(("archive", "learner", "learner", "diversifier"))]
         output, _ = coordinator.communicate(timeout=240)

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from pdo.config_loader import ConfigError
-from pdo.experiment import ExperimentSpec, Plan, core_sets, jobs_for, load_spec, plan, run_state
+from pdo.experiments.spec import ExperimentSpec, Plan, core_sets, jobs_for, load_spec, plan, run_state
 from pdo.summary import Summary
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -120,7 +120,7 @@ set: [budget.env_steps_per_learner=256, "exploitation.start_steps=128"]
 
 
 def _pdo_experiment(*args: str) -> list[str]:
-    return [sys.executable, "-m", "pdo.coordinator.experiment", *args]
+    return [sys.executable, "-m", "pdo.experiments.runner", *args]
 
 
 @pytest.mark.slow
@@ -165,7 +165,7 @@ def test_a_bad_spec_starts_nothing(tmp_path):
 
 
 def test_a_folder_of_another_plan_is_refused(tmp_path):
-    from pdo.coordinator.experiment import prepare
+    from pdo.experiments.runner import prepare
 
     spec, out = _experiment(tmp_path), tmp_path / "out"
     prepare(spec, out)
@@ -198,7 +198,7 @@ def test_every_experiment_file_plans_at_its_budget(name, runs, budget, populatio
 
 
 def test_a_torn_metrics_row_reads_as_blanks_in_the_live_table(tmp_path):
-    from pdo.coordinator.experiment import _number, _tail
+    from pdo.experiments.runner import _number, _tail
 
     (tmp_path / "metrics.csv").write_text("elapsed_s,min_learner_steps,max_fitness\n1.0,128,-5.0\n2.0,25")  # torn
     row = _tail(tmp_path)

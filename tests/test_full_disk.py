@@ -206,7 +206,7 @@ def test_tensorboard_scalars_that_cannot_be_written_are_dropped_not_raised(small
 
 
 def _coordinator(run_dir: Path, port: int) -> subprocess.Popen:
-    command = [sys.executable, "-m", "pdo.coordinator.cli", "run", str(SMOKE), "--run-dir", str(run_dir),
+    command = [sys.executable, "-m", "pdo.cli", "run", str(SMOKE), "--run-dir", str(run_dir),
                f"--set=zenoh.listen=[tcp/127.0.0.1:{port}]", f"--set=run_id=fulldisk-{port}",
                "--set=logging.min_free_disk_mb=1"]
     return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -258,7 +258,7 @@ def test_a_run_whose_disk_fills_mid_run_pauses_then_finishes_and_loses_nothing(s
         # every learner reports the disk, alive and never restarted, in pdo status (JSON and table)
         status = _poll(session, keys.coordinator_status,
                        lambda d: _learners(d) and all(a.get("disk_error") for a in _learners(d)), 120.0)
-        table = subprocess.run([sys.executable, "-m", "pdo.coordinator.cli", "status", "--connect",
+        table = subprocess.run([sys.executable, "-m", "pdo.cli", "status", "--connect",
                                 f"tcp/127.0.0.1:{free_port}", "--run-dir", str(run_dir)],
                                capture_output=True, text=True, timeout=120).stdout
         time.sleep(5.0)

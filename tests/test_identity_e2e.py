@@ -15,8 +15,8 @@ from pdo import access, protocol
 from pdo.agent.schema import AgentSchema
 from pdo.archive_service.service import serve_archive
 from pdo.bus import RefusedError, TransportError
+from pdo.cli import app as cli
 from pdo.config_loader import load_config
-from pdo.coordinator import cli
 from pdo.coordinator.run import Coordinator
 from pdo.protocol import AgentSubmission, EliteInfo, LearnerStatus, SubmitReply
 from pdo.transport import ZenohBus, open_client

@@ -9,14 +9,15 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SHELLS = {"service.py", "worker.py", "run.py", "serial.py", "cli.py", "supervisor.py", "train.py", "replay.py",
-          "lockstep_hub.py", "experiment.py", "router.py", "slurm_launcher.py", "worker_command.py"}
+SHELLS = {"service.py", "worker.py", "run.py", "serial.py", "supervisor.py", "replay.py",
+          "lockstep_hub.py"}
 PURE_FILES = [
     *(ROOT / "pdo" / f for f in ("config.py", "config_loader.py", "diversity.py", "codec.py",
                                   "protocol.py", "keys.py", "files.py", "plots.py", "lockstep.py", "bandits.py",
-                                  "joint_diversity.py", "experiment.py", "summary.py",
+                                  "joint_diversity.py", "summary.py",
                                   "wire_tensor.py", "run_dir.py", "defaults.py")),
-    *(p for p in sorted((ROOT / "pdo" / "agent").glob("*.py"))),
+    *(p for folder in ("agent", "reports") for p in sorted((ROOT / "pdo" / folder).glob("*.py"))),
+    ROOT / "pdo" / "experiments" / "spec.py",
     *(p for folder in ("archive_service", "learner", "diversifier", "coordinator", "envs", "envs/dogfight")
       for p in sorted((ROOT / folder).glob("*.py")) if p.name not in SHELLS),
 ]

@@ -91,7 +91,7 @@ def _status(session, keys: RunKeys) -> dict | None:
 def test_a_dvd_learner_killed_mid_run_rejoins_the_lockstep(tmp_path, free_port):
     run = tmp_path / "run"
     run_id = f"dvd-kill-{free_port}"
-    command = [sys.executable, "-m", "pdo.coordinator.cli", "run", str(SMOKE / "dvd-pendulum.yaml"),
+    command = [sys.executable, "-m", "pdo.cli", "run", str(SMOKE / "dvd-pendulum.yaml"),
                "--run-dir", str(run), f"--set=zenoh.listen=[tcp/127.0.0.1:{free_port}]", f"--set=run_id={run_id}",
                "--set=budget.env_steps_per_learner=1024", "--set=zenoh.access_control=false"]
     coordinator = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -110,7 +110,7 @@ def test_a_dvd_learner_killed_mid_run_rejoins_the_lockstep(tmp_path, free_port):
             raise AssertionError(f"the learners never reached the lockstep: {status}")
         assert status["method"] == "dvd" and status["bandit"]["algorithm"] == "thompson"
         assert status["lockstep"]["steps"] >= 20 and status["lockstep"]["last_answered"] == [0, 1]
-        shown = subprocess.run([sys.executable, "-m", "pdo.coordinator.cli", "status", "--connect",
+        shown = subprocess.run([sys.executable, "-m", "pdo.cli", "status", "--connect",
                                 f"tcp/127.0.0.1:{free_port}"], capture_output=True, text=True, timeout=60).stdout
         assert "bandit (thompson): lambda" in shown and "lockstep: " in shown and "s waiting" in shown, shown
         victim = next(a for a in status["actors"] if a["role"] == "learner" and a["index"] == 1)

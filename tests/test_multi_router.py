@@ -20,7 +20,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.long]
 
 
 def _pdo(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "pdo.coordinator.cli", *args], stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "pdo.cli", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
 
 

@@ -11,8 +11,12 @@ import numpy as np
 import pytest
 
 from pdo.config_loader import dump_config
-from pdo.coordinator import report
-from pdo.coordinator.report_tables import (
+from pdo.experiments.spec import ExperimentSpec, plan, run_dir
+from pdo.protocol import ArchiveStatsReply
+from pdo.provenance import source_revision
+from pdo.reports import report
+from pdo.reports.paper_results import ABLATION_CLAIMS, DOGFIGHT_TABLE1, canonical_method
+from pdo.reports.tables import (
     RunResult,
     aggregate,
     band,
@@ -30,10 +34,6 @@ from pdo.coordinator.report_tables import (
     shared_limits,
     slope,
 )
-from pdo.experiment import ExperimentSpec, plan, run_dir
-from pdo.paper_results import ABLATION_CLAIMS, DOGFIGHT_TABLE1, canonical_method
-from pdo.protocol import ArchiveStatsReply
-from pdo.provenance import source_revision
 from pdo.summary import Summary
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -275,7 +275,7 @@ def test_table1_of_a_fabricated_experiment(tmp_path, monkeypatch):
     assert "| pendulum-dse-ucb-s2 | pendulum | dse-ucb | 2 | not started |" in text
     assert "not finished): pendulum-pdo-s2, pendulum-dse-ucb-s2" in text
     # from where the user stands (issue 28): no absolute path of this machine in any generated file
-    assert "python -m pdo.coordinator.experiment fab/reproduce.yaml --out fab" in text
+    assert "pdo experiment fab/reproduce.yaml --out fab" in text
     for generated in (out / "report.md", out / "reproduce.yaml"):
         assert not re.findall(r"(?:^|[\s`'\"(])/[A-Za-z]", generated.read_text()), generated
     config_hash = Summary.load(out / "runs" / "pendulum-pbt-s0").config_hash
@@ -283,7 +283,7 @@ def test_table1_of_a_fabricated_experiment(tmp_path, monkeypatch):
     assert "Source (every run with a summary): `0123abcd-dirty`." in text
     assert (out / "figures" / "dynamics-pendulum.png").exists()
     # the reproduce file plans the same runs as plan.json
-    from pdo.experiment import Plan, load_spec
+    from pdo.experiments.spec import Plan, load_spec
 
     again = plan(load_spec(out / "reproduce.yaml"), out)
     assert again.runs == Plan.read(out).runs
@@ -410,7 +410,7 @@ def test_a_tiny_dogfight_experiment_reported(tmp_path):
     """The folder the runner makes (tests/test_experiment.py runs the runner itself), its runs run
     here in this process: the runner's subprocesses would double this test's time."""
     import pdo
-    from pdo.coordinator.experiment import prepare
+    from pdo.experiments.runner import prepare
 
     spec, out = tmp_path / "dog.yaml", tmp_path / "out"
     sets = ", ".join(f'"{s}"' for s in TINY_DOGFIGHT)
@@ -491,7 +491,7 @@ DIAGNOSTICS_METRICS = {  # PDO: the last phase's det, distance and objective nor
 
 
 def test_the_diagnostic_ratio_is_the_mean_of_the_rows_with_both_norms():
-    from pdo.coordinator.report_dynamics import grad_ratio
+    from pdo.reports.dynamics import grad_ratio
 
     # rows 1 and 2: 2e-3 / 2 and 4e-4 / 4; row 3 has reward 0, row 4 no diversity norm: left out
     rows = _diagnostic_rows([0, 1, 2, 3], reward_grad_norm=[2.0, 4.0, 0.0, 1.0],
@@ -501,8 +501,8 @@ def test_the_diagnostic_ratio_is_the_mean_of_the_rows_with_both_norms():
 
 
 def test_the_dynamics_figure_draws_the_diversity_terms_diagnostics(tmp_path):
-    from pdo.coordinator.report_dynamics import dynamics_panels
-    from pdo.coordinator.report_folder import Context, read_experiment
+    from pdo.reports.dynamics import dynamics_panels
+    from pdo.reports.folder import Context, read_experiment
     from pdo.runlog import RunLog
 
     out = tmp_path / "fab"

@@ -1,4 +1,4 @@
-"""``pdo report``'s rliable statistics (coordinator/report_stats.py) against hand-worked numbers and
+"""``pdo report``'s rliable statistics (pdo/reports/stats.py) against hand-worked numbers and
 closed forms: the IQM, its bootstrap CI, the probability of improvement, the performance profile,
 and the seeding that makes the report the same on every run."""
 # ruff: noqa: NPY002 - rliable draws from numpy's legacy global generator: these tests set and read it
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from pdo.coordinator.report_stats import (
+from pdo.reports.stats import (
     Estimate,
     column,
     fmt_estimate,

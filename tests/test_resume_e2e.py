@@ -31,7 +31,7 @@ def test_a_killed_coordinator_resumes_and_loses_no_acknowledged_elite(tmp_path, 
     run = tmp_path / "run"
     endpoint = f"tcp/127.0.0.1:{free_port}"
     first = subprocess.Popen(
-        [sys.executable, "-m", "pdo.coordinator.cli", "run", str(SMOKE), "--run-dir", str(run),
+        [sys.executable, "-m", "pdo.cli", "run", str(SMOKE), "--run-dir", str(run),
          f"--set=zenoh.listen=[{endpoint}]", "--set=zenoh.coordinator_timeout_s=3", "--set=run_id=resume",
          f"--set=budget.env_steps_per_learner={BUDGET}", "--set=archive={kind: priority, capacity: 100000}"],
         stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
@@ -55,7 +55,7 @@ def test_a_killed_coordinator_resumes_and_loses_no_acknowledged_elite(tmp_path, 
         os.kill(first.pid, signal.SIGKILL)
         first.wait()
         killed = time.monotonic()
-        second = subprocess.Popen([sys.executable, "-m", "pdo.coordinator.cli", "run", "--resume", str(run)],
+        second = subprocess.Popen([sys.executable, "-m", "pdo.cli", "run", "--resume", str(run)],
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         output, _ = second.communicate(timeout=300)
         assert second.returncode == 0, output

@@ -161,7 +161,7 @@ def test_a_second_coordinator_on_the_same_run_directory_is_refused(coordinator, 
 
 
 def _pdo_worker(endpoint: str, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", "from pdo.coordinator.cli import worker; worker()", "--connect",
+    return subprocess.run([sys.executable, "-c", "from pdo.cli.app import worker; worker()", "--connect",
                            endpoint, "--role", "learner", *args], capture_output=True, text=True, timeout=60)
 
 
@@ -257,7 +257,7 @@ def test_no_worker_outlives_a_killed_coordinator(tmp_path, free_port):
     minute, so a quick ``--resume`` found the budget spent."""
     run = tmp_path / "run"
     coordinator = subprocess.Popen(
-        [sys.executable, "-m", "pdo.coordinator.cli", "run", str(SMOKE), "--run-dir", str(run),
+        [sys.executable, "-m", "pdo.cli", "run", str(SMOKE), "--run-dir", str(run),
          f"--set=zenoh.listen=[tcp/127.0.0.1:{free_port}]", "--set=run_id=orphans",
          "--set=budget.env_steps_per_learner=10000000"],
         stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
@@ -321,7 +321,7 @@ def test_a_worker_queued_behind_its_hosts_joins_waits_past_its_wait_for_the_rout
     import argparse
     import socket
 
-    from pdo.coordinator.worker_command import _join
+    from pdo.cli.worker import _join
 
     config = load_config(SMOKE, [f"zenoh.listen=[tcp/127.0.0.1:{free_port}]", "run_id=queue",
                                  "zenoh.join_hold_s=2.0", "max_population=8"])

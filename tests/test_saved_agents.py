@@ -17,9 +17,9 @@ import pytest
 import pdo
 from pdo.agent.safetensors_io import load_agent
 from pdo.archive_service.service import ArchiveService
+from pdo.cli import app as cli
 from pdo.config import ZenohConfig
 from pdo.config_loader import load_config
-from pdo.coordinator import cli
 from pdo.learner.factory import make_learner
 from pdo.learner.state import learner_state, save_checkpoint
 from pdo.protocol import ArchiveStatsReply, EliteListing
@@ -182,7 +182,7 @@ def test_evaluate_refuses_what_it_cannot_evaluate(run, argv, message, usage_erro
 def _pdo(*argv: str, **env: str) -> subprocess.CompletedProcess:
     """A fresh process: MuJoCo picks its GL backend when first imported."""
     environ = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "PYOPENGL_PLATFORM")}
-    return subprocess.run([sys.executable, "-m", "pdo.coordinator.cli", *argv], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "pdo.cli", *argv], capture_output=True, text=True,
                           timeout=300, env=environ | env, cwd=ROOT)
 
 

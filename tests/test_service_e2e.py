@@ -22,7 +22,7 @@ pytestmark = pytest.mark.slow
 
 
 def _coordinator(run_dir: Path, port: int, *overrides: str) -> subprocess.Popen:
-    command = [sys.executable, "-m", "pdo.coordinator.cli", "run", str(SMOKE), "--run-dir", str(run_dir),
+    command = [sys.executable, "-m", "pdo.cli", "run", str(SMOKE), "--run-dir", str(run_dir),
                f"--set=zenoh.listen=[tcp/127.0.0.1:{port}]", f"--set=run_id=e2e-{port}",
                *[f"--set={o}" for o in overrides]]
     return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -30,7 +30,7 @@ def _coordinator(run_dir: Path, port: int, *overrides: str) -> subprocess.Popen:
 
 
 def _pdo(port: int, *args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pdo.coordinator.cli", *args, "--connect", f"tcp/127.0.0.1:{port}"],
+    return subprocess.run([sys.executable, "-m", "pdo.cli", *args, "--connect", f"tcp/127.0.0.1:{port}"],
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -164,7 +164,7 @@ def test_status_join_kill_and_restart_lose_nothing(tmp_path, free_port):
 
         # a worker started separately joins through the router and contributes
         worker = subprocess.Popen(
-            [sys.executable, "-c", "from pdo.coordinator.cli import worker; worker()", "--connect",
+            [sys.executable, "-c", "from pdo.cli.app import worker; worker()", "--connect",
              f"tcp/127.0.0.1:{port}", "--role", "learner", "--run-dir", str(tmp_path / "remote")],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 

@@ -51,7 +51,7 @@ def shared_run(tmp_path, serve_queries):
 
 
 def _router(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "pdo.coordinator.cli", "router", *args], stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "pdo.cli", "router", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
 
 

@@ -32,7 +32,7 @@ def test_an_experiment_runs_to_the_end_as_slurm_jobs_and_is_not_repeated(cluster
             "slurm": {"cpus_per_run": 1, "mem_gb": 2, "time_min": 10}}
     (tmp_path / "spec.yaml").write_text(yaml.safe_dump(spec))
     out = tmp_path / "exp"
-    command = [sys.executable, "-m", "pdo.coordinator.experiment", str(tmp_path / "spec.yaml"), "--out", str(out),
+    command = [sys.executable, "-m", "pdo.experiments.runner", str(tmp_path / "spec.yaml"), "--out", str(out),
                "--launcher", "slurm"]
     first = subprocess.run(command, capture_output=True, text=True, timeout=600, env=os.environ | cluster)
     log = first.stdout + first.stderr

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from pdo.cli.train import CSV_FIELDS, train
 from pdo.config_loader import load_config
 from pdo.learner.ppo import GRAD_NORMS
-from pdo.learner.train import CSV_FIELDS, train
 
 SMOKE = Path(__file__).resolve().parents[1] / "configs" / "smoke" / "pdo-pendulum.yaml"
 SINGLE = ["method=ppo", "population=1", "diversity.enabled=false", "logging.tensorboard=true"]
@@ -30,7 +30,7 @@ def _scalars(directory):
 
 
 def test_entry_point_writes_the_run_directory(tmp_path):
-    command = [sys.executable, "-m", "pdo.coordinator.cli", "train", str(SMOKE), "--run-dir", str(tmp_path / "run"),
+    command = [sys.executable, "-m", "pdo.cli", "train", str(SMOKE), "--run-dir", str(tmp_path / "run"),
                *[f"--set={o}" for o in [*SINGLE, "budget.env_steps_per_learner=512"]]]
     result = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr

@@ -127,7 +127,7 @@ def test_a_task_that_cannot_be_built_is_refused_before_anything_starts(case, mod
 def test_pdo_run_reports_the_refusal_as_a_config_error(tmp_path, demo_importable, nothing_starts, usage_error):
     import yaml
 
-    from pdo.coordinator.cli import main
+    from pdo.cli.app import main
 
     path = tmp_path / "task.yaml"
     path.write_text(yaml.safe_dump(task(tmp_path, packages=["nopkg"])))
@@ -142,7 +142,7 @@ def test_pdo_run_reports_the_refusal_as_a_config_error(tmp_path, demo_importable
 
 
 def test_pdo_config_show_documents_env_packages(tmp_path, capsys):
-    from pdo.coordinator.cli import main
+    from pdo.cli.app import main
 
     assert main(["config", "show"]) == 0
     shown = capsys.readouterr().out

@@ -58,5 +58,5 @@ def command(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":  # the body of a `pdo` command: its parser, errors and aliases are the CLI's
-    raise SystemExit("run `pdo dogfight-replay` (or python -m pdo.coordinator.cli dogfight-replay): "
+    raise SystemExit("run `pdo dogfight-replay` (or python -m pdo.cli dogfight-replay): "
                      "this module is that command's body")

@@ -32,7 +32,13 @@ from rich.live import Live
 from rich.table import Table
 
 from pdo.config_loader import ConfigError
-from pdo.experiment import (
+from pdo.files import atomic_write_bytes
+from pdo.run_dir import ExperimentDir, RunDir
+from pdo.run_lock import RunDirLocked, RunLock
+from pdo.runlog import read_rows
+from pdo.transport import free_tcp_ports
+
+from .spec import (
     Plan,
     PlannedRun,
     can_resume,
@@ -44,11 +50,6 @@ from pdo.experiment import (
     run_state,
     usable_cores,
 )
-from pdo.files import atomic_write_bytes
-from pdo.run_dir import ExperimentDir, RunDir
-from pdo.run_lock import RunDirLocked, RunLock
-from pdo.runlog import read_rows
-from pdo.transport import free_tcp_ports
 
 # a stopping run stops its learners, diversifier and archive in turn (up to 30 s each), then writes
 # its figures and summary: give it that before killing what is left
@@ -89,7 +90,7 @@ class Progress:
 
 
 def _command(run: PlannedRun, directory: Path, mode: str, endpoint: str) -> list[str]:
-    base = [sys.executable, "-m", "pdo.coordinator.cli", "run"]
+    base = [sys.executable, "-m", "pdo.cli", "run"]
     if can_resume(directory, mode):
         # --resume takes the run's own config.yaml; only its router endpoint is new (the old port may be taken)
         config_file = RunDir(directory).config
@@ -298,7 +299,7 @@ def command(args: argparse.Namespace) -> int:
     except RunDirLocked as exc:
         raise SystemExit(f"pdo experiment: {exc}") from None
     if args.launcher == "slurm":
-        from .slurm_launcher import SlurmRunner, slurm_available
+        from .slurm import SlurmRunner, slurm_available
 
         if (why := slurm_available()) is not None:
             lock.release()
@@ -320,7 +321,7 @@ def command(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``pdo-experiment``, an alias: ``pdo experiment`` with ``argv``."""
-    from .cli import main as pdo
+    from pdo.cli.app import main as pdo
 
     return pdo(["experiment", *(sys.argv[1:] if argv is None else argv)])
 

@@ -4,7 +4,7 @@ Jiang et al., *Phasic Diversity Optimization for Population-Based Reinforcement 
 section "Simulation results". Only Table I (the dogfight, M = 5) gives numbers; the MuJoCo
 figure and the ablation are curves, so for those only the claims of the text are kept.
 
-    from pdo.paper_results import PAPER_TABLES, canonical_method
+    from .paper_results import PAPER_TABLES, canonical_method
     PAPER_TABLES["dogfight_table1"].values["pdo"]["qd_score"]   # 39201
     canonical_method("DSE-UCB")                                  # "dse_ucb"
 

@@ -10,10 +10,10 @@
 
 ``pdo evaluate``, ``pdo train``, ``pdo demo`` and ``pdo dogfight-replay`` keep their parsers and
 actions beside their code (``add_arguments(parser)`` and ``command(args) -> int`` in
-``pdo.coordinator.evaluate``, ``pdo.learner.train``, ``pdo.coordinator.demo`` and
+``pdo.cli.evaluate``, ``pdo.cli.train``, ``pdo.cli.demo`` and
 ``pdo.envs.dogfight.replay``); those modules are imported only
 when their subcommand is chosen, so ``pdo status`` starts without torch. The config file and
-``--set`` are parsed by :mod:`pdo.cli_args` for every subcommand. The old script names
+``--set`` are parsed by :mod:`pdo.cli.args` for every subcommand. The old script names
 (``pdo-coordinator``, ``pdo-worker``, ``pdo-train``, ``pdo-demo``, ``pdo-dogfight-replay``) are
 aliases: the same app with the subcommand prepended.
 """
@@ -37,7 +37,6 @@ from types import SimpleNamespace
 import zenoh
 
 from pdo import __version__, access, protocol
-from pdo.cli_args import add_config_arguments, commented_yaml, config_from_args, config_sections
 from pdo.config import ZenohConfig
 from pdo.config_loader import ConfigError
 from pdo.keys import ANY_RUN_STATUS, RunKeys
@@ -45,6 +44,8 @@ from pdo.protocol import EliteBatchReply
 from pdo.run_dir import CONFIG, RunDir
 from pdo.run_lock import RunDirLocked
 from pdo.transport import RouterStartError, TransportError, open_client, request, request_json
+
+from .args import add_config_arguments, commented_yaml, config_from_args, config_sections
 
 USAGE_ERROR = 2  # exit status of an error in what the user gave or asked for (argparse's own)
 FORMATTER = argparse.RawDescriptionHelpFormatter
@@ -439,24 +440,24 @@ SUBCOMMANDS = (
     Subcommand("run", "run an experiment: host the Zenoh router, start the archive, the learners and the "
                "diversifier, drive the rounds", _add_run),
     Subcommand("worker", "join a running run from this host as one role (archive, learner or diversifier)",
-               module="pdo.coordinator.worker_command"),
+               module="pdo.cli.worker"),
     Subcommand("router", "a Zenoh router for this host, peered with the run's (one router per host)",
-               module="pdo.coordinator.router"),
+               module="pdo.cli.router"),
     Subcommand("status", "list the live actors of a running run", _add_status),
     Subcommand("archive", "read a run's archive, live or from its files: stats, elites, or export every elite",
                _add_archive),
     Subcommand("evaluate", "replay a saved agent (checkpoint, exported elite, or a run's elite): return, length, "
-               "descriptor; --video, --acmi", module="pdo.coordinator.evaluate"),
+               "descriptor; --video, --acmi", module="pdo.cli.evaluate"),
     Subcommand("train", "train one learner alone (PPO or PPG) with progress, TensorBoard, CSV and checkpoints",
-               module="pdo.learner.train"),
-    Subcommand("demo", "one diversity phase of PDO on a real task, in one process", module="pdo.coordinator.demo"),
+               module="pdo.cli.train"),
+    Subcommand("demo", "one diversity phase of PDO on a real task, in one process", module="pdo.cli.demo"),
     Subcommand("dogfight-replay", "fly one scripted dogfight episode; write its 3-D picture and Tacview file",
                module="pdo.envs.dogfight.replay"),
     Subcommand("config", "show a run config resolved, with every field's description", _add_config),
     Subcommand("experiment", "run a matrix of methods x seeds (x tasks) from configs/experiments/, resumable",
-               module="pdo.coordinator.experiment"),
+               module="pdo.experiments.runner"),
     Subcommand("report", "write an experiment's report.md: the paper's tables and figures beside ours",
-               module="pdo.coordinator.report"),
+               module="pdo.reports.report"),
 )
 ALIASES = {"pdo-coordinator": "run", "pdo-worker": "worker", "pdo-train": "train", "pdo-demo": "demo",
            "pdo-dogfight-replay": "dogfight-replay", "pdo-experiment": "experiment"}

@@ -12,7 +12,7 @@
 A method's ``config`` is relative to the experiment file and may hold ``{task}``
 (``../mujoco/{task}-pdo.yaml``). Run ``<task>-<method>-s<seed>`` gets ``seed`` and ``run_id``
 overrides after the experiment's and the method's own. Everything here is pure: the runner
-(``pdo.coordinator.experiment``) starts the processes, ``pdo report`` reads the results.
+(``pdo.experiments.runner``) starts the processes, ``pdo report`` reads the results.
 """
 
 from __future__ import annotations
@@ -26,11 +26,11 @@ from typing import Literal
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from .config import BANDIT_METHODS, RunConfig, StrictModel
-from .config_loader import ConfigError, format_validation_error, load_config
-from .run_dir import ExperimentDir, RunDir
-from .summary import Summary
-from .user_packages import check_task
+from pdo.config import BANDIT_METHODS, RunConfig, StrictModel
+from pdo.config_loader import ConfigError, format_validation_error, load_config
+from pdo.run_dir import ExperimentDir, RunDir
+from pdo.summary import Summary
+from pdo.user_packages import check_task
 
 _NAME = r"^[A-Za-z0-9_.-]+$"
 
@@ -65,7 +65,7 @@ class ExperimentSpec(StrictModel):
     report: Literal["table1", "curves", "ablation"] = Field(
         "table1", description="What `pdo report` draws: the paper's Table I, the MuJoCo curves, or the ablation.")
     paper: str | None = Field(None, description="Key of the paper's own numbers to print beside ours "
-                              "(pdo.paper_results), e.g. dogfight_table1.")
+                              "(pdo.reports.paper_results), e.g. dogfight_table1.")
     ablation: str | None = Field(None, description="The ablation's x axis label, e.g. 'diversity epochs'.")
     tasks: list[str] = Field(..., min_length=1, description="Task names, substituted for {task} in configs.")
     seeds: list[int] = Field(..., min_length=1, description="Seeds; every method runs each one.")

@@ -17,13 +17,13 @@ from pathlib import Path
 import yaml
 import zenoh
 
+from pdo.coordinator.supervisor import MODULES
 from pdo.keys import RunKeys
 from pdo.protocol import JoinReply, JoinRequest
 from pdo.run_dir import RunDir
 from pdo.transport import RefusedError, TransportError, request
 
-from .cli import _keys, _session
-from .supervisor import MODULES
+from .app import _keys, _session
 
 JOIN_REFUSED = 3  # exit status of a worker the coordinator turned away
 

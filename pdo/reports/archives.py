@@ -7,8 +7,8 @@ import numpy as np
 
 from pdo.run_dir import ExperimentDir
 
-from .report_folder import Context, RunInfo, image_link
-from .report_tables import farthest_cells, fmt, grid_image, markdown_table, shared_limits
+from .folder import Context, RunInfo, image_link
+from .tables import farthest_cells, fmt, grid_image, markdown_table, shared_limits
 
 
 def archive_seed(ctx: Context, task: str, wanted: int | None) -> int | None:
@@ -34,7 +34,7 @@ def _archive(info: RunInfo):
 
 
 def archives_section(ctx: Context, task: str, seed: int | None) -> str:
-    from .report_figures import archives_figure
+    from .figures import archives_figure
 
     out = [f"## The archives: {task}, seed {seed}", ""]
     if seed is None:
@@ -81,10 +81,10 @@ def archives_section(ctx: Context, task: str, seed: int | None) -> str:
 
 def fly(config, state: dict, seed: int | None = None):
     """One deterministic evaluation episode of a learner state, recorded: (recording, its return).
-    The agent is rebuilt and flown by ``pdo evaluate``'s own code (pdo.coordinator.evaluate)."""
+    The agent is rebuilt and flown by ``pdo evaluate``'s own code (pdo.cli.evaluate)."""
     import gymnasium as gym
 
-    from .evaluate import evaluate_state
+    from pdo.cli.evaluate import evaluate_state
 
     env = config.env.model_copy(update={"eval_kwargs": config.env.eval_kwargs | {"record": True}})
     config = config.model_copy(update={"env": env})
@@ -104,7 +104,7 @@ def fly(config, state: dict, seed: int | None = None):
 def trajectories_section(ctx: Context, task: str, seed: int | None, entry: str | None, cells: int) -> str:
     from pdo.envs.dogfight.recording import plot_trajectories, to_acmi
 
-    from .report_figures import compose
+    from .figures import compose
 
     out = [f"## Trajectories: {task}", ""]
     canonical = ctx.canonical()

@@ -126,7 +126,7 @@ examples:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``pdo demo``."""
-    from pdo.cli_args import add_config_arguments
+    from .args import add_config_arguments
 
     parser.epilog = EPILOG
     add_config_arguments(parser, optional=True, default_help="the embedded demo, set by --env, --population, --steps")
@@ -140,7 +140,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def command(args: argparse.Namespace) -> int:
     """``pdo demo``: one diversity phase; fails when it does not increase the determinant."""
-    from pdo.cli_args import config_from_args
+    from .args import config_from_args
 
     torch.set_num_threads(1)
     args.config = args.config or args.config_option
@@ -157,7 +157,7 @@ def command(args: argparse.Namespace) -> int:
     return 0
 
 
-if __name__ == "__main__":  # python -m pdo.coordinator.demo: `pdo demo`
-    from .cli import demo_alias
+if __name__ == "__main__":  # python -m pdo.cli.demo: `pdo demo`
+    from .app import demo_alias
 
     raise SystemExit(demo_alias())

@@ -24,13 +24,12 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from pdo.config import RunConfig
 from pdo.config_loader import save_config
+from pdo.learner.factory import make_learner
+from pdo.learner.ppo import PPOLearner
+from pdo.learner.state import checkpoint_file, learner_state, load_checkpoint, load_learner_state, save_checkpoint
 from pdo.plots import plot_learning_curve
 from pdo.run_dir import TrainDir
 from pdo.runlog import RunLog
-
-from .factory import make_learner
-from .ppo import PPOLearner
-from .state import checkpoint_file, learner_state, load_checkpoint, load_learner_state, save_checkpoint
 
 #: ``log_std``: the policy's mean log std at the evaluation, empty for a discrete policy
 CSV_FIELDS = ("env_steps", "iteration", "wall_time", "eval_return", "eval_return_std", "descriptor", "endings",
@@ -126,7 +125,7 @@ start fresh episodes."""
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``pdo train``."""
-    from pdo.cli_args import add_config_arguments
+    from .args import add_config_arguments
 
     parser.epilog = EPILOG
     add_config_arguments(parser, optional=False)
@@ -136,8 +135,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def command(args: argparse.Namespace) -> int:
     """``pdo train``: train to the budget, print the final evaluation."""
-    from pdo.cli_args import config_from_args
     from pdo.user_packages import check_task
+
+    from .args import config_from_args
 
     config = config_from_args(args)
     try:
@@ -153,6 +153,7 @@ def command(args: argparse.Namespace) -> int:
     return 0
 
 
-if __name__ == "__main__":  # the body of a `pdo` command: its parser, errors and aliases are the CLI's
-    raise SystemExit("run `pdo train` (or python -m pdo.coordinator.cli train): "
-                     "this module is that command's body")
+if __name__ == "__main__":  # python -m pdo.cli.train: `pdo train`
+    from .app import train_alias
+
+    raise SystemExit(train_alias())

@@ -1,6 +1,6 @@
 """``pdo report EXPERIMENT_DIR``: the paper's tables and figures from an experiment folder.
 
-    python -m pdo.coordinator.experiment SPEC --out DIR      # the runs
+    pdo experiment SPEC --out DIR      # the runs
     pdo report DIR                                           # DIR/report.md, DIR/figures/*.png
     pdo report DIR --no-trajectories                         # dogfight: no episodes flown
 
@@ -17,7 +17,7 @@ Tacview file each, in DIR/trajectories/). Unfinished or missing runs are listed 
 Beside each table of final values go rliable's statistics (Agarwal et al. 2021): the IQM with a
 95% stratified-bootstrap CI per metric and method, a figure of performance profiles per task, and
 each claim's P(subject > other) beside its seed count.
-The numbers come from pdo.coordinator.report_tables and report_stats (pure), the pictures from
+The numbers come from pdo.reports.tables and report_stats (pure), the pictures from
 report_figures.
 """
 
@@ -31,22 +31,22 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from pdo.experiment import run_dir
+from pdo.experiments.spec import run_dir
 from pdo.files import shown_path
-from pdo.paper_results import (
+from pdo.run_dir import ExperimentDir, RunDir
+from pdo.runlog import read_rows
+
+from .archives import archive_seed, archives_section, trajectories_section
+from .dynamics import dynamics_section
+from .folder import Context, RunInfo, image_link, read_experiment
+from .paper_results import (
     ABLATION_CLAIMS,
     CURVES_CLAIMS,
     DOGFIGHT_TABLE1,
     PAPER_TABLES,
     PaperTable,
 )
-from pdo.run_dir import ExperimentDir, RunDir
-from pdo.runlog import read_rows
-
-from .report_archives import archive_seed, archives_section, trajectories_section
-from .report_dynamics import dynamics_section
-from .report_folder import Context, RunInfo, image_link, read_experiment
-from .report_stats import (
+from .stats import (
     REPS,
     SEED,
     column,
@@ -56,7 +56,7 @@ from .report_stats import (
     iqm,
     performance_profile,
 )
-from .report_tables import (
+from .tables import (
     TABLE1_METRICS,
     Aggregate,
     aggregate,
@@ -136,7 +136,7 @@ def reproduce_commands(ctx: Context) -> list[str]:
         path = ExperimentDir(ctx.out).reproduce
         path.write_text("# the experiment's spec as plan.json holds it, configs relative to this file (pdo report)\n"
                         + yaml.safe_dump(spec, sort_keys=False))
-        lines += [f"python -m pdo.coordinator.experiment {shlex.quote(shown_path(path))} --out {out}"
+        lines += [f"pdo experiment {shlex.quote(shown_path(path))} --out {out}"
                   "   # finished runs are kept; --out NEW_DIR runs all again"]
     else:
         lines += ["# one run at a time (plan.json's configs and overrides):"]
@@ -194,7 +194,7 @@ def _paper_table(ctx: Context, task: str) -> PaperTable | None:
     if spec.paper:
         table = PAPER_TABLES.get(spec.paper)
         if table is None:
-            ctx.notes.append(f"the spec's paper key {spec.paper!r} is not in pdo.paper_results "
+            ctx.notes.append(f"the spec's paper key {spec.paper!r} is not in pdo.reports.paper_results "
                              f"(known: {', '.join(PAPER_TABLES)})")
         return table
     return DOGFIGHT_TABLE1 if spec.report == "table1" and ctx.env_id(task) == DOGFIGHT_ID else None
@@ -217,7 +217,7 @@ def _claims_block(ctx: Context, checks, where: str) -> list[str]:
 
 def rliable_block(ctx: Context, task: str, metrics: tuple[str, ...], heading: str) -> list[str]:
     """rliable's IQM with its 95% CI per metric and method, and the performance profiles' figure."""
-    from .report_figures import ProfilePanel, profiles_figure
+    from .figures import ProfilePanel, profiles_figure
 
     results = ctx.results
     scores = {e: {m: column(by_seed(results, task, e, m).values()) for m in metrics} for e in ctx.entries}
@@ -276,7 +276,7 @@ def _final_table(ctx: Context, task: str, metrics: tuple[str, ...]) -> str:
 
 
 def curves_section(ctx: Context) -> str:
-    from .report_figures import Line, Panel, panels_figure
+    from .figures import Line, Panel, panels_figure
 
     panels = []
     for task in ctx.plan.spec.tasks:
@@ -309,7 +309,7 @@ def _metric_curve(info: RunInfo, metric: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def ablation_section(ctx: Context) -> str:
-    from .report_figures import Line, Panel, panels_figure
+    from .figures import Line, Panel, panels_figure
 
     axis = ctx.plan.spec.ablation or "value"
     out = [f"## The ablation: against {axis}", ""]
@@ -394,7 +394,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``pdo report``."""
     parser.epilog = "\n".join(__doc__.splitlines()[2:6])
     parser.add_argument("experiment", type=Path, metavar="EXPERIMENT_DIR",
-                        help="an experiment folder (python -m pdo.coordinator.experiment SPEC --out DIR)")
+                        help="an experiment folder (pdo experiment SPEC --out DIR)")
     parser.add_argument("--no-trajectories", dest="trajectories", action="store_false",
                         help="the dogfight: do not fly the four agents (their pictures and Tacview files)")
     parser.add_argument("--seed", type=int, help="the seed whose archives are drawn and flown (default: the "
@@ -425,7 +425,7 @@ def command(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m pdo.coordinator.report DIR``: ``pdo report`` without the app."""
+    """``python -m pdo.reports.report DIR``: ``pdo report`` without the app."""
     parser = argparse.ArgumentParser(prog="pdo report", description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)

@@ -5,7 +5,7 @@
 The experiment folder must be on a filesystem the compute nodes share (submitit writes each job's
 script, logs and its pickled call under ``OUT/slurm/``). Each job runs the same ``pdo run`` as the
 local runner, with its router on a port free on its node, asking for the spec's ``slurm:``
-resources (``pdo.experiment.SlurmResources``). The resume rule is the local runner's: finished runs
+resources (``pdo.experiments.spec.SlurmResources``). The resume rule is the local runner's: finished runs
 are skipped; a run that was cut off (its time limit, a node lost) resumes from its checkpoints when
 the command is given again. Jobs still queued or running when the command starts again are watched,
 not submitted twice. Ctrl-C stops the watching only: the jobs go on (``scancel`` stops them).
@@ -30,12 +30,12 @@ from pathlib import Path
 from rich.console import Console
 from rich.live import Live
 
-from pdo.experiment import Plan, PlannedRun, run_dir, run_state
 from pdo.files import atomic_write_bytes
 from pdo.run_dir import ExperimentDir
 from pdo.transport import free_tcp_ports
 
-from .experiment import ExperimentRunner, _command
+from .runner import ExperimentRunner, _command
+from .spec import Plan, PlannedRun, run_dir, run_state
 
 #: squeue states of a job that is not over (the rest: it left the queue, or is about to)
 LIVE_STATES = {"PENDING", "CONFIGURING", "RUNNING", "COMPLETING", "SUSPENDED", "REQUEUED", "REQUEUE_HOLD",

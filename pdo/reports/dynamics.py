@@ -21,8 +21,8 @@ from pdo.protocol import DIAGNOSTICS
 from pdo.run_dir import RunDir
 from pdo.runlog import read_rows
 
-from .report_folder import Context, RunInfo, image_link
-from .report_tables import aggregate, band, cumulative, fmt_aggregate, last_per_x, markdown_table, number
+from .folder import Context, RunInfo, image_link
+from .tables import aggregate, band, cumulative, fmt_aggregate, last_per_x, markdown_table, number
 
 STEPS = "min_learner_steps"
 #: the diagnostic panels: (title, y label, columns drawn (the first solid, the second dashed), y scale)
@@ -77,7 +77,7 @@ def dynamics_panels(ctx: Context, task: str):
     """The figure's panels and the table's rows for ``task`` (pure of matplotlib: Panel and Line only)."""
     from pdo.config import BANDIT_METHODS
 
-    from .report_figures import Line, Panel
+    from .figures import Line, Panel
 
     logdets, exploits, lambdas = [], [], []
     diagnostics: list[list] = [[] for _ in DIAGNOSTIC_PANELS]
@@ -148,7 +148,7 @@ def _sci(agg) -> str:
 
 
 def dynamics_section(ctx: Context, task: str) -> str:
-    from .report_figures import panels_figure
+    from .figures import panels_figure
 
     panels, rows = dynamics_panels(ctx, task)
     path = panels_figure(panels, ctx.figures / f"dynamics-{task}.png", columns=4,

@@ -9,13 +9,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pdo.experiment import Plan, PlannedRun, run_dir, run_state
-from pdo.paper_results import canonical_method
+from pdo.experiments.spec import Plan, PlannedRun, run_dir, run_state
 from pdo.run_dir import RunDir
 from pdo.runlog import read_rows
 
-from .report_stats import REPS
-from .report_tables import RunResult, best_so_far, number
+from .paper_results import canonical_method
+from .stats import REPS
+from .tables import RunResult, best_so_far, number
 
 # ---------------------------------------------------------------------- reading the folder
 
@@ -24,7 +24,7 @@ from .report_tables import RunResult, best_so_far, number
 class RunInfo:
     run: PlannedRun
     directory: Path
-    state: str  # done, partial, pending (pdo.experiment.run_state)
+    state: str  # done, partial, pending (pdo.experiments.spec.run_state)
     summary: object = None  # pdo.summary.Summary
     config: object = None  # the run's RunConfig (its config.yaml, else the plan's)
     curve: tuple[np.ndarray, np.ndarray] = field(default_factory=lambda: (np.asarray([]), np.asarray([])))

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from pdo.files import shown_path
-from pdo.paper_results import WITH_DIVERSITY, WITHOUT_DIVERSITY, Claim, PaperTable, method_label
+
+from .paper_results import WITH_DIVERSITY, WITHOUT_DIVERSITY, Claim, PaperTable, method_label
 
 NAN = float("nan")
 
@@ -55,7 +56,7 @@ def number(value) -> float:
 
 @dataclass(frozen=True)
 class RunResult:
-    """What the report knows of one run of the matrix (read from its folder by pdo.coordinator.report)."""
+    """What the report knows of one run of the matrix (read from its folder by pdo.reports.report)."""
 
     name: str
     task: str
@@ -126,7 +127,7 @@ def markdown_table(header: Sequence[str], rows: Iterable[Sequence[str]], right: 
 def paper_key_of(entry: str, config_method: str | None, table: PaperTable | None) -> str | None:
     """The paper column of a method entry: its own name if the paper uses it (pbt, dse-ucb, ...),
     else its runs' config method; None when the paper's table has no such column (e.g. PPO)."""
-    from pdo.paper_results import canonical_method
+    from .paper_results import canonical_method
 
     if table is None:
         return None

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .report_tables import fmt, number
+from .tables import fmt, number
 
 SEED = 0
 # bootstrap resamples (rliable's default 50000 takes minutes per report): for 6 runs, the CI's ends moved

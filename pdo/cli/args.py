@@ -19,7 +19,7 @@ import yaml
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
-from .config import RunConfig
+from pdo.config import RunConfig
 
 CONFIG_HELP = "run config file, YAML or TOML"
 SET_HELP = "override one config field, e.g. --set budget.env_steps_per_learner=4096 (repeatable)"
@@ -51,7 +51,7 @@ def config_from_args(args: argparse.Namespace, default: RunConfig | None = None)
 
     Raises :class:`pdo.config_loader.ConfigError` (a ValueError naming the fields) when it does not validate.
     """
-    from .config_loader import resolve_config
+    from pdo.config_loader import resolve_config
 
     source = args.config if args.config else default
     return resolve_config(source, getattr(args, "overrides", []))

@@ -50,7 +50,7 @@ class Target:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from pdo.cli_args import SET_HELP, override
+    from .args import SET_HELP, override
 
     parser.epilog = EPILOG
     parser.add_argument("path", type=Path, metavar="PATH", help="an agent file, or a run directory (with --elite)")
