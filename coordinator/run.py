@@ -249,7 +249,7 @@ class Coordinator:
                     self.event("restart", worker.role, worker.index, f"exit {worker.exits[-1]}")
                 self.keeper.update()
                 self.live.update(self.keeper.schedule.number, self._step(),
-                                 lambda: self.bus.request_json(self.keys.archive_elites, timeout=5.0))
+                                 lambda: self.ports.ask_json("archive_elites", timeout=5.0))
                 if self.hub is not None:
                     self.hub.hub.weight = self.keeper.weight
                 if time.monotonic() - last_stats >= 2.0:
@@ -454,7 +454,7 @@ class Coordinator:
         self._record_stats()
         listing = None
         with contextlib.suppress(TransportError):
-            listing = self.bus.request_json(self.keys.archive_elites, timeout=10.0)
+            listing = self.ports.ask_json("archive_elites", timeout=10.0)
         self._stop_remote(("archive",), timeout=30.0)
         self.supervisor.stop("archive")
         self.live.final(listing, self.keeper.schedule.number, self._step())

@@ -116,7 +116,7 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
                 if keeper.refresh_stats() is not None:
                     diagnostics = phase_diagnostics(diversifier.last_status if diversifier else None)
                     metrics.write(metrics_row(started, keeper, phases, diagnostics), step=step)
-                live.update(keeper.schedule.number, step, lambda: bus.request_json(keys.archive_elites))
+                live.update(keeper.schedule.number, step, lambda: ports.ask_json("archive_elites"))
                 stats = keeper.stats
                 best = "-" if stats is None or stats.max_fitness is None else f"{stats.max_fitness:.1f}"
                 progress.update(task, completed=sum(w.learner.env_steps for w in learners),
@@ -125,7 +125,7 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
             algorithm_1(learners, archive, diversifier, keeper, stop, after_round)
             after_round()
         keeper.report_unfinished()
-        listing = bus.request_json(keys.archive_elites)
+        listing = ports.ask_json("archive_elites")
         live.final(listing, keeper.schedule.number, min(keeper.learner_steps().values(), default=0))
         summary = Summary.of_run(
             config, [w.learner.env_steps for w in learners], mode="serial", run_dir=shown_path(run_dir),

@@ -177,6 +177,12 @@ class Ports:
         port = self._ask[name]
         return self.bus.request(port.key(self.keys, self.index, **key_args), message, port.reply, timeout)
 
+    def ask_json(self, name: str, timeout: float = 10.0, **key_args: str) -> dict:
+        """Ask-port ``name`` of a server that answers in JSON (``serve_json``: the elites' listing, the
+        run's status), its reply as the JSON mapping: for a picture or a table, not a typed message."""
+        port = self._ask[name]
+        return self.bus.request_json(port.key(self.keys, self.index, **key_args), timeout)
+
     def close(self) -> None:
         if self.server is not None:
             self.server.close()
