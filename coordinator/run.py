@@ -51,7 +51,7 @@ from pdo.run_lock import RunLock
 from pdo.runlog import RunLog, read_rows
 from pdo.summary import Summary
 from pdo.transport import ZenohBus, open_router
-from pdo.wiring import connect
+from pdo.wiring import connect, hold_liveliness, watch_liveliness
 
 from .figures import archive_heatmap, metric_curves
 from .joins import JoinBook
@@ -196,9 +196,9 @@ class Coordinator:
         self.alive: set[tuple[str, int]] = set()
         zconfig = config.zenoh
         self.joins = JoinBook(zconfig.join_hold_s, zconfig.joins_per_host, zconfig.joins_pending_max)
-        self._liveliness = self.bus.watch(self.keys.alive_all, self._on_alive)
+        self._liveliness = watch_liveliness(self.bus, "coordinator", self.keys, self._on_alive)
         # workers stop on their own when this token has been gone a while (a crashed coordinator)
-        self._token = self.bus.token(self.keys.alive("coordinator"))
+        self._token = hold_liveliness(self.bus, "coordinator", self.keys)
         self.stopping = False  # the run is over: joins are refused
         self._disk_errors: dict[int, str] = {}  # learners that report a full disk, as last logged
         self.supervisor = Supervisor(self.config_path, run_dir, config.zenoh.listen, max_restarts)

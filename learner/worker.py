@@ -45,7 +45,7 @@ from pdo.run_dir import RunDir
 from pdo.run_lock import RunLock
 from pdo.runlog import RunLog
 from pdo.user_packages import load_user_packages
-from pdo.wiring import connect
+from pdo.wiring import connect, watch_liveliness
 
 from .factory import make_learner
 from .joint_term import JointTerm
@@ -123,7 +123,7 @@ class LearnerWorker:
         # when the archive's or the coordinator's token vanished (absent: present, or never seen);
         # with the router gone, only the coordinator's token is seen to vanish
         self._gone_since: dict[str, float] = {}
-        self._watches = [bus.watch(keys.alive(role), self._on_token) for role in ("archive", "coordinator")]
+        self._watches = watch_liveliness(bus, "learner", keys, self._on_token)  # the archive's and the coordinator's
 
     def _on_token(self, key: str, alive: bool) -> None:  # a transport thread: record only
         if alive:
@@ -425,8 +425,7 @@ class LearnerWorker:
     def close(self) -> None:
         self.lock.release()
         self.learner.close()
-        for watch in self._watches:
-            watch.close()
+        self._watches.close()
         self.ports.close()
         if self.lockstep_ports is not None:
             self.lockstep_ports.close()

@@ -47,7 +47,7 @@ from .files import atomic_write_bytes
 from .keys import ANY_RUN_STATUS, RunKeys
 from .run_dir import RunDir
 from .transport import Login, RouterAccess
-from .wiring import WIRING, Port
+from .wiring import WIRING, Port, watched_keys
 
 log = logging.getLogger(__name__)
 ROLES = ("learner", "diversifier", "archive", "coordinator", "viewer")
@@ -56,6 +56,8 @@ ROLES = ("learner", "diversifier", "archive", "coordinator", "viewer")
 #: (it relays its own host's workers, so it may carry any of this run's keys; the workers behind it log in
 #: at it with their own users). Issued where workers share the run directory (a Slurm job's, deploy/slurm/).
 RELAYS = ("joiner", "router")
+#: the roles that may join a run with `pdo worker` (the coordinator is the run)
+WORKERS = ("learner", "diversifier", "archive")
 #: what a router identity may relay, in both directions: every kind of message on the run's own keys
 RELAYED = ("put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
            "declare_liveliness_subscriber", "liveliness_query")
@@ -64,8 +66,6 @@ ANY = "*"  # the learner index of a certificate's identity: any learner
 #: them one shared queue; the roles ask on keys naming themselves, archive/select/<role>/<i>, each granted
 #: only its own, so that one learner's flood fills its own queue and budget only, pdo/fair_queue.py)
 VIEWER_READS = (("archive", "stats"), ("archive", "elites"), ("archive", "elite"), ("coordinator", "status"))
-#: liveliness tokens each role watches (pdo/process.py: the coordinator; learner/worker.py: the archive)
-WATCHES = {"learner": ("archive", "coordinator"), "diversifier": ("coordinator",), "archive": ("coordinator",)}
 _WILD = "ACLANY"  # a key chunk handed to the wiring's key functions, then made a '*'
 _SUBSCRIBE = ("inbox", "latest")
 _SERVE = ("serve", "serve_json", "serve_batched", "serve_now")
@@ -155,8 +155,7 @@ def grants(config: RunConfig, identity: Identity, joins: bool = False) -> set[Gr
            for g in _port_grants(port.kind, _pattern(port, keys, index), subscriptions)}
     if role != "viewer":
         out.add(Grant("ingress", "liveliness_token", _wild(keys.alive(role, _WILD if index == ANY else index))))
-        watched = [keys.alive_all] if role == "coordinator" else [keys.alive(r) for r in WATCHES[role]]
-        out.update(g for key in watched for g in _watch(key))
+        out.update(g for key in watched_keys(role, keys) for g in _watch(key))
     if role == "viewer" or joins:  # ANY_RUN_STATUS is asked with a wildcard and answered on the run's key
         out.update({Grant("ingress", "query", ANY_RUN_STATUS), Grant("egress", "reply", keys.coordinator_status)})
     if joins:
@@ -175,8 +174,8 @@ def _subjects(config: RunConfig, relays: bool = False) -> list[tuple[dict, set[G
     users = [({"id": f"user {i.user}", "usernames": [i.user]}, grants(config, i))
              for i in user_identities(config, relays)]
     certs = [({"id": f"cert pdo-{role}", "cert_common_names": [f"pdo-{role}"]},
-              grants(config, Identity(role, ANY if role == "learner" else 0), joins=role in WATCHES))
-             for role in ROLES]  # the workers (WATCHES' roles) may join with `pdo worker`
+              grants(config, Identity(role, ANY if role == "learner" else 0), joins=role in WORKERS))
+             for role in ROLES]  # the workers may join with `pdo worker`
     return users + certs
 
 

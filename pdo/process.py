@@ -17,6 +17,7 @@ from .config_loader import load_config
 from .keys import RunKeys
 from .message_caps import set_message_caps
 from .transport import ZenohBus, open_client
+from .wiring import hold_liveliness, watch_liveliness
 
 log = logging.getLogger(__name__)
 
@@ -37,12 +38,12 @@ class CoordinatorWatch:
     running forever. The clock starts at construction: a worker waits that long for a
     coordinator that is not up yet."""
 
-    def __init__(self, bus: Bus, keys: RunKeys, stop: threading.Event, timeout: float) -> None:
+    def __init__(self, bus: Bus, keys: RunKeys, stop: threading.Event, timeout: float, role: str = "learner") -> None:
         self.stop, self.timeout = stop, timeout
         self.present = False
         self._changed = time.monotonic()
         self._closed = threading.Event()
-        self._tokens = bus.watch(keys.alive("coordinator"), self._on_change)
+        self._tokens = watch_liveliness(bus, role, keys, self._on_change, of="coordinator")
         self._thread = threading.Thread(target=self._watch, name="coordinator-watch", daemon=True)
         self._thread.start()
 
@@ -90,9 +91,9 @@ def run_worker(args: argparse.Namespace, role: str, index: int,
     credentials = access.login(run_dir, role, index) if config.zenoh.access_control else None
     bus = ZenohBus(open_client(config.zenoh, args.connect, credentials))
     keys = RunKeys(config.run_id)
-    token = bus.token(keys.alive(role, index))
+    token = hold_liveliness(bus, role, keys, index)
     timeout = config.zenoh.coordinator_timeout_s
-    watch = CoordinatorWatch(bus, keys, stop, timeout) if timeout else None
+    watch = CoordinatorWatch(bus, keys, stop, timeout, role) if timeout else None
     try:
         body(config, run_dir, bus, stop)
     finally:

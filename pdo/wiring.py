@@ -140,6 +140,43 @@ WIRING: dict[str, tuple[Port, ...]] = {
 _SERVE = ("serve", "serve_json", "serve_batched", "serve_now")
 
 
+#: whose liveliness token each role watches ("*": every role's). Every worker stops when its
+#: coordinator's has been gone a while (pdo/process.py); a learner also waits out the archive's at
+#: the end of a run (learner/worker.py); the coordinator follows every worker's (joins, restarts).
+#: pdo/access.py grants exactly these watches.
+WATCHES: dict[str, tuple[str, ...]] = {"coordinator": ("*",), "learner": ("archive", "coordinator"),
+                                       "diversifier": ("coordinator",), "archive": ("coordinator",)}
+
+
+def watched_keys(role: str, keys: RunKeys) -> list[str]:
+    """The liveliness keys ``role`` watches (:data:`WATCHES`)."""
+    return [keys.alive_all if other == "*" else keys.alive(other) for other in WATCHES[role]]
+
+
+class _Watches:
+    def __init__(self, watches: list[Closeable]) -> None:
+        self.watches = watches
+
+    def close(self) -> None:
+        for watch in self.watches:
+            watch.close()
+
+
+def watch_liveliness(bus: Bus, role: str, keys: RunKeys, on_change: Callable[[str, bool], None],
+                     of: str | None = None) -> Closeable:
+    """Watch what :data:`WATCHES` gives ``role``, or only the token of role ``of`` (one of them);
+    ``on_change(token_key, alive)`` as :meth:`Bus.watch` calls it. Closing it ends every watch."""
+    if of is not None and of not in WATCHES[role]:
+        raise ValueError(f"role {role} does not watch {of}'s liveliness (pdo.wiring.WATCHES)")
+    wanted = watched_keys(role, keys) if of is None else [keys.alive(of)]
+    return _Watches([bus.watch(key, on_change) for key in wanted])
+
+
+def hold_liveliness(bus: Bus, role: str, keys: RunKeys, index: int = 0) -> Closeable:
+    """``role``'s own liveliness token, present while the process lives."""
+    return bus.token(keys.alive(role, index))
+
+
 class _PerLearner:
     """Publishers to every learner index, made on first use (a run grows when learners join)."""
 

@@ -31,7 +31,7 @@ from pdo.protocol import (
     SubmitReply,
 )
 from pdo.runlog import read_rows
-from pdo.wiring import WIRING, connect
+from pdo.wiring import WATCHES, WIRING, connect, hold_liveliness, watch_liveliness
 
 CONFIG = RunConfig(
     run_id="local", method="pdo", population=2,
@@ -199,6 +199,25 @@ def test_every_published_key_has_a_listener_and_every_query_a_server_of_the_same
         elif port.kind == "ask":
             (server,) = [(r, p) for r, p in servers if intersects(p.key(keys, 3), key)]
             assert (server[1].message, server[1].reply) == (port.message, port.reply), (role, port.name)
+
+
+def test_liveliness_watches_follow_the_wiring_table_and_refuse_any_other():
+    """pdo.wiring.WATCHES: each role sees the tokens it is declared to watch, and no watch outside it."""
+    bus, keys, seen = LocalBus(), RunKeys("w"), []
+    tokens = [hold_liveliness(bus, role, keys, index) for role, index in
+              (("coordinator", 0), ("archive", 0), ("learner", 2), ("diversifier", 0))]
+    watch = watch_liveliness(bus, "learner", keys, lambda key, alive: seen.append((key, alive)))
+    assert sorted(k for k, alive in seen if alive) == sorted([keys.alive("archive"), keys.alive("coordinator")])
+    everyone = []
+    watch_liveliness(bus, "coordinator", keys, lambda key, alive: everyone.append(key)).close()
+    assert len(set(everyone)) == 4 and WATCHES["coordinator"] == ("*",)
+    with pytest.raises(ValueError, match="does not watch archive"):
+        watch_liveliness(bus, "diversifier", keys, lambda key, alive: None, of="archive")
+    tokens[1].close()  # the archive goes
+    assert (keys.alive("archive"), False) in seen
+    watch.close()
+    for token in tokens:
+        token.close()
 
 
 def test_a_role_must_answer_exactly_the_queries_it_is_wired_to_serve():
