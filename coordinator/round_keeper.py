@@ -18,8 +18,9 @@ import numpy as np
 
 from pdo.bandits import LambdaSchedule, make_bandit
 from pdo.bus import TransportError
-from pdo.config import BANDIT_METHODS, RunConfig
+from pdo.config import RunConfig
 from pdo.identity import by_learner
+from pdo.methods import method_row
 from pdo.protocol import ArchiveStatsReply, BanditInfo, Command, LearnerStatus, RoundStatus, SelectRequest
 from pdo.run_dir import RunDir
 from pdo.runlog import RunLog, read_rows
@@ -52,7 +53,7 @@ class RoundKeeper:
         self.lambdas = (LambdaSchedule(make_bandit(config.bandit.algorithm, config.bandit.arms,
                                                    np.random.default_rng(config.seed_for("bandit")),
                                                    config.bandit.ucb_c))
-                        if config.method in BANDIT_METHODS else None)
+                        if method_row(config.method).lockstep else None)
         self.bandit_reward: int | None = None  # the latest round's reward to the bandit
 
     def resume(self) -> int:
@@ -145,7 +146,7 @@ class RoundKeeper:
 
         EDO-CS loads the fittest elite of each of M k-means clusters (over the descriptors) into
         the M learners, one each; the other methods replace the round's worst learner."""
-        everyone = self.config.method == "edo_cs"
+        everyone = method_row(self.config.method).exploit_all
         if everyone:
             select = SelectRequest(mode="clustered", k=self.population, clusters=self.population, parts="info")
         elif self.config.exploitation.selection == "clustered":  # one of the bests of M clusters

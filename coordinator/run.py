@@ -29,11 +29,12 @@ from rich.table import Table
 
 from pdo import access
 from pdo.bus import TransportError
-from pdo.config import BANDIT_METHODS, RunConfig
+from pdo.config import RunConfig
 from pdo.config_loader import save_config
 from pdo.files import DISK_WAIT_S, shown_path
 from pdo.identity import by_learner
 from pdo.keys import RunKeys
+from pdo.methods import method_row
 from pdo.process import apply_message_caps
 from pdo.protocol import (
     DIAGNOSTICS,
@@ -216,7 +217,7 @@ class Coordinator:
         # the DvD methods' minibatch lockstep, in this process (docs/methods/dvd.md); imported here
         # because its joint gradient needs torch, which the other methods' coordinator does not load
         self.hub = None
-        if config.method in BANDIT_METHODS:
+        if method_row(config.method).lockstep:
             from .lockstep_hub import HubThread
 
             self.hub = HubThread(config, self.bus, run_dir).start()
@@ -237,7 +238,7 @@ class Coordinator:
         if self.local_learners:
             for index in range(self.config.population):
                 self.supervisor.start("learner", index)
-        if self.config.method == "pdo" and self.local_services:
+        if method_row(self.config.method).diversity_phase and self.local_services:
             self.supervisor.start("diversifier")
         last_stats = 0.0
         server = self.ports.server

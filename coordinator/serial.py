@@ -28,6 +28,7 @@ from pdo.diversifier.worker import DiversifierWorker
 from pdo.files import shown_path
 from pdo.keys import RunKeys
 from pdo.learner.worker import LearnerWorker
+from pdo.methods import method_row
 from pdo.process import apply_message_caps
 from pdo.protocol import ActorInfo, JoinReply, RunStatus
 from pdo.provenance import source_revision
@@ -88,7 +89,7 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
     archive = ArchiveService(config, run_dir, bus)
     learners = [LearnerWorker(config, i, run_dir, bus, deterministic_ids=True) for i in range(config.population)]
     diversifier = (DiversifierWorker(config, run_dir, bus, stop, deterministic_ids=True)
-                   if config.method == "pdo" else None)
+                   if method_row(config.method).diversity_phase else None)
     def status(_request, _key) -> RunStatus:
         actors = [ActorInfo(role="learner", index=w.index, host=socket.gethostname(), pid=os.getpid(),
                             env_steps=w.learner.env_steps, fitness=w.fitness) for w in learners]

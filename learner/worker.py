@@ -28,9 +28,10 @@ from pdo import protocol
 from pdo.agent.layout import LOG_STD
 from pdo.agent.schema import AgentSchema
 from pdo.bus import Bus, RefusedError, TransportError
-from pdo.config import BANDIT_METHODS, RunConfig
+from pdo.config import RunConfig
 from pdo.files import DISK_WAIT_S, atomic_write_bytes
 from pdo.keys import RunKeys
+from pdo.methods import method_row
 from pdo.process import run_worker, worker_arguments
 from pdo.protocol import (
     AgentSubmission,
@@ -115,7 +116,8 @@ class LearnerWorker:
         keys = RunKeys(config.run_id)
         self.ports = connect(bus, "learner", keys, index)
         # the DvD methods step in a minibatch lockstep with the hub (learner/joint_term.py)
-        self.lockstep_ports = connect(bus, "lockstep_member", keys, index) if config.method in BANDIT_METHODS else None
+        lockstep = method_row(config.method).lockstep
+        self.lockstep_ports = connect(bus, "lockstep_member", keys, index) if lockstep else None
         if self.lockstep_ports is not None:
             self.learner.joint_term = JointTerm(self.lockstep_ports, index, "jsd" if self.learner.discrete else "w2",
                                                 timeout_s=2 * config.lockstep.gather_timeout_s + 10.0)

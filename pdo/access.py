@@ -42,9 +42,10 @@ from pathlib import Path
 
 import zenoh
 
-from .config import BANDIT_METHODS, RunConfig
+from .config import RunConfig
 from .files import atomic_write_bytes
 from .keys import ANY_RUN_STATUS, RunKeys
+from .methods import method_row
 from .run_dir import RunDir
 from .transport import Login, RouterAccess
 from .wiring import WIRING, Port, watched_keys
@@ -106,7 +107,7 @@ def _pattern(port: Port, keys: RunKeys, index: int | str) -> str:
 
 
 def _ports(role: str, config: RunConfig) -> tuple[Port, ...]:
-    lockstep = config.method in BANDIT_METHODS
+    lockstep = method_row(config.method).lockstep
     if role == "viewer":
         served = {(r, p.name): p for r in WIRING for p in WIRING[r] if p.kind in _SERVE}
         return tuple(dataclasses.replace(served[read], kind="ask") for read in VIEWER_READS)

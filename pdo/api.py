@@ -20,8 +20,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from .config import BANDIT_METHODS, RunConfig
+from .config import RunConfig
 from .config_loader import load_config, resolve_config
+from .methods import method_row
 from .run_dir import CONFIG, RunDir
 from .runlog import read_rows
 from .summary import Summary
@@ -54,7 +55,7 @@ def run(config: RunConfig | str | Path | dict | None = None, mode: Mode = "proce
     # env.packages imported here, before any role is built: serial mode's roles share this
     # process; a missing module, env id or descriptor is refused before anything starts
     check_task(resolved.env)
-    if resolved.method in BANDIT_METHODS and mode == "serial":
+    if not method_row(resolved.method).serial and mode == "serial":
         raise ValueError(f"method {resolved.method} trains its learners in a minibatch lockstep, which needs them "
                          "running at once: use mode='processes'")
     directory = Path(run_dir) if run_dir is not None else Path(resolved.logging.output_dir) / resolved.run_id

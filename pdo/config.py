@@ -15,11 +15,13 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-Method = Literal["ppo", "ppg", "pbt", "pdo", "dvd", "dse_ucb", "edo_cs", "ddes"]
-#: methods that train one learner alone; the rest are population-based.
-SINGLE_LEARNER_METHODS = ("ppo", "ppg")
-#: methods that add lambda * det(K) to the reward objective, lambda picked by a bandit.
-BANDIT_METHODS = ("dvd", "dse_ucb", "edo_cs")
+from .methods import METHODS, method_row
+
+Method = Literal["ppo", "ppg", "pbt", "pdo", "dvd", "dse_ucb", "edo_cs", "ddes"]  # pdo/methods.py's rows
+#: methods that train one learner alone; the rest are population-based (pdo/methods.py).
+SINGLE_LEARNER_METHODS = tuple(name for name, row in METHODS.items() if not row.population)
+#: methods that add lambda * det(K) to the reward objective, lambda picked by a bandit (pdo/methods.py).
+BANDIT_METHODS = tuple(name for name, row in METHODS.items() if row.lockstep)
 
 _ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
 _RUN_ID = re.compile(r"^[A-Za-z0-9_.-]+$")
@@ -458,15 +460,17 @@ class RunConfig(StrictModel):
 
     @model_validator(mode="after")
     def _cross_field_rules(self) -> RunConfig:
-        if self.method in SINGLE_LEARNER_METHODS:
+        row = method_row(self.method)
+        if not row.population:
             if self.population != 1:
                 raise ValueError(f"method {self.method} trains one learner: set population: 1")
-            if self.learner.algo != self.method:
-                raise ValueError(f"method {self.method} needs learner.algo: {self.method}")
-        if (self.method == "ddes") != (self.learner.algo == "ddes"):
+            if self.learner.algo != row.learner:
+                raise ValueError(f"method {self.method} needs learner.algo: {row.learner}")
+        if (row.learner == "ddes") != (self.learner.algo == "ddes"):
             raise ValueError("method ddes and learner.algo: ddes go together")
-        if self.method == "ddes" and self.diversity.enabled:
-            raise ValueError("method ddes has no diversity phase: set diversity.enabled: false")
+        if row.diversity_enabled is not None and self.diversity.enabled != row.diversity_enabled[0]:
+            wanted, why = row.diversity_enabled
+            raise ValueError(f"method {self.method} needs diversity.enabled: {str(wanted).lower()} ({why})")
         if self.max_population < self.population:
             raise ValueError(f"max_population ({self.max_population}) is below population ({self.population})")
         if self.archive.queries.states_per_select < 2 * self.population:
@@ -475,14 +479,8 @@ class RunConfig(StrictModel):
         if self.archive.queries.select_states < 2 * self.population:
             raise ValueError(f"archive.queries.select_states ({self.archive.queries.select_states}) is below 2 * "
                              f"population ({2 * self.population}): the diversifier's largest select")
-        if self.method in BANDIT_METHODS and self.population < 2:
+        if (row.lockstep or row.diversity_phase) and self.population < 2:  # a joint term, a phase: over M >= 2
             raise ValueError(f"method {self.method} trains a population jointly: set population >= 2")
-        if self.method == "pdo" and not self.diversity.enabled:
-            raise ValueError("method pdo needs diversity.enabled: true (without it, it is pbt)")
-        if self.method == "pdo" and self.population < 2:
-            raise ValueError("method pdo diversifies a population: set population >= 2")
-        if self.method == "pbt" and self.diversity.enabled:
-            raise ValueError("method pbt is pdo without the auxiliary phase: set diversity.enabled: false")
         ex = self.exploitation
         if ex.interval_steps is not None and ex.every_rounds != 1:
             raise ValueError("exploitation: set every_rounds or interval_steps, not both")

@@ -26,8 +26,9 @@ from typing import Literal
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from pdo.config import BANDIT_METHODS, RunConfig, StrictModel
+from pdo.config import RunConfig, StrictModel
 from pdo.config_loader import ConfigError, format_validation_error, load_config
+from pdo.methods import method_row
 from pdo.run_dir import ExperimentDir, RunDir
 from pdo.summary import Summary
 from pdo.user_packages import check_task
@@ -173,7 +174,7 @@ def plan(spec: ExperimentSpec, spec_dir: Path) -> Plan:
                     check_task(resolved.env)  # its env id, packages and descriptor exist here
                 except ValueError as exc:  # ConfigError and TaskError
                     raise ConfigError(f"run {name}: {exc}") from None
-                if spec.mode == "serial" and resolved.method in BANDIT_METHODS:
+                if spec.mode == "serial" and not method_row(resolved.method).serial:
                     raise ConfigError(f"run {name}: method {resolved.method} needs mode processes (its learners "
                                       "train in a lockstep)")
                 runs.append(run)

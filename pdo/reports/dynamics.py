@@ -75,7 +75,7 @@ def _exploit_curve(info: RunInfo) -> tuple[np.ndarray, np.ndarray]:
 
 def dynamics_panels(ctx: Context, task: str):
     """The figure's panels and the table's rows for ``task`` (pure of matplotlib: Panel and Line only)."""
-    from pdo.config import BANDIT_METHODS
+    from pdo.methods import method_row
 
     from .figures import Line, Panel
 
@@ -102,7 +102,7 @@ def dynamics_panels(ctx: Context, task: str):
         b = band([_exploit_curve(i) for i in infos])
         if len(b.x):
             exploits.append(Line(ctx.label(e), b.x, b.mean, b.std, colour_of=e))
-        bandit = all(i.config is not None and i.config.method in BANDIT_METHODS for i in infos)
+        bandit = all(i.config is not None and method_row(i.config.method).lockstep for i in infos)
         if bandit:
             curves = []
             for i in infos:
