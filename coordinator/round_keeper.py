@@ -21,12 +21,12 @@ from pdo.bus import TransportError
 from pdo.config import RunConfig
 from pdo.identity import by_learner
 from pdo.methods import method_row
-from pdo.protocol import ArchiveStatsReply, BanditInfo, Command, LearnerStatus, RoundStatus, SelectRequest
+from pdo.protocol import ArchiveStatsReply, BanditInfo, Command, LearnerStatus, RoundStatus
 from pdo.run_dir import RunDir
 from pdo.runlog import RunLog, read_rows
 from pdo.wiring import Ports
 
-from .rounds import LearnerReport, Round, RoundSchedule
+from .rounds import LearnerReport, Round, RoundSchedule, exploit_plan
 
 log = logging.getLogger(__name__)
 ROUNDS = ("round", "time", "env_steps", "archive_size", "started", "exploit_learner", "exploit_elite", "diversify",
@@ -142,32 +142,22 @@ class RoundKeeper:
         return self.stats
 
     def _exploit(self, found: Round) -> str | None:
-        """Choose the replacing elite from ids alone; the learner fetches its state itself.
-
-        EDO-CS loads the fittest elite of each of M k-means clusters (over the descriptors) into
-        the M learners, one each; the other methods replace the round's worst learner."""
-        everyone = method_row(self.config.method).exploit_all
-        if everyone:
-            select = SelectRequest(mode="clustered", k=self.population, clusters=self.population, parts="info")
-        elif self.config.exploitation.selection == "clustered":  # one of the bests of M clusters
-            select = SelectRequest(mode="clustered", k=1, clusters=self.population, parts="info")
-        else:
-            select = SelectRequest(mode="sample", k=1, parts="info")
+        """Ask for the replacing elites by id alone (:func:`exploit_plan` decides which); each learner
+        fetches its state itself."""
+        plan = exploit_plan(self.config, self.population, found.exploit)
         try:
-            batch = self.ports.ask("select", select, timeout=30.0)
+            batch = self.ports.ask("select", plan.select, timeout=30.0)
         except TransportError as exc:
             self.event("exploit_failed", "learner", found.exploit, f"round {found.number}: {exc}")
             return None
         if not batch.elites:
             self.event("exploit_failed", "learner", found.exploit, f"round {found.number}: the archive is empty")
             return None
-        targets = list(range(self.population)) if everyone else [found.exploit]
-        reason = "the fittest of a cluster (EDO-CS)" if everyone else "worst latest evaluation of the round"
-        for learner, elite in zip(targets, batch.elites, strict=False):
+        for learner, elite in zip(plan.targets, batch.elites, strict=False):
             self.ports.learner_commands[learner].put(Command(
-                action="exploit", elite_id=elite.info.id, round=found.number, reason=reason))
+                action="exploit", elite_id=elite.info.id, round=found.number, reason=plan.reason))
         self.pending_exploits.add(found.number)
-        return " ".join(e.info.id for e in batch.elites[:len(targets)])
+        return " ".join(e.info.id for e in batch.elites[:len(plan.targets)])
 
     def read_exploit_reports(self) -> None:
         """events.csv records each exploitation as the learner carried it out (or why it could not)."""

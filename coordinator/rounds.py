@@ -21,6 +21,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pdo.config import RunConfig
+from pdo.methods import method_row
+from pdo.protocol import SelectRequest
 
 
 @dataclass(frozen=True)
@@ -116,6 +118,30 @@ class RoundSchedule:
     def grow(self, population: int) -> None:
         """A learner joined beyond M: rounds wait for it from now on."""
         self.population = population
+
+
+@dataclass(frozen=True)
+class ExploitPlan:
+    """A round's exploitation: which elites to ask the archive for, and the learners that load them, one each."""
+
+    select: SelectRequest
+    targets: tuple[int, ...]
+    reason: str
+
+
+def exploit_plan(config: RunConfig, population: int, worst: int) -> ExploitPlan:
+    """From which elites, into which learners. EDO-CS loads the fittest elite of each of M k-means
+    clusters (over the descriptors) into the M learners, one each; the other methods replace the
+    round's worst learner by a uniform archive sample, or by one of the bests of M clusters
+    (``exploitation.selection: clustered``)."""
+    if method_row(config.method).exploit_all:
+        return ExploitPlan(SelectRequest(mode="clustered", k=population, clusters=population, parts="info"),
+                           tuple(range(population)), "the fittest of a cluster (EDO-CS)")
+    if config.exploitation.selection == "clustered":
+        select = SelectRequest(mode="clustered", k=1, clusters=population, parts="info")
+    else:
+        select = SelectRequest(mode="sample", k=1, parts="info")
+    return ExploitPlan(select, (worst,), "worst latest evaluation of the round")
 
 
 def _score(value: float | None) -> float:

@@ -35,9 +35,9 @@ def test_each_row_says_what_the_paper_and_the_baselines_do():
 def test_the_configs_method_rules_come_from_the_rows():
     with pytest.raises(ValueError, match=r"method pbt needs diversity.enabled: false \(pbt is pdo without"):
         RunConfig(method="pbt", population=2, diversity={"enabled": True})
-    with pytest.raises(ValueError, match="method pdo needs diversity.enabled: true"):
+    with pytest.raises(ValueError, match=r"method pdo needs diversity\.enabled: true"):
         RunConfig(method="pdo", population=2, diversity={"enabled": False})
-    with pytest.raises(ValueError, match="method ppg needs learner.algo: ppg"):
+    with pytest.raises(ValueError, match=r"method ppg needs learner\.algo: ppg"):
         RunConfig(method="ppg", population=1, learner={"algo": "ppo"}, diversity={"enabled": False},
                   exploitation={"enabled": False})
     with pytest.raises(ValueError, match="method dvd trains a population jointly"):

@@ -3,7 +3,7 @@
 import pytest
 
 from pdo.config import RunConfig
-from pdo.coordinator.rounds import LearnerReport, RoundSchedule
+from pdo.coordinator.rounds import LearnerReport, RoundSchedule, exploit_plan
 from pdo.diversifier.schedule import PhaseLedger
 
 STEPS_PER_EVAL = 1000
@@ -139,3 +139,18 @@ def test_the_diversifier_owes_the_latest_round_and_counts_the_skipped_ones():
             ledger.ran(owed)
             ran, skipped = ran + 1, skipped + owed.skipped
     assert ran + skipped == 10
+
+
+def test_the_exploit_plan_says_from_which_elites_into_which_learners():
+    """The round's exploitation decided in the pure module: the worst learner takes a uniform sample
+    (or one of M cluster bests); EDO-CS loads the bests of M clusters into all M learners."""
+    pdo = exploit_plan(_config(), 3, worst=1)
+    assert (pdo.select.mode, pdo.select.k, pdo.targets) == ("sample", 1, (1,))
+    clustered = exploit_plan(_config(env={"id": "Pendulum-v1", "descriptor": "action_mean"},
+                                      exploitation={"start_steps": 0, "selection": "clustered"}), 3, worst=2)
+    assert (clustered.select.mode, clustered.select.k, clustered.select.clusters, clustered.targets) == (
+        "clustered", 1, 3, (2,))
+    edo = exploit_plan(RunConfig(method="edo_cs", population=3, env={"id": "Pendulum-v1", "descriptor": "action_mean"}),
+                       3, worst=0)
+    assert (edo.select.mode, edo.select.k, edo.select.clusters, edo.targets) == ("clustered", 3, 3, (0, 1, 2))
+    assert edo.select.parts == pdo.select.parts == "info"  # ids alone: each learner fetches its elite's state
