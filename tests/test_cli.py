@@ -295,3 +295,11 @@ def test_pdo_worker_refused_exits_3_and_accepted_becomes_the_role_module(monkeyp
                        "--connect", "tcp/10.0.0.1:7447"]
     written = yaml.safe_load((tmp_path / "w" / "config.yaml").read_text())
     assert written["zenoh"]["config_file"] == str((tmp_path / "z.json5").resolve())
+
+
+def test_the_old_module_paths_still_run_the_commands():
+    """Older reports and scripts name python -m pdo.coordinator.experiment / pdo.coordinator.cli."""
+    for module, argv, expected in (("pdo.coordinator.cli", ["--version"], "pdo "),
+                                   ("pdo.coordinator.experiment", ["--help"], "usage: pdo experiment")):
+        result = subprocess.run([sys.executable, "-m", module, *argv], capture_output=True, text=True, timeout=120)
+        assert result.returncode == 0 and result.stdout.startswith(expected), (module, result.stderr)
