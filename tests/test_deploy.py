@@ -51,7 +51,7 @@ def _netns_available() -> bool:
     return ok
 
 
-@pytest.mark.slow
+@pytest.mark.long  # 35 s: in `pytest -m long` (CI runs it), to keep the default suite under 10 minutes
 @pytest.mark.skipif(not _netns_available(), reason="needs root and ip netns (iproute2)")
 def test_workers_on_another_host_reach_each_other_only_through_the_router(tmp_path):
     tag = uuid.uuid4().hex[:6]

@@ -405,7 +405,7 @@ TINY_DOGFIGHT = ["population=2", "env.num_envs=1", "env.eval_episodes=1", "env.k
                  "exploitation.start_steps=32", "logging.tensorboard=false", "archive.dims=[20,20]"]
 
 
-@pytest.mark.slow
+@pytest.mark.long  # 28 s: in `pytest -m long` (CI runs it), to keep the default suite under 10 minutes
 def test_a_tiny_dogfight_experiment_reported(tmp_path):
     """The folder the runner makes (tests/test_experiment.py runs the runner itself), its runs run
     here in this process: the runner's subprocesses would double this test's time."""
