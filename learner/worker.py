@@ -83,7 +83,6 @@ class LearnerWorker:
         self.config, self.index = config, index
         self.deterministic_ids = deterministic_ids
         self.paths = RunDir(run_dir).learner(index)
-        self.dir = self.paths.root
         self.pending = self.paths.pending
         self.pending.mkdir(parents=True, exist_ok=True)
         # a full disk: submissions whose pending file could not be written, the checkpoint still to
