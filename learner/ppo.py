@@ -27,6 +27,7 @@ from .batches import minibatches
 from .compiled import CompiledOrEager
 from .gae import compute_gae
 from .gradients import clip_grad_norm
+from .log_std_bound import log_std_bound
 from .losses import clipped_policy_loss, normalize_advantages, value_loss
 
 DIAGNOSTICS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")
@@ -154,6 +155,10 @@ class PPOLearner:
 
     def _anneal(self) -> None:
         ppo = self.config.learner.ppo
+        bound = log_std_bound(ppo, self.env_steps, self.config.budget.env_steps_per_learner)
+        if bound is not None and hasattr(self.policy, "project_log_std_"):
+            self.policy.max_log_std = bound  # the projection after each step reads it (pdo/agent/nets.py)
+            self.policy.project_log_std_()
         if ppo.anneal_lr:
             budget = self.config.budget.env_steps_per_learner
             frac = max(0.0, 1.0 - self.env_steps / budget)

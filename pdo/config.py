@@ -112,6 +112,12 @@ class PPOConfig(StrictModel):
         "Applied as a projection: the parameter is clamped in place after every optimiser step (and on a loaded "
         "state), not in the forward pass, where a clamp zeroes its gradient above the bound and froze the noise "
         "there; so the log std can always move down again.")
+    max_log_std_final: float | None = Field(
+        None, ge=-10, le=5, description="None: max_log_std holds for the whole run. A number: the bound falls "
+        "(or rises) linearly from max_log_std to this value over max_log_std_anneal_steps env steps, then stays, "
+        "projected as max_log_std is, so the log std still trains below it: an exploration schedule (issue 24).")
+    max_log_std_anneal_steps: int | None = Field(
+        None, ge=1, description="Env steps over which the bound moves to max_log_std_final (None: the budget).")
     state_std_range: float | None = Field(
         None, gt=0, le=5, description="None: the log std is one parameter per action dimension (the paper's PPO). "
         "A number c: each state adds c * tanh(head(features)) to it, a linear head on the policy trunk that starts "
@@ -122,6 +128,12 @@ class PPOConfig(StrictModel):
         "compiler, falls back to eager with a warning without one). On CPU it cuts a small network's update by "
         "about a third (Hopper, docs/benchmarks.md); the first update of a process compiles for 30-60 s (cached "
         "on disk for later processes). Agrees with eager to float rounding, not bit for bit.")
+
+    @model_validator(mode="after")
+    def _check_bound_schedule(self) -> PPOConfig:
+        if self.max_log_std_final is not None and self.max_log_std is None:
+            raise ValueError("learner.ppo.max_log_std_final needs max_log_std, the bound it starts from")
+        return self
 
     @field_validator("hidden_sizes")
     @classmethod
