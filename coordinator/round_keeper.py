@@ -40,6 +40,14 @@ def write_event(events: RunLog, event: str, role: str = "", index: int | str | N
     events.write({"time": f"{time.time():.3f}", "event": event, "role": role, "index": index, "detail": detail})
 
 
+def round_row(found: Round, elites: str | None, bandit: dict) -> dict:
+    """rounds.csv's line of a reached round: ``elites``, the ids the exploitation loads (space-separated);
+    ``bandit``: the round's best fitness, and the DvD methods' bandit reward and lambda."""
+    return {"round": found.number, "time": f"{time.time():.3f}", "env_steps": found.env_steps,
+            "archive_size": found.archive_size, "started": int(found.started), "exploit_learner": found.exploit,
+            "exploit_elite": elites, "diversify": int(found.diversify), **bandit}
+
+
 class RoundKeeper:
     def __init__(self, config: RunConfig, ports: Ports, run_dir: Path, event: Event) -> None:
         self.config, self.ports, self.event = config, ports, event
@@ -104,10 +112,7 @@ class RoundKeeper:
         found = self.schedule.observe(reports, self._archive_size()) if self.schedule.reached(reports) else None
         if found is not None:
             elite = self._exploit(found) if found.exploit is not None else None
-            self.rounds.write({"round": found.number, "time": f"{time.time():.3f}", "env_steps": found.env_steps,
-                               "archive_size": found.archive_size, "started": int(found.started),
-                               "exploit_learner": found.exploit, "exploit_elite": elite,
-                               "diversify": int(found.diversify), **self._bandit_round(reports)})
+            self.rounds.write(round_row(found, elite, self._bandit_round(reports)))
         now = time.monotonic()
         if found is not None or (announce_every is not None and now - self._announced >= announce_every):
             self.ports.round.put(self.round_status())

@@ -39,6 +39,7 @@ from pdo.process import apply_message_caps
 from pdo.protocol import (
     DIAGNOSTICS,
     ActorInfo,
+    ArchiveStatsReply,
     Command,
     DiversifierStatus,
     JoinReply,
@@ -97,13 +98,14 @@ def phase_diagnostics(status: DiversifierStatus | None) -> dict[str, float]:
     return row
 
 
-def metrics_row(started: float, keeper: RoundKeeper, phases: int, diagnostics: dict[str, float] | None = None) -> dict:
-    """One row of metrics.csv; ``diagnostics``: the lockstep hub's means since the last row, or the last phase's."""
-    steps = keeper.learner_steps()
+def metrics_row(started: float, steps: dict[int, int], rounds: int, exploitations: int, phases: int,
+                stats: ArchiveStatsReply | None, bandit: dict | None = None,
+                diagnostics: dict[str, float] | None = None) -> dict:
+    """One row of metrics.csv; ``bandit``: the DvD methods' ``lambda`` and ``bandit_reward``;
+    ``diagnostics``: the lockstep hub's means since the last row, or the last phase's."""
     return {"elapsed_s": f"{time.time() - started:.3f}", "min_learner_steps": min(steps.values(), default=0),
-            "rounds": keeper.schedule.number, "exploitations": keeper.exploitations, "diversity_phases": phases,
-            "lambda": "" if keeper.lambdas is None else keeper.weight, "bandit_reward": keeper.bandit_reward,
-            **(keeper.stats.model_dump() if keeper.stats else {}),
+            "rounds": rounds, "exploitations": exploitations, "diversity_phases": phases, **(bandit or {}),
+            **(stats.model_dump() if stats else {}),
             **{k: f"{v:.6g}" for k, v in (diagnostics or {}).items()}}
 
 
@@ -360,7 +362,11 @@ class Coordinator:
         if self.keeper.refresh_stats() is None:
             return
         step = self._step()
-        self.metrics.write(metrics_row(self.started, self.keeper, self._phases(), self._diagnostics()), step=step)
+        keeper = self.keeper
+        bandit = {"lambda": "" if keeper.lambdas is None else keeper.weight, "bandit_reward": keeper.bandit_reward}
+        self.metrics.write(metrics_row(self.started, keeper.learner_steps(), keeper.schedule.number,
+                                       keeper.exploitations, self._phases(), keeper.stats, bandit,
+                                       self._diagnostics()), step=step)
         if self.keeper.lambdas is not None:  # the DvD methods' bandit choice
             reward = self.keeper.bandit_reward
             self.metrics.scalars({"bandit/lambda": self.keeper.weight,

@@ -19,14 +19,11 @@ import logging
 import socket
 import threading
 import time
-import uuid
 from pathlib import Path
 
 import numpy as np
 
 from pdo import protocol
-from pdo.agent.layout import LOG_STD
-from pdo.agent.schema import AgentSchema
 from pdo.bus import Bus, RefusedError, TransportError
 from pdo.config import RunConfig
 from pdo.files import DISK_WAIT_S, atomic_write_bytes
@@ -35,33 +32,24 @@ from pdo.methods import method_row
 from pdo.process import run_worker, worker_arguments
 from pdo.protocol import (
     AgentSubmission,
-    EliteInfo,
     ExploitReport,
     LearnerStatus,
     SelectRequest,
     StateSample,
-    SubmitReply,
 )
 from pdo.run_dir import RunDir
 from pdo.run_lock import RunLock
-from pdo.runlog import RunLog
 from pdo.user_packages import load_user_packages
 from pdo.wiring import connect, watch_liveliness
 
-from .factory import make_learner
 from .joint_term import JointTerm
-from .state import checkpoint_file, learner_state, load_checkpoint, load_learner_state, save_checkpoint
+from .local import LocalLearner
 
 log = logging.getLogger(__name__)
-#: ``log_std``, here and in PROGRESS: the policy's mean log std (here the submitted agent's, there the
-#: policy's after the iteration); empty for a discrete policy
-SUBMISSIONS = ("id", "env_steps", "fitness", "inserted", "cell", "log_std")
 #: at the end of a run, how long the archive's or the coordinator's liveliness token may be gone
 #: before the learner stops waiting to submit (longer than a supervised restart of the archive;
 #: the unacknowledged submissions stay on disk for the next start)
 GONE_GRACE_S = 5.0
-PROGRESS = ("time", "env_steps", "lockstep_wait_s", "log_std")  # the wait: DvD methods only (learner/joint_term.py)
-EXPLOITS = ("time", "env_steps", "elite")
 #: in the archive's answer to a batch it could not journal (archive_service/book.py: a full disk), and in
 #: any receiver's answer when its handler raised (pdo/bus.py): not a refusal of the agent, which is kept
 #: and submitted again
@@ -72,46 +60,33 @@ UNSAVED_MAX = 100
 
 
 class LearnerWorker:
-    """Learner ``index``: the reward phase, its evaluations and submissions, and exploitation.
+    """Learner ``index`` behind its ports: a :class:`LocalLearner` (the reward phase, evaluations,
+    exploitation), its submissions queued on disk until acknowledged, the coordinator's commands.
 
-    ``begin`` / ``iterate`` / ``end`` are the steps of :meth:`run`; the serial runner calls them
-    itself. ``deterministic_ids`` names each evaluated agent by learner and env steps (unique
-    in a run directory, the same on every repetition) instead of a random id."""
+    ``begin`` / ``iterate`` / ``end`` are the steps of :meth:`run`. ``deterministic_ids``: see
+    :class:`LocalLearner`."""
 
     def __init__(self, config: RunConfig, index: int, run_dir: Path, bus: Bus,
                  deterministic_ids: bool = False) -> None:
         self.config, self.index = config, index
-        self.deterministic_ids = deterministic_ids
         self.paths = RunDir(run_dir).learner(index)
         self.pending = self.paths.pending
         self.pending.mkdir(parents=True, exist_ok=True)
         # a full disk: submissions whose pending file could not be written, the checkpoint still to
         # write (state, info), and what failed
         self.unsaved: dict[str, AgentSubmission] = {}
-        self._checkpoint_due: tuple[dict[str, np.ndarray], dict] | None = None
+        self._checkpoint_due: tuple[dict[str, np.ndarray], AgentSubmission] | None = None
         self._write_error: str | None = None
         self._retrying: set[str] = set()  # submissions already logged as not stored (one line each)
         # one learner per index and run directory: a resumed run's learner waits for the killed
         # coordinator's to save its state and go (it stops after zenoh.coordinator_timeout_s)
         self.lock = RunLock(self.paths.lock, f"learner {index}",
                             wait_s=(config.zenoh.coordinator_timeout_s or 0.0) + GONE_GRACE_S + 30.0)
-        self.submissions = RunLog(self.paths.submissions, SUBMISSIONS)  # what became of each evaluated agent
-        # training times, for overlap checks; TensorBoard scalars keyed by env steps (as pdo train's)
-        self.progress = RunLog(self.paths.progress, PROGRESS, self.paths.tb if config.logging.tensorboard else None)
-        self.exploits = RunLog(self.paths.exploits, EXPLOITS)
-        self.learner = make_learner(config, config.seed_for("learner", index))
-        self.schema = AgentSchema.build(config, self.learner.envs.single_observation_space,
-                                        self.learner.envs.single_action_space)
-        self.fitness: float | None = None
+        self.core = LocalLearner(config, index, run_dir, deterministic_ids)
+        self.learner = self.core.learner
+        self.restarted = self.core.restarted  # a resumed learner has submitted its checkpoint's weights
         self.from_archive = False  # a late joiner that started from an archive sample
         self.stopped = False  # told to stop by the coordinator
-        checkpoint = checkpoint_file(self.paths.checkpoint)  # an older run's last.pdoc too
-        self.restarted = checkpoint is not None
-        if checkpoint is not None:
-            load_learner_state(self.learner, load_checkpoint(checkpoint))
-            log.info("learner %d resumed at %d env steps", index, self.learner.env_steps)
-        # a checkpoint is written at each evaluation, so a resumed learner has submitted its weights
-        self._evaluated_at = self.learner.iteration
         keys = RunKeys(config.run_id)
         self.ports = connect(bus, "learner", keys, index)
         # the DvD methods step in a minibatch lockstep with the hub (learner/joint_term.py)
@@ -120,7 +95,6 @@ class LearnerWorker:
         if self.lockstep_ports is not None:
             self.learner.joint_term = JointTerm(self.lockstep_ports, index, "jsd" if self.learner.discrete else "w2",
                                                 timeout_s=2 * config.lockstep.gather_timeout_s + 10.0)
-        self.rng = np.random.default_rng(config.seed_for("learner-states", index))
         # when the archive's or the coordinator's token vanished (absent: present, or never seen);
         # with the router gone, only the coordinator's token is seen to vanish
         self._gone_since: dict[str, float] = {}
@@ -135,8 +109,16 @@ class LearnerWorker:
     # ------------------------------------------------------------------ the paper's loop
 
     @property
+    def fitness(self) -> float | None:
+        return self.core.fitness
+
+    @property
+    def progress(self):
+        return self.core.progress
+
+    @property
     def done(self) -> bool:
-        return self.stopped or self.learner.env_steps >= self.config.budget.env_steps_per_learner
+        return self.stopped or self.core.at_budget
 
     def run(self, stop: threading.Event) -> None:
         self.begin()
@@ -157,27 +139,15 @@ class LearnerWorker:
         if self._handle_commands():
             self.stopped = True
             return False
-        started, steps = time.perf_counter(), self.learner.env_steps
-        rollout, stats = self.learner.train_iteration()
-        self._log_iteration(stats, rollout, (self.learner.env_steps - steps) / max(time.perf_counter() - started, 1e-9))
-        self._publish_states(rollout.raw_obs)
-        evaluated = self.learner.iteration % self.config.learner.eval_interval == 0
+        states, evaluated = self.core.iterate()
+        self.ports.states.put(StateSample(learner=self.index, env_steps=self.learner.env_steps,
+                                          obs=protocol.WireTensor.from_array(states)))
         if evaluated:
             self._evaluate_and_queue()
         self._flush_pending()
         self._publish_status()
-        term = self.learner.joint_term
-        log_std = self.learner.mean_log_std()
-        self.progress.write({"time": f"{time.time():.3f}", "env_steps": self.learner.env_steps,
-                             "lockstep_wait_s": "" if term is None else f"{term.counters.wait_s:.4f}",
-                             "log_std": None if log_std is None else f"{log_std:.6f}"})
+        self.core.log_progress()
         return evaluated
-
-    def _log_iteration(self, stats: dict[str, float], rollout, steps_per_s: float) -> None:
-        scalars = {f"learner/{k}": float(v) for k, v in stats.items()} | {"learner/fps": steps_per_s}
-        if rollout.episode_returns:
-            scalars["learner/episode_return"] = float(np.mean(rollout.episode_returns))
-        self.progress.scalars(scalars, self.learner.env_steps)
 
     def train_to_next_evaluation(self) -> None:
         """One round of this learner: policy iterations up to its next evaluation (or its budget)."""
@@ -185,7 +155,7 @@ class LearnerWorker:
             pass
 
     def end(self, flush_timeout: float = 30.0, stop: threading.Event | None = None) -> None:
-        if self.learner.iteration != self._evaluated_at:  # trained since its last submission
+        if self.learner.iteration != self.core.evaluated_at:  # trained since its last submission
             self._evaluate_and_queue()
         self._flush_pending(deadline=time.monotonic() + flush_timeout)
         self._wait_for_disk(stop)
@@ -235,13 +205,8 @@ class LearnerWorker:
             except RefusedError as exc:  # evicted meanwhile: a fresh uniform sample instead
                 detail = f"{elite_id} gone ({exc}); took another sample"
                 reply = self.ports.ask("select", SelectRequest(mode="sample", k=1), timeout=30.0)
-            elite = reply.elites[0]
-            state = protocol.numpy_dict(elite.state)
-            self.schema.check_state(state)  # another run's agent, or a forged one: refused, nothing changed
-            load_learner_state(self.learner, state, exploit=True)
-            loaded, self.fitness = elite.info.id, elite.info.fitness
-            self.exploits.write({"time": f"{time.time():.3f}", "env_steps": self.learner.env_steps, "elite": loaded})
-            log.info("learner %d exploited elite %s", self.index, loaded)
+            self.core.exploit(reply.elites[0])  # another run's agent, or a forged one: ValueError, nothing changed
+            loaded = reply.elites[0].info.id
         except (TransportError, ValueError, IndexError) as exc:
             detail = f"{detail}; {exc}" if detail else str(exc)
             log.warning("learner %d could not exploit %s: %s", self.index, elite_id, exc)
@@ -260,13 +225,6 @@ class LearnerWorker:
         if batch.elites:
             self.from_archive = self._exploit(batch.elites[0].info.id) is not None
 
-    def _publish_states(self, raw_obs: np.ndarray) -> None:
-        flat = raw_obs.reshape(-1, raw_obs.shape[-1])
-        count = min(len(flat), self.config.diversity.states_per_batch)
-        chosen = flat[self.rng.choice(len(flat), size=count, replace=False)]
-        self.ports.states.put(StateSample(learner=self.index, env_steps=self.learner.env_steps,
-                                          obs=protocol.WireTensor.from_array(chosen.astype(np.float32))))
-
     def _publish_status(self) -> None:
         learner = self.learner
         counters = learner.joint_term.counters if learner.joint_term is not None else None
@@ -274,8 +232,7 @@ class LearnerWorker:
                                                 "lockstep_wait_s": counters.wait_s}
         self.ports.status.put(LearnerStatus(
             learner=self.index, env_steps=learner.env_steps, iteration=learner.iteration, fitness=self.fitness,
-            evaluations=learner.iteration // self.config.learner.eval_interval + 1,  # + the one before training
-            finished=learner.env_steps >= self.config.budget.env_steps_per_learner, time=time.time(),
+            evaluations=self.core.evaluations, finished=self.core.at_budget, time=time.time(),
             disk_error=self.disk_error, **lockstep))
 
     @property
@@ -286,28 +243,14 @@ class LearnerWorker:
         error = self._write_error or self.progress.error
         return None if error is None else error[:protocol.DISK_ERROR_MAX]
 
-    def _agent_id(self) -> str:
-        if self.deterministic_ids:
-            return f"l{self.index}-{self.learner.env_steps}"
-        return f"l{self.index}-{uuid.uuid4().hex[:12]}"
-
     def _evaluate_and_queue(self) -> None:
-        self._evaluated_at = self.learner.iteration
-        evaluation = self.learner.evaluate()
-        self.fitness = evaluation.fitness
-        self.progress.scalars({"learner/eval_return": evaluation.fitness,
-                               "learner/eval_return_std": float(np.std(evaluation.returns))}, self.learner.env_steps)
-        descriptor = None if evaluation.descriptor is None else [float(d) for d in evaluation.descriptor]
-        info = EliteInfo(id=self._agent_id(), fitness=evaluation.fitness, descriptor=descriptor, origin="reward",
-                         learner=self.index, step=self.learner.env_steps, time=time.time())
-        state = learner_state(self.learner)
-        submission = AgentSubmission(request_id=info.id, info=info, state=protocol.tensor_dict(state))
+        submission, state = self.core.evaluate()
         if len(self.unsaved) >= UNSAVED_MAX:  # memory is bounded too: the oldest (least trained) goes
             dropped = next(iter(self.unsaved))
             del self.unsaved[dropped]
             log.error("learner %d: %d submissions held in memory; %s dropped", self.index, UNSAVED_MAX, dropped)
-        self.unsaved[info.id] = submission
-        self._checkpoint_due = (state, info.model_dump(mode="json"))
+        self.unsaved[submission.info.id] = submission
+        self._checkpoint_due = (state, submission)
         self._save_unsaved()
 
     def _save_unsaved(self) -> None:
@@ -324,9 +267,8 @@ class LearnerWorker:
                     return
             del self.unsaved[agent_id]
         if self._checkpoint_due is not None:
-            state, info = self._checkpoint_due
             try:
-                save_checkpoint(state, self.paths.checkpoint, self.config, info)
+                self.core.save_checkpoint(*self._checkpoint_due)
             except OSError as exc:
                 self._cannot_write("checkpoint", exc)
                 return
@@ -393,7 +335,7 @@ class LearnerWorker:
             del self.unsaved[agent_id]
         else:
             path.unlink()
-        self._record_outcome(submission, reply)
+        self.core.record(submission, reply)
         return True
 
     def _not_stored(self, agent_id: str, exc: Exception) -> None:
@@ -416,22 +358,13 @@ class LearnerWorker:
         except OSError as exc:  # a full disk: a file stays in pending/ (refused again later), memory is let go
             log.warning("learner %d: %s not moved to %s (%s)", self.index, name, target.parent, exc)
 
-    def _record_outcome(self, submission: AgentSubmission, reply: SubmitReply) -> None:
-        info = submission.info
-        log_std = submission.state.get(LOG_STD)  # absent for a discrete policy
-        self.submissions.write({"id": info.id, "env_steps": info.step, "fitness": f"{info.fitness:.6f}",
-                                "inserted": int(reply.inserted), "cell": reply.cell,
-                                "log_std": None if log_std is None else f"{float(log_std.to_numpy().mean()):.6f}"})
-
     def close(self) -> None:
         self.lock.release()
-        self.learner.close()
+        self.core.close()
         self._watches.close()
         self.ports.close()
         if self.lockstep_ports is not None:
             self.lockstep_ports.close()
-        for runlog in (self.submissions, self.progress, self.exploits):
-            runlog.close()
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -16,7 +16,7 @@ from pdo.archive_service.service import ArchiveService
 from pdo.bus import LocalBus, RefusedError
 from pdo.config import RunConfig
 from pdo.coordinator.round_keeper import RoundKeeper
-from pdo.diversifier import worker as worker_module
+from pdo.diversifier import local as diversity_learner_module
 from pdo.diversifier.worker import DiversifierWorker
 from pdo.keys import RunKeys
 from pdo.learner.worker import LearnerWorker
@@ -268,7 +268,7 @@ def test_agents_of_another_layout_are_refused_and_skipped_where_they_got_in(syst
                                                               last_phase_round=2))
         # the top 2 are foreign: skipped, and the phase runs on the next two (issue 29: it used to wait for ever)
         assert diversifier.step() and not {"f1", "f2"} & set(diversifier.last_status.agents)
-        assert len(diversifier.states) == 32  # the 7-wide sample was skipped
+        assert len(diversifier.core.states) == 32  # the 7-wide sample was skipped
         before = {k: v.clone() for k, v in learners[0].learner.policy.state_dict().items()}
         learners[0]._exploit("f1", 3)
         after = learners[0].learner.policy.state_dict()
@@ -350,7 +350,7 @@ def test_a_phase_that_raises_skips_its_round_and_the_diversifier_goes_on(system,
         def raising(*_args, **_kwargs):
             raise ValueError("K contains NaN or infinite entries")
 
-        monkeypatch.setattr(worker_module, "diversify", raising)
+        monkeypatch.setattr(diversity_learner_module, "diversify", raising)
         rounds.put(RoundStatus(round=2, env_steps=64, started=True, phases_due=1, last_phase_round=2))
         assert not diversifier.step() and diversifier.failed_phases == 1  # logged, not raised
         assert not diversifier.step()  # its round is not retried in a loop
