@@ -19,11 +19,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pdo import protocol
 from pdo.agent.layout import is_policy_part
 from pdo.config import ArchiveConfig, GridArchiveConfig
-from pdo.files import atomic_write_bytes
-from pdo.protocol import (
+from pdo.records.files import atomic_write_bytes
+from pdo.wire import protocol
+from pdo.wire.protocol import (
     AgentSubmission,
     ArchiveStatsReply,
     EliteBatchReply,

@@ -49,8 +49,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pdo.codec import CodecError, decode_value, encode_value, pack, unpack
-from pdo.files import atomic_write_bytes
+from pdo.records.files import atomic_write_bytes
+from pdo.wire.codec import CodecError, decode_value, encode_value, pack, unpack
 
 log = logging.getLogger(__name__)
 

@@ -8,9 +8,9 @@ Document (the content; schema versions 1 and 2)::
      "elites": [{"id", "agent", "fitness", "descriptor", "origin", "learner", "step", "time",
                  "cell", "seq"}, ...]}
 
-``agent`` is the payload in :func:`pdo.codec.encode_value` form (tensors as dtype + shape +
+``agent`` is the payload in :func:`pdo.wire.codec.encode_value` form (tensors as dtype + shape +
 raw little-endian bytes); ``seq`` is the insertion sequence number that breaks fitness ties.
-Nothing here unpickles: the only decoder is :func:`pdo.codec.unpack`.
+Nothing here unpickles: the only decoder is :func:`pdo.wire.codec.unpack`.
 
 File layout. Version 1 files are the document itself, with no checksum. Since version 2 the
 file is a checksummed envelope (:func:`encode_document`)::
@@ -37,8 +37,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pdo.codec import CodecError, decode_value, encode_value, pack, unpack
-from pdo.files import atomic_write_bytes
+from pdo.records.files import atomic_write_bytes
+from pdo.wire.codec import CodecError, decode_value, encode_value, pack, unpack
 
 if TYPE_CHECKING:
     from .base import Archive

@@ -1,18 +1,18 @@
 """Each identity's budget of elite states at the archive (issue 29, item 5).
 
 What a select or an elite fetch would hand out is charged to its asker (the sender its key names,
-pdo/identity.py) before anything is computed; over budget, the query is refused with the reason.
+pdo/wire/identity.py) before anything is computed; over budget, the query is refused with the reason.
 A query for ids only (``parts: info``) carries no tensors and costs nothing; its compute is held
-by the per-asker queue bound and the serving loop's budget (pdo/fair_queue.py)."""
+by the per-asker queue bound and the serving loop's budget (pdo/wire/fair_queue.py)."""
 
 from __future__ import annotations
 
 import time
 
-from pdo import identity
 from pdo.config import ArchiveQueriesConfig
-from pdo.fair_queue import Buckets
-from pdo.protocol import SelectRequest
+from pdo.wire import identity
+from pdo.wire.fair_queue import Buckets
+from pdo.wire.protocol import SelectRequest
 
 
 def select_cost(request: SelectRequest, held: int) -> int:

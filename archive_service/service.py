@@ -1,4 +1,4 @@
-"""The archive role: an ArchiveBook behind its ports (see pdo/wiring.py and docs/protocol.md)."""
+"""The archive role: an ArchiveBook behind its ports (see pdo/wire/wiring.py and docs/protocol.md)."""
 
 from __future__ import annotations
 
@@ -7,16 +7,16 @@ import threading
 import time
 from pathlib import Path
 
-from pdo import protocol
 from pdo.agent.schema import AgentSchema
-from pdo.bus import Bus
 from pdo.config import RunConfig
-from pdo.fair_queue import FairLimits
-from pdo.keys import RunKeys
-from pdo.protocol import ArchiveStatsReply
-from pdo.run_dir import RunDir
-from pdo.run_lock import RunLock
-from pdo.wiring import connect
+from pdo.records.run_dir import RunDir
+from pdo.records.run_lock import RunLock
+from pdo.wire import protocol
+from pdo.wire.bus import Bus
+from pdo.wire.fair_queue import FairLimits
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import ArchiveStatsReply
+from pdo.wire.wiring import connect
 
 from .book import ArchiveBook
 from .query_budget import QueryBudget, select_cost

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from pdo.keys import key_safe
+from pdo.wire.keys import key_safe
 
 from .elite import ORIGINS
 

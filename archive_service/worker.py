@@ -9,10 +9,10 @@ import sys
 import threading
 from pathlib import Path
 
-from pdo.bus import Bus
 from pdo.config import RunConfig
-from pdo.process import run_worker, worker_arguments
-from pdo.user_packages import load_user_packages
+from pdo.config.user_packages import load_user_packages
+from pdo.wire.bus import Bus
+from pdo.wire.process import run_worker, worker_arguments
 
 from .service import serve_archive
 

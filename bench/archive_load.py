@@ -27,13 +27,13 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from pdo import protocol
 from pdo.agent.schema import AgentSchema
 from pdo.archive_service.book import ArchiveBook
-from pdo.config_loader import load_config, save_config
-from pdo.keys import RunKeys
-from pdo.protocol import AgentSubmission, EliteInfo, SubmitReply
-from pdo.transport import TransportError, open_client, open_router, request, request_json
+from pdo.config.loader import load_config, save_config
+from pdo.wire import protocol
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import AgentSubmission, EliteInfo, SubmitReply
+from pdo.wire.transport import TransportError, open_client, open_router, request, request_json
 
 ROOT = Path(__file__).resolve().parents[1]
 

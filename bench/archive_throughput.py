@@ -36,19 +36,19 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from pdo import protocol
 from pdo.agent.schema import AgentSchema
 from pdo.config import RunConfig
-from pdo.config_loader import save_config
-from pdo.keys import RunKeys
-from pdo.protocol import AgentSubmission, ArchiveStatsReply, EliteInfo, SubmitReply
-from pdo.transport import TransportError, open_client, open_router, request
+from pdo.config.loader import save_config
+from pdo.wire import protocol
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import AgentSubmission, ArchiveStatsReply, EliteInfo, SubmitReply
+from pdo.wire.transport import TransportError, open_client, open_router, request
 
 BARE_KEY = "bench/bare"
 BARE_SERVER = """
 import sys, zenoh, json
-from pdo import protocol
-from pdo.protocol import SubmitReply
+from pdo.wire import protocol
+from pdo.wire.protocol import SubmitReply
 reply = protocol.encode(SubmitReply(request_id="bare", elite_id="bare", inserted=False))
 c = zenoh.Config()
 c.insert_json5("mode", '"client"'); c.insert_json5("scouting/multicast/enabled", "false")

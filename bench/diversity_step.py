@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pdo.agent.nets import GaussianPolicy, population_outputs
-from pdo.diversity import kernel_matrix_gaussian, surrogate_logdet
+from pdo.algorithms.diversity import kernel_matrix_gaussian, surrogate_logdet
 
 
 def time_step(m: int, args: argparse.Namespace) -> tuple[float, float]:

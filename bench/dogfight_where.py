@@ -19,10 +19,10 @@ import torch
 import yaml
 
 import pdo.envs  # noqa: F401  (registers the dogfight)
-from pdo.config_loader import config_from_mapping
+from pdo.config.loader import config_from_mapping
 from pdo.learner.factory import make_learner
 from pdo.learner.state import checkpoint_file, load_checkpoint, load_learner_state
-from pdo.run_dir import TrainDir
+from pdo.records.run_dir import TrainDir
 
 REMOVED = {"learner": ("device",), "logging": ("csv",)}  # fields older run configs still hold
 

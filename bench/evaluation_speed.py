@@ -19,7 +19,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pdo.agent.evaluation import env_action, evaluate_policy
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.learner.factory import make_learner
 
 

@@ -1,6 +1,7 @@
 """Issue 25's gradient-ratio table: |lambda grad det| / |(1 - lambda) grad L_PPO| over the actor, per method
 config at lambda 0.5, under pooled (before) and the config's normaliser (after), for a fresh, a partly
-separated and a trained-like population (pdo/term_strength.py; the floor is 1/sqrt(minibatch steps per round)).
+separated and a trained-like population (pdo/algorithms/term_strength.py; the floor is
+1/sqrt(minibatch steps per round)).
 
     OMP_NUM_THREADS=1 .venv/bin/python bench/joint_term_ratio.py
 """
@@ -13,8 +14,8 @@ from pathlib import Path
 import torch
 
 from pdo.agent.nets import GaussianPolicy
+from pdo.algorithms.term_strength import ratio_floor, term_strength, trained_like
 from pdo.api import resolve_config
-from pdo.term_strength import ratio_floor, term_strength, trained_like
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = [("mujoco/hopper-dvd.yaml", 11, 3), ("mujoco/hopper-dse-ucb.yaml", 11, 3), ("dogfight/dvd.yaml", 38, 4),

@@ -22,8 +22,13 @@ from rich.console import Console
 from rich.table import Table
 
 from pdo.agent.nets import GaussianPolicy, population_outputs
+from pdo.algorithms.diversity import (
+    kernel_matrix_gaussian,
+    surrogate_logdet,
+    surrogate_logdet_bound,
+    surrogate_objective,
+)
 from pdo.diversifier.phase import COPY_JITTER
-from pdo.diversity import kernel_matrix_gaussian, surrogate_logdet, surrogate_logdet_bound, surrogate_objective
 
 NORMALIZATIONS = ("pooled", "per_state")
 SCALES = (0.1, 1.0, 10.0)

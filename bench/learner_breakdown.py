@@ -26,7 +26,7 @@ from learner_speed import sb3 as sb3_rate
 from rich.console import Console
 from rich.table import Table
 
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.learner.factory import make_learner
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -19,7 +19,7 @@ from rich.console import Console
 from rich.table import Table
 from sb3_reference import make_sb3
 
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.learner.factory import make_learner
 from pdo.learner.ppo import make_vector_env
 

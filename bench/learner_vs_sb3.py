@@ -31,7 +31,7 @@ def _job(args: tuple[str, int, int, int, str]) -> tuple[str, int, list[tuple[int
     torch.set_num_threads(1)
     from sb3_reference import evaluate_sb3, make_sb3
 
-    from pdo.config_loader import load_config
+    from pdo.config.loader import load_config
     from pdo.learner.factory import make_learner
 
     config = load_config(config_path, [f"budget.env_steps_per_learner={steps}", f"seed={seed}"])

@@ -26,7 +26,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pdo.config import ZenohConfig
-from pdo.transport import free_tcp_ports, open_client, open_router
+from pdo.wire.transport import free_tcp_ports, open_client, open_router
 
 KEY = "bench/hop"
 

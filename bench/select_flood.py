@@ -32,14 +32,14 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from pdo import access, protocol
 from pdo.agent.schema import AgentSchema
 from pdo.archive_service.book import ArchiveBook
-from pdo.bus import decode_any
-from pdo.config_loader import load_config, save_config
-from pdo.keys import RunKeys
-from pdo.protocol import AgentSubmission, EliteInfo, ErrorReply, SelectRequest, SubmitReply
-from pdo.transport import TransportError, open_client, open_router, request, request_json
+from pdo.config.loader import load_config, save_config
+from pdo.wire import access, protocol
+from pdo.wire.bus import decode_any
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import AgentSubmission, EliteInfo, ErrorReply, SelectRequest, SubmitReply
+from pdo.wire.transport import TransportError, open_client, open_router, request, request_json
 
 ROOT = Path(__file__).resolve().parents[1]
 ASK_TIMEOUT_S = 30.0  # what the roles ask with

@@ -22,7 +22,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from pdo.runlog import read_rows
+from pdo.records.runlog import read_rows
 
 
 def _run(command: list[str]) -> None:

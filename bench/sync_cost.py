@@ -23,7 +23,7 @@ from rich.progress import track
 from rich.table import Table
 
 import pdo
-from pdo.runlog import read_rows
+from pdo.records.runlog import read_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pdo.plots import read_csv_columns
+from pdo.records.plots import read_csv_columns
 
 
 def archive_heatmap(listing: dict, path: Path) -> Path | None:

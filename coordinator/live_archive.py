@@ -1,4 +1,4 @@
-"""The archive live: the coordinator draws it each round (``pdo/archive_image.py``) into the run's
+"""The archive live: the coordinator draws it each round (``pdo/records/archive_image.py``) into the run's
 TensorBoard log (the Images tab, tag ``archive/heatmap`` for a grid, ``archive/fitness`` for a
 priority queue, at the ``archive/*`` scalars' step: the slowest learner's env steps) and into
 ``RUN_DIR/archive-live.png``, which ``pdo status`` names. Both runners use it.
@@ -18,12 +18,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from pdo.archive_image import archive_picture, png_bytes
-from pdo.bus import TransportError
-from pdo.files import atomic_write_bytes
-from pdo.protocol import ArchiveImageInfo
-from pdo.run_dir import ARCHIVE_LIVE_PNG, RunDir
-from pdo.runlog import RunLog
+from pdo.records.archive_image import archive_picture, png_bytes
+from pdo.records.files import atomic_write_bytes
+from pdo.records.run_dir import ARCHIVE_LIVE_PNG, RunDir
+from pdo.records.runlog import RunLog
+from pdo.wire.bus import TransportError
+from pdo.wire.protocol import ArchiveImageInfo
 
 log = logging.getLogger(__name__)
 COST_FACTOR = 10.0

@@ -1,4 +1,4 @@
-"""The DvD lockstep hub's process shell: :class:`pdo.lockstep.LockstepHub` on the bus, in a thread.
+"""The DvD lockstep hub's process shell: :class:`pdo.algorithms.lockstep.LockstepHub` on the bus, in a thread.
 
 The coordinator runs it for the bandit methods (DvD, DSE-UCB, EDO-CS) and sets its ``weight``
 (lambda) from the round keeper's bandit. Every closed step is a row of ``lockstep.csv``. A message
@@ -15,15 +15,15 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from pdo.bus import Bus
+from pdo.algorithms.lockstep import HubSettings, LockstepHub
 from pdo.config import RunConfig
-from pdo.keys import RunKeys
-from pdo.lockstep import HubSettings, LockstepHub
-from pdo.protocol import DIAGNOSTICS, LockstepInfo
-from pdo.run_dir import RunDir
-from pdo.runlog import RunLog
-from pdo.user_packages import load_user_packages
-from pdo.wiring import connect
+from pdo.config.user_packages import load_user_packages
+from pdo.records.run_dir import RunDir
+from pdo.records.runlog import RunLog
+from pdo.wire.bus import Bus
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import DIAGNOSTICS, LockstepInfo
+from pdo.wire.wiring import connect
 
 log = logging.getLogger(__name__)
 LOCKSTEP = ("step", "time", "members", "answered", "weight", "det", "gather_obs_s", "gather_outputs_s", "logdet",

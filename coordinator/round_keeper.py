@@ -16,15 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
-from pdo.bandits import LambdaSchedule, make_bandit
-from pdo.bus import TransportError
+from pdo.algorithms.bandits import LambdaSchedule, make_bandit
 from pdo.config import RunConfig
-from pdo.identity import by_learner
-from pdo.methods import method_row
-from pdo.protocol import ArchiveStatsReply, BanditInfo, Command, LearnerStatus, RoundStatus
-from pdo.run_dir import RunDir
-from pdo.runlog import RunLog, read_rows
-from pdo.wiring import Ports
+from pdo.config.methods import method_row
+from pdo.records.run_dir import RunDir
+from pdo.records.runlog import RunLog, read_rows
+from pdo.wire.bus import TransportError
+from pdo.wire.identity import by_learner
+from pdo.wire.protocol import ArchiveStatsReply, BanditInfo, Command, LearnerStatus, RoundStatus
+from pdo.wire.wiring import Ports
 
 from .rounds import LearnerReport, Round, RoundSchedule, exploit_plan
 
@@ -57,7 +57,7 @@ class RoundKeeper:
         self.pending_exploits: set[int] = set()  # rounds whose exploit command is not reported on yet
         self.stats: ArchiveStatsReply | None = None
         self._announced = 0.0
-        # the DvD methods' lambda, one bandit update per round (pdo/bandits.py); None for the others
+        # the DvD methods' lambda, one bandit update per round (pdo/algorithms/bandits.py); None for the others
         self.lambdas = (LambdaSchedule(make_bandit(config.bandit.algorithm, config.bandit.arms,
                                                    np.random.default_rng(config.seed_for("bandit")),
                                                    config.bandit.ucb_c))

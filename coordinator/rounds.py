@@ -21,8 +21,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pdo.config import RunConfig
-from pdo.methods import method_row
-from pdo.protocol import SelectRequest
+from pdo.config.methods import method_row
+from pdo.wire.protocol import SelectRequest
 
 
 @dataclass(frozen=True)

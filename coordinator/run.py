@@ -27,16 +27,21 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
-from pdo import access
-from pdo.bus import TransportError
 from pdo.config import RunConfig
-from pdo.config_loader import save_config
-from pdo.files import DISK_WAIT_S, shown_path
-from pdo.identity import by_learner
-from pdo.keys import RunKeys
-from pdo.methods import method_row
-from pdo.process import apply_message_caps
-from pdo.protocol import (
+from pdo.config.loader import save_config
+from pdo.config.methods import method_row
+from pdo.records.files import DISK_WAIT_S, shown_path
+from pdo.records.provenance import source_revision
+from pdo.records.run_dir import RunDir
+from pdo.records.run_lock import RunLock
+from pdo.records.runlog import RunLog, read_rows
+from pdo.records.summary import Summary
+from pdo.wire import access
+from pdo.wire.bus import TransportError
+from pdo.wire.identity import by_learner
+from pdo.wire.keys import RunKeys
+from pdo.wire.process import apply_message_caps
+from pdo.wire.protocol import (
     DIAGNOSTICS,
     ActorInfo,
     ArchiveStatsReply,
@@ -47,13 +52,8 @@ from pdo.protocol import (
     LearnerStatus,
     RunStatus,
 )
-from pdo.provenance import source_revision
-from pdo.run_dir import RunDir
-from pdo.run_lock import RunLock
-from pdo.runlog import RunLog, read_rows
-from pdo.summary import Summary
-from pdo.transport import ZenohBus, open_router
-from pdo.wiring import connect, hold_liveliness, watch_liveliness
+from pdo.wire.transport import ZenohBus, open_router
+from pdo.wire.wiring import connect, hold_liveliness, watch_liveliness
 
 from .figures import archive_heatmap, metric_curves
 from .joins import JoinBook
@@ -188,7 +188,7 @@ class Coordinator:
         apply_message_caps(config)
         self.low_disk = check_free_space(run_dir, config.logging.min_free_disk_mb, self.console)
         self.config_path = save_config(config, RunDir(run_dir).config)
-        # per-run identities and the ACL the router enforces (pdo.access); workers started here log in
+        # per-run identities and the ACL the router enforces (pdo.wire.access); workers started here log in
         # from run_dir/access/, which they cannot do from other hosts
         remote_workers = not (self.local_learners and self.local_services)
         self.bus = ZenohBus(open_router(config.zenoh, access.prepare(config, run_dir, remote_workers,

@@ -23,16 +23,16 @@ import pdo.envs  # noqa: F401  (registers the dogfight)
 from pdo.agent.schema import AgentSchema
 from pdo.archive_service.book import ArchiveBook
 from pdo.config import RunConfig
-from pdo.config_loader import save_config
+from pdo.config.loader import save_config
+from pdo.config.methods import method_row
 from pdo.diversifier.local import DiversityLearner
-from pdo.files import shown_path
 from pdo.learner.local import LocalLearner
-from pdo.methods import method_row
-from pdo.protocol import ErrorReply, SelectRequest
-from pdo.provenance import source_revision
-from pdo.run_dir import RunDir
-from pdo.run_lock import RunLock
-from pdo.summary import Summary
+from pdo.records.files import shown_path
+from pdo.records.provenance import source_revision
+from pdo.records.run_dir import RunDir
+from pdo.records.run_lock import RunLock
+from pdo.records.summary import Summary
+from pdo.wire.protocol import ErrorReply, SelectRequest
 
 from .round_keeper import round_row
 from .rounds import LearnerReport, Round, RoundSchedule, exploit_plan

@@ -12,9 +12,9 @@ from pdo.archive_service.book import ArchiveBook
 from pdo.config import RunConfig
 from pdo.diversifier.local import DiversityLearner
 from pdo.learner.local import LocalLearner
-from pdo.protocol import ArchiveStatsReply, EliteInfo
-from pdo.run_dir import RunDir
-from pdo.runlog import RunLog
+from pdo.records.run_dir import RunDir
+from pdo.records.runlog import RunLog
+from pdo.wire.protocol import ArchiveStatsReply, EliteInfo
 
 from .live_archive import LiveArchive
 from .round_keeper import EVENTS, ROUNDS, write_event

@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pdo.run_dir import RunDir
+from pdo.records.run_dir import RunDir
 
 log = logging.getLogger(__name__)
 MODULES = {"archive": "pdo.archive_service.worker", "learner": "pdo.learner.worker",

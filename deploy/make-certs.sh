@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Make a run's TLS material for Zenoh's mutual TLS: a CA and one certificate per role, all signed
 # by the CA. The common name is the role's identity (pdo-coordinator, pdo-learner, pdo-diversifier,
-# pdo-archive, pdo-viewer): the router's generated ACL (pdo/access.py) lets each do only its role's
+# pdo-archive, pdo-viewer): the router's generated ACL (pdo/wire/access.py) lets each do only its role's
 # work, so give every host the certificate of its role only. The router's certificate (the
 # coordinator's) also names ROUTER_HOST, its hostname or IP, which workers check.
 #   deploy/make-certs.sh CERT_DIR ROUTER_HOST [DAYS]

@@ -18,13 +18,13 @@ import gymnasium as gym
 import numpy as np
 
 import pdo.envs  # noqa: F401  (registers the dogfight)
-from pdo import protocol
 from pdo.agent.evaluation import evaluate_policy
 from pdo.agent.schema import AgentSchema
 from pdo.config import RunConfig
-from pdo.protocol import AgentSubmission, DiversifierStatus, EliteInfo, EliteState
-from pdo.run_dir import RunDir
-from pdo.runlog import RunLog, read_rows
+from pdo.records.run_dir import RunDir
+from pdo.records.runlog import RunLog, read_rows
+from pdo.wire import protocol
+from pdo.wire.protocol import AgentSubmission, DiversifierStatus, EliteInfo, EliteState
 
 from .phase import PhaseResult, diversify
 

@@ -25,8 +25,8 @@ from pdo.agent.layout import POLICY, key
 from pdo.agent.nets import population_outputs, project_log_std_after_steps
 from pdo.agent.normalization import ObservationNormalizer
 from pdo.agent.policy import policy_from_state
+from pdo.algorithms.diversity import mean_pairwise_distance, population_kernel, surrogate_logdet
 from pdo.config import RunConfig
-from pdo.diversity import mean_pairwise_distance, population_kernel, surrogate_logdet
 
 
 @dataclass

@@ -20,13 +20,13 @@ import threading
 import time
 from pathlib import Path
 
-from pdo.bus import Bus, RefusedError, TransportError
 from pdo.config import RunConfig
-from pdo.keys import RunKeys
-from pdo.process import run_worker, worker_arguments
-from pdo.protocol import AgentSubmission, SelectRequest
-from pdo.user_packages import load_user_packages
-from pdo.wiring import connect
+from pdo.config.user_packages import load_user_packages
+from pdo.wire.bus import Bus, RefusedError, TransportError
+from pdo.wire.keys import RunKeys
+from pdo.wire.process import run_worker, worker_arguments
+from pdo.wire.protocol import AgentSubmission, SelectRequest
+from pdo.wire.wiring import connect
 
 from .local import DiversityLearner
 from .schedule import OwedPhase, PhaseLedger

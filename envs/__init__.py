@@ -1,7 +1,7 @@
 """Dogfight (JSBSim) and MuJoCo task helpers; importing registers ``pdo/Dogfight-v0``.
 
 A task of your own registers itself the same way, in a module named in ``env.packages``
-(``pdo.user_packages`` imports it in every process)."""
+(``pdo.config.user_packages`` imports it in every process)."""
 
 from gymnasium.envs.registration import register, registry
 

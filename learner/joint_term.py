@@ -4,7 +4,7 @@
 the run's method is a bandit method (DvD, DSE-UCB, EDO-CS). The step's loss is the authors'
 ``(1 - lambda) * (vf_coef * L_V - L_clip - ent_coef * H)`` plus the gradient of
 ``-lambda * det(beta K + (1 - beta) I)`` that the hub sends for this learner's actor outputs on
-the step's shared states (``pdo/lockstep.py``). If the hub does not answer within
+the step's shared states (``pdo/algorithms/lockstep.py``). If the hub does not answer within
 ``timeout_s``, the learner steps on its own PPO term (scaled by the last lambda it knew) and
 counts the step as missed: the lockstep never stalls a learner for ever.
 """
@@ -20,10 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from pdo.bus import Inbox
-from pdo.joint_diversity import apply_output_gradient
-from pdo.protocol import LockstepGrads, LockstepObs, LockstepOutputs, LockstepStates, WireTensor, tensor_dict
-from pdo.wiring import Ports
+from pdo.algorithms.joint_diversity import apply_output_gradient
+from pdo.wire.bus import Inbox
+from pdo.wire.protocol import LockstepGrads, LockstepObs, LockstepOutputs, LockstepStates, WireTensor, tensor_dict
+from pdo.wire.wiring import Ports
 
 log = logging.getLogger(__name__)
 

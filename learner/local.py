@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pdo import protocol
 from pdo.agent.layout import LOG_STD
 from pdo.agent.schema import AgentSchema
 from pdo.config import RunConfig
-from pdo.protocol import AgentSubmission, EliteInfo, EliteState, SubmitReply
-from pdo.run_dir import RunDir
-from pdo.runlog import RunLog
+from pdo.records.run_dir import RunDir
+from pdo.records.runlog import RunLog
+from pdo.wire import protocol
+from pdo.wire.protocol import AgentSubmission, EliteInfo, EliteState, SubmitReply
 
 from .factory import make_learner
 from .state import checkpoint_file, learner_state, load_checkpoint, load_learner_state, save_checkpoint

@@ -5,7 +5,7 @@ Names: ``policy.*`` and ``value.*`` (network weights), ``<optimiser>.<param inde
 (``optim``; PPG adds ``aux_optim``), ``obs_norm.*`` and ``reward_norm.*`` (running
 statistics, the running return included), ``counters.env_steps`` / ``counters.iteration``, and
 ``rng.numpy`` / ``rng.torch`` (uint8 bytes). The dict goes over the wire as
-:func:`pdo.protocol.tensor_dict` (msgpack) and to disk with :func:`save_checkpoint` (a safetensors
+:func:`pdo.wire.protocol.tensor_dict` (msgpack) and to disk with :func:`save_checkpoint` (a safetensors
 file with the run's config in its metadata, :mod:`pdo.agent.safetensors_io`); neither pickles.
 """
 
@@ -134,7 +134,7 @@ def load_learner_state(learner: PPOLearner, state: dict[str, np.ndarray], exploi
 
 
 def checkpoint_file(path: str | Path) -> Path | None:
-    """The checkpoint at ``path`` (``NAME.safetensors``, as pdo/run_dir.py names it), else the older
+    """The checkpoint at ``path`` (``NAME.safetensors``, as pdo/records/run_dir.py names it), else the older
     ``NAME.pdoc`` beside it (runs from before format 1), else None."""
     for candidate in (Path(path).with_suffix(SUFFIX), Path(path).with_suffix(LEGACY_SUFFIX)):
         if candidate.exists():

@@ -23,24 +23,24 @@ from pathlib import Path
 
 import numpy as np
 
-from pdo import protocol
-from pdo.bus import Bus, RefusedError, TransportError
 from pdo.config import RunConfig
-from pdo.files import DISK_WAIT_S, atomic_write_bytes
-from pdo.keys import RunKeys
-from pdo.methods import method_row
-from pdo.process import run_worker, worker_arguments
-from pdo.protocol import (
+from pdo.config.methods import method_row
+from pdo.config.user_packages import load_user_packages
+from pdo.records.files import DISK_WAIT_S, atomic_write_bytes
+from pdo.records.run_dir import RunDir
+from pdo.records.run_lock import RunLock
+from pdo.wire import protocol
+from pdo.wire.bus import Bus, RefusedError, TransportError
+from pdo.wire.keys import RunKeys
+from pdo.wire.process import run_worker, worker_arguments
+from pdo.wire.protocol import (
     AgentSubmission,
     ExploitReport,
     LearnerStatus,
     SelectRequest,
     StateSample,
 )
-from pdo.run_dir import RunDir
-from pdo.run_lock import RunLock
-from pdo.user_packages import load_user_packages
-from pdo.wiring import connect, watch_liveliness
+from pdo.wire.wiring import connect, watch_liveliness
 
 from .joint_term import JointTerm
 from .local import LocalLearner
@@ -51,7 +51,7 @@ log = logging.getLogger(__name__)
 #: the unacknowledged submissions stay on disk for the next start)
 GONE_GRACE_S = 5.0
 #: in the archive's answer to a batch it could not journal (archive_service/book.py: a full disk), and in
-#: any receiver's answer when its handler raised (pdo/bus.py): not a refusal of the agent, which is kept
+#: any receiver's answer when its handler raised (pdo/wire/bus.py): not a refusal of the agent, which is kept
 #: and submitted again
 NOT_STORED = ": not stored: "
 INTERNAL_ERROR = ": internal error: "

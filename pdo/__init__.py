@@ -8,8 +8,8 @@ Role packages live beside it under the same namespace: ``pdo.learner``, ``pdo.di
     record = pdo.load_run(summary.run_dir)
 """
 
-from .api import MODES, RunRecord, load_run, run
-from .summary import Summary
+from pdo.api import MODES, RunRecord, load_run, run
+from pdo.records.summary import Summary
 
 __version__ = "0.1.0"
 __all__ = ["MODES", "RunRecord", "Summary", "load_run", "run"]

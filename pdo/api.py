@@ -20,12 +20,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from .config import RunConfig
-from .config_loader import load_config, resolve_config
-from .methods import method_row
-from .run_dir import CONFIG, RunDir
-from .runlog import read_rows
-from .summary import Summary
+from pdo.config import RunConfig
+from pdo.config.loader import load_config, resolve_config
+from pdo.config.methods import method_row
+from pdo.records.run_dir import CONFIG, RunDir
+from pdo.records.runlog import read_rows
+from pdo.records.summary import Summary
 
 if TYPE_CHECKING:
     from pdo.archive_service import Archive
@@ -49,7 +49,7 @@ def run(config: RunConfig | str | Path | dict | None = None, mode: Mode = "proce
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-    from .user_packages import check_task
+    from pdo.config.user_packages import check_task
 
     resolved = resolve_config(config, overrides)
     # env.packages imported here, before any role is built: serial mode's roles share this

@@ -2,7 +2,7 @@
 
 import pytest
 
-from pdo.transport import free_tcp_ports
+from pdo.wire.transport import free_tcp_ports
 
 
 @pytest.fixture

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from pdo.transport import free_tcp_ports
+from pdo.wire.transport import free_tcp_ports
 
 DAEMONS = ("slurmctld", "slurmd", "munged", "mungekey", "sbatch")
 

@@ -1,4 +1,4 @@
-"""The run's access control (pdo.access): the generated ACL itself, then real Zenoh sessions on
+"""The run's access control (pdo.wire.access): the generated ACL itself, then real Zenoh sessions on
 127.0.0.1 where the router enforces it, then a whole run with the generated credentials."""
 
 import io
@@ -15,15 +15,15 @@ import zenoh
 from rich.console import Console
 
 import pdo
-from pdo import access, protocol
 from pdo.cli import app as cli
 from pdo.config import ZenohConfig
-from pdo.config_loader import load_config
-from pdo.keys import RunKeys
-from pdo.protocol import ArchiveStatsReply, Command, LearnerStatus
-from pdo.run_dir import RunDir
-from pdo.transport import TransportError, open_client, open_router, request_json
-from pdo.wiring import WIRING
+from pdo.config.loader import load_config
+from pdo.records.run_dir import RunDir
+from pdo.wire import access, protocol
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import ArchiveStatsReply, Command, LearnerStatus
+from pdo.wire.transport import TransportError, open_client, open_router, request_json
+from pdo.wire.wiring import WIRING
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
@@ -62,7 +62,7 @@ def test_the_acl_gives_each_role_its_own_keys_only():
         assert _allowed(acl, "user viewer", "ingress", "query", key)
     for sender in (keys.archive_submit, keys.archive_submit_from("learner", 0)):
         assert not _allowed(acl, "user viewer", "ingress", "query", sender)
-    # each learner submits on its own key only (the key is its identity, pdo/identity.py)
+    # each learner submits on its own key only (the key is its identity, pdo/wire/identity.py)
     assert _allowed(acl, "user learner-0", "ingress", "query", keys.archive_submit_from("learner", 0))
     for other in (keys.archive_submit_from("learner", 1), keys.archive_submit_from("diversifier"),
                   keys.archive_submit):

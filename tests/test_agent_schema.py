@@ -13,7 +13,7 @@ import pytest
 from pdo.agent.nets import ValueNet
 from pdo.agent.policy import build_policy
 from pdo.agent.schema import AgentSchema
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.learner.factory import make_learner
 from pdo.learner.state import learner_state
 

@@ -8,7 +8,7 @@ from pdo.agent.normalization import RunningMeanStd
 from pdo.agent.schema import AgentSchema
 from pdo.agent.sense import check_values
 from pdo.config import RunConfig
-from pdo.protocol import tensor_dict
+from pdo.wire.protocol import tensor_dict
 
 SCHEMA = AgentSchema.for_run(RunConfig())
 

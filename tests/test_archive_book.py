@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from pdo import frame, protocol
 from pdo.archive_service import book as book_module
 from pdo.archive_service.book import ArchiveBook
 from pdo.config import GridArchiveConfig, PriorityArchiveConfig
-from pdo.protocol import AgentSubmission, EliteInfo, ErrorReply, SelectRequest
+from pdo.wire import frame, protocol
+from pdo.wire.protocol import AgentSubmission, EliteInfo, ErrorReply, SelectRequest
 
 
 def _submission(name: str, fitness: float, descriptor=None, seed: int = 0) -> tuple[AgentSubmission, dict]:

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from pdo.archive_service import Archive, ArchiveStats, Elite, GridArchive, PriorityArchive
 from pdo.archive_service.persistence import archive_to_document
-from pdo.codec import pack
+from pdo.wire.codec import pack
 
 QD_OFFSET = -10.0
 FACTORIES = {

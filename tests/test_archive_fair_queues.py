@@ -12,17 +12,17 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from pdo import access, protocol
 from pdo.agent.schema import AgentSchema
 from pdo.archive_service.book import ArchiveBook
 from pdo.archive_service.service import ArchiveService
-from pdo.bus import RefusedError, TransportError, decode_any
 from pdo.config import RunConfig
-from pdo.config_loader import load_config
-from pdo.keys import RunKeys
-from pdo.protocol import AgentSubmission, EliteBatchReply, EliteInfo, SelectRequest
-from pdo.transport import ZenohBus, open_client, open_router, request_json
-from pdo.wiring import connect
+from pdo.config.loader import load_config
+from pdo.wire import access, protocol
+from pdo.wire.bus import RefusedError, TransportError, decode_any
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import AgentSubmission, EliteBatchReply, EliteInfo, SelectRequest
+from pdo.wire.transport import ZenohBus, open_client, open_router, request_json
+from pdo.wire.wiring import connect
 
 SMOKE = Path(__file__).resolve().parents[1] / "configs" / "smoke" / "pdo-pendulum.yaml"
 

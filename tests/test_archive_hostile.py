@@ -7,17 +7,17 @@ import shutil
 import numpy as np
 import pytest
 
-from pdo import codec, protocol
 from pdo.agent.schema import AgentSchema
 from pdo.archive_service.book import ArchiveBook
 from pdo.archive_service.priority import PriorityArchive
 from pdo.archive_service.service import ArchiveService
 from pdo.archive_service.stats import compute_stats
-from pdo.bus import LocalBus, RefusedError
 from pdo.config import PriorityArchiveConfig, RunConfig
-from pdo.keys import RunKeys
-from pdo.protocol import AgentSubmission, EliteInfo, ProtocolError, SubmitReply
-from pdo.run_lock import RunDirLocked
+from pdo.records.run_lock import RunDirLocked
+from pdo.wire import codec, protocol
+from pdo.wire.bus import LocalBus, RefusedError
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import AgentSubmission, EliteInfo, ProtocolError, SubmitReply
 
 
 @functools.cache

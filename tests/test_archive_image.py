@@ -16,16 +16,16 @@ from rich.console import Console
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 import pdo
-from pdo.archive_image import ORIGIN_COLOURS, TAGS, archive_picture, grid_values, png_bytes
 from pdo.archive_service.book import ArchiveBook
-from pdo.bus import TransportError
 from pdo.cli import app as cli
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.coordinator import live_archive
 from pdo.coordinator.live_archive import heading
-from pdo.protocol import EliteInfo, EliteListing
-from pdo.run_dir import ARCHIVE_LIVE_PNG as LIVE_PNG
-from pdo.runlog import read_rows
+from pdo.records.archive_image import ORIGIN_COLOURS, TAGS, archive_picture, grid_values, png_bytes
+from pdo.records.run_dir import ARCHIVE_LIVE_PNG as LIVE_PNG
+from pdo.records.runlog import read_rows
+from pdo.wire.bus import TransportError
+from pdo.wire.protocol import EliteInfo, EliteListing
 
 SMOKE = Path(__file__).resolve().parents[1] / "configs" / "smoke" / "pdo-pendulum.yaml"
 WHITE = (255, 255, 255)

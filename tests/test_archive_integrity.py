@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pdo import codec, protocol
 from pdo.archive_service import GridArchive, PriorityArchive, load_archive
 from pdo.archive_service.book import JOURNAL_NAME, SNAPSHOT_NAME, ArchiveBook
 from pdo.archive_service.journal import HEADER_SIZE, MAGIC, Journal, encode_record
 from pdo.archive_service.persistence import ArchiveFileError, ArchiveIntegrityError, archive_to_document
 from pdo.config import GridArchiveConfig, PriorityArchiveConfig
-from pdo.protocol import AgentSubmission, EliteInfo
+from pdo.wire import codec, protocol
+from pdo.wire.protocol import AgentSubmission, EliteInfo
 
 
 def record(i: int) -> dict:

@@ -4,10 +4,10 @@ diversifier, diversified agents completed from their parents so the archive hold
 import numpy as np
 import pytest
 
-from pdo import protocol
 from pdo.archive_service.book import ArchiveBook
 from pdo.config import GridArchiveConfig, PriorityArchiveConfig
-from pdo.protocol import AgentSubmission, EliteInfo, ErrorReply, SelectRequest
+from pdo.wire import protocol
+from pdo.wire.protocol import AgentSubmission, EliteInfo, ErrorReply, SelectRequest
 
 
 def _state(seed: int) -> dict[str, np.ndarray]:

@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 import torch
 
-from pdo import files as files_module
 from pdo.archive_service import (
     SCHEMA_VERSION,
     Archive,
@@ -27,7 +26,8 @@ from pdo.archive_service import (
 )
 from pdo.archive_service import persistence as persistence_module
 from pdo.archive_service.persistence import archive_to_document, encode_document
-from pdo.codec import pack, unpack
+from pdo.records import files as files_module
+from pdo.wire.codec import pack, unpack
 
 FIXTURE = Path(__file__).parent / "data" / "archive_v1_grid.pdoa"
 

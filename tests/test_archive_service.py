@@ -6,13 +6,13 @@ import time
 
 import pytest
 
-from pdo import protocol
 from pdo.agent.schema import AgentSchema
 from pdo.archive_service.service import serve_archive
 from pdo.config import RunConfig
-from pdo.keys import RunKeys
-from pdo.protocol import AgentSubmission, EliteInfo, SubmitReply
-from pdo.transport import RefusedError, TransportError, ZenohBus, open_client, open_router, request, request_json
+from pdo.wire import protocol
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import AgentSubmission, EliteInfo, SubmitReply
+from pdo.wire.transport import RefusedError, TransportError, ZenohBus, open_client, open_router, request, request_json
 
 
 @functools.cache

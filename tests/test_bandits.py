@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from pdo.bandits import UCB1, LambdaSchedule, ThompsonSampling, make_bandit
+from pdo.algorithms.bandits import UCB1, LambdaSchedule, ThompsonSampling, make_bandit
 
 
 def test_thompson_warms_up_uniformly_for_five_updates_then_follows_its_posteriors():

@@ -9,10 +9,10 @@ import time
 
 import pytest
 
-from pdo.bus import LocalBus, RefusedError, TransportError, intersects
 from pdo.config import ZenohConfig
-from pdo.protocol import Command, RoundStatus, SubmitReply
-from pdo.transport import ZenohBus, open_client, open_router
+from pdo.wire.bus import LocalBus, RefusedError, TransportError, intersects
+from pdo.wire.protocol import Command, RoundStatus, SubmitReply
+from pdo.wire.transport import ZenohBus, open_client, open_router
 
 
 @pytest.fixture(params=["local", "zenoh"])
@@ -151,7 +151,7 @@ def test_batched_queries_get_one_reply_each(buses):
         batches.append(len(requests))
         return [SubmitReply(request_id=r.reason, elite_id=r.reason, inserted=True) for r in requests]
 
-    from pdo import protocol
+    from pdo.wire import protocol
 
     serving = _Serving(server, lambda s: s.add_batched("pdo/t/archive/submit",
                                                        lambda p: protocol.decode(p, Command), handle))

@@ -16,9 +16,9 @@ import yaml
 from pdo.cli import app as cli
 from pdo.cli import args as cli_args
 from pdo.config import RunConfig
-from pdo.config_loader import load_config
+from pdo.config.defaults import default_config
+from pdo.config.loader import load_config
 from pdo.coordinator import supervisor
-from pdo.defaults import default_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
@@ -265,8 +265,8 @@ def test_the_installed_alias_scripts_run_the_app(script, usage):
 
 def test_pdo_worker_refused_exits_3_and_accepted_becomes_the_role_module(monkeypatch, tmp_path, capsys):
     from pdo.cli import worker as worker_command
-    from pdo.keys import RunKeys
-    from pdo.protocol import JoinReply
+    from pdo.wire.keys import RunKeys
+    from pdo.wire.protocol import JoinReply
 
     replies = [JoinReply(accepted=False, reason="the run is over"),
                JoinReply(accepted=True, index=4, config_yaml=default_config().model_dump_json())]

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.coordinator.run import Coordinator
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,7 +25,7 @@ def _pdo(*argv: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture
 def acl_run(tmp_path, free_port, serve_queries):
-    """A run whose workers all start on this host, so its router enforces the generated ACL (pdo/access.py);
+    """A run whose workers all start on this host, so its router enforces the generated ACL (pdo/wire/access.py);
     its queries answered from a thread, as the coordinator's run loop answers them between rounds."""
     config = load_config(SMOKE, [f"zenoh.listen=[tcp/127.0.0.1:{free_port}]", "run_id=errors"])
     coordinator = Coordinator(config, tmp_path / "run", console=Console(file=io.StringIO()))

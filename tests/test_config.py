@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pdo.config import RunConfig
-from pdo.config_loader import ConfigError, deep_merge, dump_config, load_config, save_config
+from pdo.config.loader import ConfigError, deep_merge, dump_config, load_config, save_config
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 EXPERIMENTS = sorted(

@@ -8,7 +8,7 @@ import torch
 
 import pdo
 from pdo.config import RunConfig
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.learner import ddes_learner
 from pdo.learner.ddes_learner import DDESLearner, DDESPPGLearner
 from pdo.learner.factory import make_learner

@@ -11,10 +11,10 @@ from rich.console import Console
 
 from pdo.agent.nets import population_outputs
 from pdo.agent.policy import policy_from_state
+from pdo.algorithms.diversity import surrogate_logdet
 from pdo.cli import demo
-from pdo.config_loader import apply_overrides, config_from_mapping
+from pdo.config.loader import apply_overrides, config_from_mapping
 from pdo.diversifier.phase import _kernel
-from pdo.diversity import surrogate_logdet
 
 
 def test_demo_entry_point_runs_a_diversity_phase():

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from pdo.config import ZenohConfig
-from pdo.transport import open_client, open_router
+from pdo.wire.transport import open_client, open_router
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"

@@ -13,9 +13,7 @@ from scipy.linalg import sqrtm
 from scipy.spatial.distance import jensenshannon
 
 from pdo.agent.nets import GaussianPolicy, population_outputs
-from pdo.config import RunConfig
-from pdo.diversifier.phase import diversify
-from pdo.diversity import (
+from pdo.algorithms.diversity import (
     jsd,
     kernel_matrix_categorical,
     kernel_matrix_gaussian,
@@ -26,6 +24,8 @@ from pdo.diversity import (
     surrogate_objective,
     w2_squared,
 )
+from pdo.config import RunConfig
+from pdo.diversifier.phase import diversify
 from pdo.learner.ppo import PPOLearner
 from pdo.learner.state import learner_state
 

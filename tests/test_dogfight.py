@@ -134,7 +134,7 @@ def test_the_lowest_episode_return_is_reached_by_a_lock_out_and_exit_in_one_step
 def test_the_dogfight_qd_offset_is_the_lowest_episode_return_of_the_eval_env():
     """Every dogfight archive counts each agent positively in the offset QD-score: the offset is
     the bound computed from the eval env's parameters, so a change of a default breaks this."""
-    from pdo.config_loader import load_config
+    from pdo.config.loader import load_config
 
     root = __import__("pathlib").Path(__file__).resolve().parents[1]
     checked = 0
@@ -278,7 +278,7 @@ def test_recording_plots_and_exports_to_tacview(tmp_path):
 
 
 def test_ppo_learner_trains_and_evaluates_on_the_dogfight():
-    from pdo.config_loader import load_config
+    from pdo.config.loader import load_config
     from pdo.learner.ppo import PPOLearner
 
     root = __import__("pathlib").Path(__file__).resolve().parents[1]

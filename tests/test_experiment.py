@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from pdo.config_loader import ConfigError
+from pdo.config.loader import ConfigError
 from pdo.experiments.spec import ExperimentSpec, Plan, core_sets, jobs_for, load_spec, plan, run_state
-from pdo.summary import Summary
+from pdo.records.summary import Summary
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke"
@@ -207,7 +207,7 @@ def test_a_torn_metrics_row_reads_as_blanks_in_the_live_table(tmp_path):
 
 
 def test_a_second_runner_on_the_same_folder_is_refused(tmp_path):
-    from pdo.run_lock import RunLock
+    from pdo.records.run_lock import RunLock
 
     spec, out = _experiment(tmp_path), tmp_path / "out"
     out.mkdir()

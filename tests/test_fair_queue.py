@@ -1,12 +1,12 @@
-"""The archive's fair scheduler and budgets, without transport (pdo/fair_queue.py; issue 29, item 5)."""
+"""The archive's fair scheduler and budgets, without transport (pdo/wire/fair_queue.py; issue 29, item 5)."""
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pdo import identity
-from pdo.fair_queue import Buckets, FairLimits, Scheduler
-from pdo.keys import RunKeys
+from pdo.wire import identity
+from pdo.wire.fair_queue import Buckets, FairLimits, Scheduler
+from pdo.wire.keys import RunKeys
 
 KEYS = RunKeys("r")
 

@@ -1,4 +1,4 @@
-"""The framed wire format (pdo/frame.py): round trips with tensors read in place, and refusal, by
+"""The framed wire format (pdo/wire/frame.py): round trips with tensors read in place, and refusal, by
 name, of every truncation, of misaligned, out-of-range and overlapping offsets, of gaps and
 trailing bytes, and of an older build's unframed messages."""
 
@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pdo import codec, frame, protocol
-from pdo.protocol import AgentSubmission, EliteInfo, ProtocolError, SubmitReply, decode, encode
+from pdo.wire import codec, frame, protocol
+from pdo.wire.protocol import AgentSubmission, EliteInfo, ProtocolError, SubmitReply, decode, encode
 
 DTYPES = ["float16", "float32", "float64", "int8", "int16", "int32", "int64", "uint8", "bool"]
 

@@ -20,22 +20,22 @@ import pytest
 import zenoh
 from rich.console import Console
 
-from pdo import access
 from pdo.archive_service import load_archive
 from pdo.archive_service.service import ArchiveService
-from pdo.bus import LocalBus
 from pdo.config import RunConfig, ZenohConfig
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.coordinator.run import Coordinator
-from pdo.keys import RunKeys
 from pdo.learner.state import load_checkpoint
 from pdo.learner.worker import LearnerWorker
-from pdo.run_dir import SUMMARY as SUMMARY_FILE
-from pdo.run_dir import RunDir
-from pdo.runlog import RunLog, read_rows
-from pdo.summary import Summary
-from pdo.transport import TransportError, open_client, request_json
-from pdo.wiring import connect
+from pdo.records.run_dir import SUMMARY as SUMMARY_FILE
+from pdo.records.run_dir import RunDir
+from pdo.records.runlog import RunLog, read_rows
+from pdo.records.summary import Summary
+from pdo.wire import access
+from pdo.wire.bus import LocalBus
+from pdo.wire.keys import RunKeys
+from pdo.wire.transport import TransportError, open_client, request_json
+from pdo.wire.wiring import connect
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"
@@ -175,7 +175,7 @@ def test_a_summary_that_never_can_be_written_is_logged_not_raised(small_disk, ca
     disk = small_disk(1)
     fill(disk)
     summary = Summary(run_id="x", method="pdo", mode="processes", run_dir=str(disk))
-    with caplog.at_level(logging.WARNING, logger="pdo.summary"):
+    with caplog.at_level(logging.WARNING, logger="pdo.records.summary"):
         assert summary.save_retrying(disk, attempts=2, wait_s=0.0) is None
     assert [r.levelname for r in caplog.records] == ["WARNING", "ERROR"]
     assert not (disk / SUMMARY_FILE).exists()
@@ -309,7 +309,7 @@ def test_the_archive_answers_not_stored_when_its_recovery_snapshot_cannot_be_wri
     batch is answered 'not stored', the set-aside journal stays for the next snapshot, nothing is lost."""
     from pdo.agent.schema import AgentSchema
     from pdo.archive_service.book import PREVIOUS_JOURNAL_NAME, ArchiveBook
-    from pdo.protocol import AgentSubmission, EliteInfo, ErrorReply, SubmitReply, tensor_dict
+    from pdo.wire.protocol import AgentSubmission, EliteInfo, ErrorReply, SubmitReply, tensor_dict
 
     config = CONFIG.model_copy(update={"archive": CONFIG.archive.model_copy(update={"capacity": 64})})
     schema = AgentSchema.for_run(config)

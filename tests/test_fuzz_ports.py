@@ -13,17 +13,17 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from rich.console import Console
 
-from pdo import codec, protocol
 from pdo.agent.schema import AgentSchema
 from pdo.archive_service.service import serve_archive
 from pdo.config import ZenohConfig
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.coordinator.lockstep_hub import HubThread
 from pdo.coordinator.run import Coordinator
-from pdo.keys import RunKeys
-from pdo.protocol import AgentSubmission, EliteInfo, LockstepObs, SubmitReply, WireTensor
-from pdo.transport import ZenohBus, open_client, request, request_json
-from pdo.wiring import WIRING
+from pdo.wire import codec, protocol
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import AgentSubmission, EliteInfo, LockstepObs, SubmitReply, WireTensor
+from pdo.wire.transport import ZenohBus, open_client, request, request_json
+from pdo.wire.wiring import WIRING
 
 pytestmark = pytest.mark.slow
 SMOKE = "configs/smoke/dvd-pendulum.yaml"
@@ -90,7 +90,7 @@ def _attack(client, served: list[str], heard: list[str], payload: bytes, counter
 @pytest.fixture
 def router(free_port):
     zconfig = ZenohConfig(listen=[f"tcp/127.0.0.1:{free_port}"])
-    from pdo.transport import open_router
+    from pdo.wire.transport import open_router
     session = open_router(zconfig)
     yield zconfig
     session.close()
@@ -217,7 +217,7 @@ def test_a_dvd_learners_lockstep_inboxes_survive_every_hostile_input(router):
 
     from pdo.learner.joint_term import JointTerm
     from pdo.learner.ppo import PPOLearner
-    from pdo.wiring import connect
+    from pdo.wire.wiring import connect
 
     config = load_config(SMOKE, ["run_id=fuzz-lockstep"]).model_copy(update={"zenoh": router})
     keys = RunKeys(config.run_id)

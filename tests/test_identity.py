@@ -1,14 +1,14 @@
-"""The sender of a message is the one its key names (pdo/identity.py), and every receiving port of
+"""The sender of a message is the one its key names (pdo/wire/identity.py), and every receiving port of
 the bus drops and counts a body that names another (issue 29, item 1). The same rule over real
 Zenoh with the run's ACL: tests/test_identity_e2e.py."""
 
 import numpy as np
 import pytest
 
-from pdo import identity, protocol
-from pdo.bus import LocalBus, RefusedError
-from pdo.keys import RunKeys
-from pdo.protocol import (
+from pdo.wire import identity, protocol
+from pdo.wire.bus import LocalBus, RefusedError
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import (
     AgentSubmission,
     EliteInfo,
     ExploitReport,
@@ -18,7 +18,7 @@ from pdo.protocol import (
     StateSample,
     SubmitReply,
 )
-from pdo.wiring import WIRING, connect
+from pdo.wire.wiring import WIRING, connect
 
 KEYS = RunKeys("who")
 OBS = protocol.WireTensor.from_array(np.zeros((2, 3), np.float32))

@@ -11,16 +11,16 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from pdo import access, protocol
 from pdo.agent.schema import AgentSchema
 from pdo.archive_service.service import serve_archive
-from pdo.bus import RefusedError, TransportError
 from pdo.cli import app as cli
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.coordinator.run import Coordinator
-from pdo.protocol import AgentSubmission, EliteInfo, LearnerStatus, SubmitReply
-from pdo.transport import ZenohBus, open_client
-from pdo.wiring import connect
+from pdo.wire import access, protocol
+from pdo.wire.bus import RefusedError, TransportError
+from pdo.wire.protocol import AgentSubmission, EliteInfo, LearnerStatus, SubmitReply
+from pdo.wire.transport import ZenohBus, open_client
+from pdo.wire.wiring import connect
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"

@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from pdo.agent.nets import CategoricalPolicy, GaussianPolicy
-from pdo.diversity import population_kernel, surrogate_det
-from pdo.joint_diversity import apply_output_gradient, joint_output_gradients
+from pdo.algorithms.diversity import population_kernel, surrogate_det
+from pdo.algorithms.joint_diversity import apply_output_gradient, joint_output_gradients
 
 BETA, WEIGHT = 0.99, 0.5
 

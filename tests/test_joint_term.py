@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 import torch
 
+from pdo.algorithms.diversity import population_kernel, surrogate_det
 from pdo.api import resolve_config
-from pdo.bus import LocalBus
 from pdo.coordinator.lockstep_hub import HubThread
-from pdo.diversity import population_kernel, surrogate_det
-from pdo.keys import RunKeys
 from pdo.learner.joint_term import JointTerm
 from pdo.learner.ppo import PPOLearner
-from pdo.wiring import connect
+from pdo.wire.bus import LocalBus
+from pdo.wire.keys import RunKeys
+from pdo.wire.wiring import connect
 
 ROOT = Path(__file__).resolve().parents[1]
 WEIGHT = 0.5

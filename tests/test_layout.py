@@ -12,11 +12,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SHELLS = {"service.py", "worker.py", "run.py", "serial.py", "supervisor.py", "replay.py",
           "lockstep_hub.py"}
 PURE_FILES = [
-    *(ROOT / "pdo" / f for f in ("config.py", "config_loader.py", "diversity.py", "codec.py",
-                                  "protocol.py", "keys.py", "files.py", "plots.py", "lockstep.py", "bandits.py",
-                                  "joint_diversity.py", "summary.py",
-                                  "wire_tensor.py", "run_dir.py", "defaults.py")),
-    *(p for folder in ("agent", "reports") for p in sorted((ROOT / "pdo" / folder).glob("*.py"))),
+    *(p for folder in ("config", "algorithms", "agent", "reports")
+      for p in sorted((ROOT / "pdo" / folder).glob("*.py"))),
+    *(ROOT / "pdo" / "records" / f for f in ("files.py", "plots.py", "summary.py", "run_dir.py")),
+    *(ROOT / "pdo" / "wire" / f for f in ("codec.py", "protocol.py", "keys.py", "wire_tensor.py")),
     ROOT / "pdo" / "experiments" / "spec.py",
     *(p for folder in ("archive_service", "learner", "diversifier", "coordinator", "envs", "envs/dogfight")
       for p in sorted((ROOT / folder).glob("*.py")) if p.name not in SHELLS),
@@ -50,7 +49,7 @@ def _run(code: str, cwd: Path) -> str:
 def test_role_packages_import_from_any_directory_without_loading_zenoh(tmp_path):
     code = (
         "import sys, pdo, pdo.learner, pdo.diversifier, pdo.archive_service, pdo.coordinator, pdo.envs\n"
-        "import pdo.diversity, pdo.protocol, pdo.config_loader\n"
+        "import pdo.algorithms.diversity, pdo.wire.protocol, pdo.config.loader\n"
         "print(pdo.learner.__name__, 'zenoh' in sys.modules)"
     )
     assert _run(code, tmp_path).strip() == "pdo.learner False"
@@ -84,8 +83,10 @@ def test_the_import_contracts_hold(tmp_path):
     assert f"Contracts: {len(contracts)} kept, 0 broken." in result.stdout
 
 
-def test_the_core_contract_covers_every_flat_module():
-    """A module added to pdo/ falls under the core's contract: the list names all of them."""
+def test_the_core_contract_covers_every_layer_and_pdo_has_no_flat_modules_but_its_api():
+    """pdo/ is layers (subpackages), each under the core's contract; a module added flat to pdo/ fails here."""
     core = next(c for c in PYPROJECT["tool"]["importlinter"]["contracts"] if c["name"].startswith("The core"))
-    flat = {f"pdo.{p.stem}" for p in (ROOT / "pdo").glob("*.py") if p.stem not in ("__init__", "api")}
-    assert set(core["source_modules"]) == flat
+    above = {"pdo.agent", "pdo.cli", "pdo.experiments", "pdo.reports"}  # each under contracts of its own
+    layers = {f"pdo.{p.parent.name}" for p in (ROOT / "pdo").glob("*/__init__.py")} - above
+    assert set(core["source_modules"]) == layers
+    assert {p.stem for p in (ROOT / "pdo").glob("*.py")} == {"__init__", "api"}

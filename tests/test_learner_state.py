@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from pdo import protocol
 from pdo.config import RunConfig
 from pdo.learner.ppo import PPOLearner
 from pdo.learner.state import learner_state, load_checkpoint, load_learner_state, save_checkpoint
+from pdo.wire import protocol
 
 
 def _config(hidden=(16, 16)):

@@ -6,7 +6,7 @@ import msgpack
 
 from pdo.config import RunConfig
 from pdo.learner.worker import LearnerWorker
-from pdo.transport import ZenohBus, open_router
+from pdo.wire.transport import ZenohBus, open_router
 
 
 def _config(port: int, steps: int) -> RunConfig:

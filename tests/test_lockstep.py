@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from pdo.joint_diversity import joint_output_gradients
-from pdo.lockstep import HubSettings, LockstepHub
-from pdo.protocol import LockstepObs, LockstepOutputs, WireTensor, tensor_dict
+from pdo.algorithms.joint_diversity import joint_output_gradients
+from pdo.algorithms.lockstep import HubSettings, LockstepHub
+from pdo.wire.protocol import LockstepObs, LockstepOutputs, WireTensor, tensor_dict
 
 OBS_DIM, ACTIONS, SAMPLE = 3, 2, 5
 

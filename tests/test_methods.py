@@ -1,4 +1,4 @@
-"""pdo/methods.py: one row per method, and nothing else in the package branches on a method's name."""
+"""pdo/config/methods.py: one row per method, and nothing else in the package branches on a method's name."""
 
 import re
 import typing
@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from pdo.config import Method, RunConfig
-from pdo.methods import METHODS, method_row
+from pdo.config.methods import METHODS, method_row
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ("pdo", "coordinator", "learner", "diversifier", "archive_service", "envs")

@@ -13,9 +13,9 @@ import pytest
 
 import pdo
 from pdo.config import ZenohConfig
-from pdo.keys import RunKeys
-from pdo.runlog import read_rows
-from pdo.transport import TransportError, open_client, request_json
+from pdo.records.runlog import read_rows
+from pdo.wire.keys import RunKeys
+from pdo.wire.transport import TransportError, open_client, request_json
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke"

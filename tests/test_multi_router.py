@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 import pdo
-from pdo.transport import free_tcp_ports
+from pdo.wire.transport import free_tcp_ports
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"

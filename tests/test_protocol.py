@@ -13,9 +13,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import array_shapes, arrays
 from pydantic import BaseModel
 
-from pdo import codec, frame, protocol
-from pdo.keys import RunKeys
-from pdo.protocol import (
+from pdo.wire import codec, frame, protocol
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import (
     AgentSubmission,
     EliteInfo,
     ProtocolError,
@@ -236,7 +236,7 @@ def test_each_kind_of_message_has_a_byte_cap():
 def test_the_byte_caps_come_from_the_runs_config():
     """Issue 29, item 3: the caps are the config's ``zenoh.message_caps``, set for each process."""
     from pdo.config import RunConfig
-    from pdo.process import apply_message_caps
+    from pdo.wire.process import apply_message_caps
 
     small = protocol.encode(protocol.Command(action="stop", reason="x" * 3000))
     try:

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pdo.config_loader import dump_config
+from pdo.config.loader import dump_config
 from pdo.experiments.spec import ExperimentSpec, plan, run_dir
-from pdo.protocol import ArchiveStatsReply
-from pdo.provenance import source_revision
+from pdo.records.provenance import source_revision
+from pdo.records.summary import Summary
 from pdo.reports import report
 from pdo.reports.paper_results import ABLATION_CLAIMS, DOGFIGHT_TABLE1, canonical_method
 from pdo.reports.tables import (
@@ -34,7 +34,7 @@ from pdo.reports.tables import (
     shared_limits,
     slope,
 )
-from pdo.summary import Summary
+from pdo.wire.protocol import ArchiveStatsReply
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke"
@@ -501,9 +501,9 @@ def test_the_diagnostic_ratio_is_the_mean_of_the_rows_with_both_norms():
 
 
 def test_the_dynamics_figure_draws_the_diversity_terms_diagnostics(tmp_path):
+    from pdo.records.runlog import RunLog
     from pdo.reports.dynamics import dynamics_panels
     from pdo.reports.folder import Context, read_experiment
-    from pdo.runlog import RunLog
 
     out = tmp_path / "fab"
     _fabricate(out, DIAGNOSTICS_SPEC, {name: {"stats": _stats(0.0, 3, 0.0, 0.0)} for name in DIAGNOSTICS_METRICS})

@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 
 import pdo
-from pdo.access import login
 from pdo.config import ZenohConfig
-from pdo.keys import RunKeys
-from pdo.runlog import read_rows
-from pdo.transport import open_client, request_json
+from pdo.records.runlog import read_rows
+from pdo.wire.access import login
+from pdo.wire.keys import RunKeys
+from pdo.wire.transport import open_client, request_json
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"

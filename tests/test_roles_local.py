@@ -1,7 +1,7 @@
 """Each role's logic on the in-process bus: no subprocess, no port, no sleep.
 
 The roles are the service's own classes; here every message still goes through encoding and the
-wiring of pdo/wiring.py, so what passes here is what the workers do.
+wiring of pdo/wire/wiring.py, so what passes here is what the workers do.
 """
 
 import threading
@@ -10,17 +10,18 @@ import numpy as np
 import pytest
 import torch
 
-from pdo import protocol
 from pdo.agent.schema import AgentSchema
 from pdo.archive_service.service import ArchiveService
-from pdo.bus import LocalBus, RefusedError
 from pdo.config import RunConfig
 from pdo.coordinator.round_keeper import RoundKeeper
 from pdo.diversifier import local as diversity_learner_module
 from pdo.diversifier.worker import DiversifierWorker
-from pdo.keys import RunKeys
 from pdo.learner.worker import LearnerWorker
-from pdo.protocol import (
+from pdo.records.runlog import read_rows
+from pdo.wire import protocol
+from pdo.wire.bus import LocalBus, RefusedError
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import (
     AgentSubmission,
     ArchiveStatsReply,
     Command,
@@ -30,8 +31,7 @@ from pdo.protocol import (
     StateSample,
     SubmitReply,
 )
-from pdo.runlog import read_rows
-from pdo.wiring import WATCHES, WIRING, connect, hold_liveliness, watch_liveliness
+from pdo.wire.wiring import WATCHES, WIRING, connect, hold_liveliness, watch_liveliness
 
 CONFIG = RunConfig(
     run_id="local", method="pdo", population=2,
@@ -187,7 +187,7 @@ def test_every_published_key_has_a_listener_and_every_query_a_server_of_the_same
     keys = RunKeys("w")
     listeners = [(role, p) for role, ports in WIRING.items() for p in ports if p.kind in ("inbox", "latest")]
     servers = [(role, p) for role, ports in WIRING.items() for p in ports if p.kind.startswith("serve")]
-    from pdo.bus import intersects
+    from pdo.wire.bus import intersects
 
     for role, port in ((r, p) for r, ports in WIRING.items() for p in ports):
         key = port.key(keys, 3, **({"elite_id": "e1"} if port.kind == "ask" and port.name == "elite" else {}))
@@ -202,7 +202,7 @@ def test_every_published_key_has_a_listener_and_every_query_a_server_of_the_same
 
 
 def test_liveliness_watches_follow_the_wiring_table_and_refuse_any_other():
-    """pdo.wiring.WATCHES: each role sees the tokens it is declared to watch, and no watch outside it."""
+    """pdo.wire.wiring.WATCHES: each role sees the tokens it is declared to watch, and no watch outside it."""
     bus, keys, seen = LocalBus(), RunKeys("w"), []
     tokens = [hold_liveliness(bus, role, keys, index) for role, index in
               (("coordinator", 0), ("archive", 0), ("learner", 2), ("diversifier", 0))]

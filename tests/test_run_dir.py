@@ -1,4 +1,4 @@
-"""pdo/run_dir.py owns every name of a run directory, a `pdo train` folder and an experiment folder:
+"""pdo/records/run_dir.py owns every name of a run directory, a `pdo train` folder and an experiment folder:
 what a build before it wrote is named there (so old folders still read), and what a run writes now
 is named there (so no role writes a file behind its back)."""
 
@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 
 import pdo
-from pdo.run_dir import DiversifierDir, ExperimentDir, LearnerDir, RunDir, TrainDir
+from pdo.records.run_dir import DiversifierDir, ExperimentDir, LearnerDir, RunDir, TrainDir
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYOUT = ROOT / "tests" / "data" / "run_dir_layout.txt"

@@ -14,16 +14,16 @@ import pytest
 import zenoh
 from rich.console import Console
 
-from pdo import protocol
 from pdo.config import ZenohConfig
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.coordinator.run import Coordinator
-from pdo.keys import RunKeys
-from pdo.process import CoordinatorWatch
-from pdo.protocol import Command, JoinRequest
-from pdo.run_lock import RunDirLocked
-from pdo.runlog import RunLog, read_rows
-from pdo.transport import ZenohBus, open_client, open_router
+from pdo.records.run_lock import RunDirLocked
+from pdo.records.runlog import RunLog, read_rows
+from pdo.wire import protocol
+from pdo.wire.keys import RunKeys
+from pdo.wire.process import CoordinatorWatch
+from pdo.wire.protocol import Command, JoinRequest
+from pdo.wire.transport import ZenohBus, open_client, open_router
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"

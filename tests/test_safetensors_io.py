@@ -13,11 +13,11 @@ from safetensors import safe_open
 from safetensors.numpy import save_file
 
 from pdo.agent.safetensors_io import AgentFileError, agent_metadata, load_agent, save_agent
-from pdo.codec import encode_value, pack
 from pdo.config import RunConfig
-from pdo.config_loader import config_from_mapping
+from pdo.config.loader import config_from_mapping
 from pdo.learner.ppo import PPOLearner
 from pdo.learner.state import checkpoint_file, learner_state, load_checkpoint, save_checkpoint
+from pdo.wire.codec import encode_value, pack
 
 
 def _config():

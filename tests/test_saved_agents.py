@@ -19,11 +19,11 @@ from pdo.agent.safetensors_io import load_agent
 from pdo.archive_service.service import ArchiveService
 from pdo.cli import app as cli
 from pdo.config import ZenohConfig
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.learner.factory import make_learner
 from pdo.learner.state import learner_state, save_checkpoint
-from pdo.protocol import ArchiveStatsReply, EliteListing
-from pdo.transport import ZenohBus, open_router
+from pdo.wire.protocol import ArchiveStatsReply, EliteListing
+from pdo.wire.transport import ZenohBus, open_router
 
 ROOT = Path(__file__).resolve().parents[1]
 PENDULUM = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"

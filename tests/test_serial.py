@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import pdo
-from pdo.provenance import source_revision
-from pdo.runlog import read_rows
+from pdo.records.provenance import source_revision
+from pdo.records.runlog import read_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 HOPPER = ROOT / "configs" / "smoke" / "pdo-hopper-grid.toml"

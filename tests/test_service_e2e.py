@@ -13,8 +13,8 @@ import pytest
 
 from pdo.archive_service import load_archive
 from pdo.config import ZenohConfig
-from pdo.keys import RunKeys
-from pdo.transport import TransportError, open_client, request_json
+from pdo.wire.keys import RunKeys
+from pdo.wire.transport import TransportError, open_client, request_json
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"

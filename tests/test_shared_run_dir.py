@@ -13,13 +13,13 @@ import pytest
 import zenoh
 from rich.console import Console
 
-from pdo import access
 from pdo.config import ZenohConfig
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.coordinator.run import Coordinator
-from pdo.keys import RunKeys
-from pdo.run_dir import RunDir
-from pdo.transport import free_tcp_ports, open_client, request_json
+from pdo.records.run_dir import RunDir
+from pdo.wire import access
+from pdo.wire.keys import RunKeys
+from pdo.wire.transport import free_tcp_ports, open_client, request_json
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke" / "pdo-pendulum.yaml"

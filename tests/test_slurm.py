@@ -12,7 +12,7 @@ import pytest
 import yaml
 from slurm_cluster import single_node_cluster  # tests/ is on sys.path (pytest rootdir)
 
-from pdo.summary import Summary
+from pdo.records.summary import Summary
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.long
@@ -64,7 +64,7 @@ def test_one_run_spans_two_srun_steps_with_a_router_each(cluster, tmp_path):
     """deploy/slurm/pdo-run.sbatch on one node: step 0 the coordinator and its router, step 1 a router
     peered with it and two learners through it, every worker logged in with the run's credentials
     from the shared run directory."""
-    from pdo.transport import free_tcp_ports
+    from pdo.wire.transport import free_tcp_ports
 
     env = os.environ | cluster
     port, node_port = free_tcp_ports(2)

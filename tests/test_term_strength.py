@@ -1,5 +1,5 @@
 """The bandit methods' joint term must act: its actor gradient, next to PPO's, clears the floor of
-pdo/term_strength.py on the shipped configs (issue 25). Under pooled normalisation it does not."""
+pdo/algorithms/term_strength.py on the shipped configs (issue 25). Under pooled normalisation it does not."""
 
 import math
 from pathlib import Path
@@ -8,9 +8,9 @@ import pytest
 import torch
 
 from pdo.agent.nets import GaussianPolicy
+from pdo.algorithms.diversity import population_kernel, surrogate_det
+from pdo.algorithms.term_strength import ratio_floor, term_strength, trained_like
 from pdo.api import resolve_config
-from pdo.diversity import population_kernel, surrogate_det
-from pdo.term_strength import ratio_floor, term_strength, trained_like
 
 ROOT = Path(__file__).resolve().parents[1]
 #: (config, obs dim, action dim): Hopper-v5 and the dogfight

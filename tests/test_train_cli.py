@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from pdo.cli.train import CSV_FIELDS, train
-from pdo.config_loader import load_config
+from pdo.config.loader import load_config
 from pdo.learner.ppo import GRAD_NORMS
 
 SMOKE = Path(__file__).resolve().parents[1] / "configs" / "smoke" / "pdo-pendulum.yaml"

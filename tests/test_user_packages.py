@@ -15,9 +15,9 @@ from pydantic import ValidationError
 
 import pdo
 from pdo.config import EnvConfig
+from pdo.config.user_packages import TaskError, check_task
 from pdo.envs.descriptors import get_descriptor
-from pdo.runlog import read_rows
-from pdo.user_packages import TaskError, check_task
+from pdo.records.runlog import read_rows
 
 DEMO = Path(__file__).resolve().parent / "data" / "userpkg_pdo_demo"
 REFERENCE = "pdo_demo_task.descriptors:final_position"

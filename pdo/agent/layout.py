@@ -1,6 +1,6 @@
 """The names inside a saved agent: which tensor belongs to which part. One owner for the learner's
 snapshot (learner/state.py), the run's schema (pdo/agent/schema.py), the wire's ``parts="policy"``
-(pdo/protocol.py), the archive's policy-only replies, the diversity phase and ``pdo evaluate``.
+(pdo/wire/protocol.py), the archive's policy-only replies, the diversity phase and ``pdo evaluate``.
 
 A name is ``<section>.<name inside it>``: ``policy.*`` and ``value.*`` (the networks' state_dict),
 ``obs_norm.*`` and ``reward_norm.*`` (running statistics), ``counters.*``, ``rng.numpy`` and

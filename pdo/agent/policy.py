@@ -8,7 +8,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ..config import RunConfig
+from pdo.config import RunConfig
+
 from .layout import OBS_NORM, POLICY, STATISTICS, key, section
 from .nets import CategoricalPolicy, GaussianPolicy
 from .normalization import ObservationNormalizer

@@ -3,7 +3,7 @@
 A file is the agent's learner state (``learner/state.py``: ``{name: ndarray}``) as safetensors
 tensors, and a ``__metadata__`` string map saying what the agent is, so that any safetensors
 reader (``safetensors.safe_open(path, "np")``, other languages) can open it. The wire keeps
-msgpack (``pdo/codec.py``). Metadata, every value a string, as the format requires:
+msgpack (``pdo/wire/codec.py``). Metadata, every value a string, as the format requires:
 
     format, format_version   "pdo-agent", "1"
     kind                     "checkpoint" (a learner's own file) or "elite" (exported from an archive)
@@ -12,7 +12,7 @@ msgpack (``pdo/codec.py``). Metadata, every value a string, as the format requir
     id, origin               text, when known
     fitness, descriptor, learner, step, time, cell   JSON (number, list, null), when known
 
-:func:`load_agent` also reads the older checkpoints (``.pdoc``: msgpack through ``pdo/codec.py``,
+:func:`load_agent` also reads the older checkpoints (``.pdoc``: msgpack through ``pdo/wire/codec.py``,
 tensors only) and refuses anything else with the reason. Nothing here unpickles.
 """
 
@@ -28,11 +28,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..codec import CodecError, decode_value, tensor_view, unpack
-from ..files import atomic_write_bytes
+from pdo.records.files import atomic_write_bytes
+from pdo.wire.codec import CodecError, decode_value, tensor_view, unpack
 
 if TYPE_CHECKING:
-    from ..config import RunConfig
+    from pdo.config import RunConfig
 
 FORMAT = "pdo-agent"
 FORMAT_VERSION = 1
@@ -41,7 +41,7 @@ LEGACY_SUFFIX = ".pdoc"  # checkpoints before format 1: msgpack, read only
 KINDS = ("checkpoint", "elite")
 INFO_TEXT = ("id", "origin")
 INFO_JSON = ("fitness", "descriptor", "learner", "step", "time", "cell")
-# safetensors dtype codes of the dtypes a PDO state may hold (those the wire allows, pdo/codec.py)
+# safetensors dtype codes of the dtypes a PDO state may hold (those the wire allows, pdo/wire/codec.py)
 DTYPES = {"F16": "float16", "F32": "float32", "F64": "float64", "I8": "int8", "I16": "int16", "I32": "int32",
           "I64": "int64", "U8": "uint8", "BOOL": "bool"}
 
@@ -118,7 +118,7 @@ def agent_metadata(kind: str, config: RunConfig | None = None, info: Mapping[str
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     metadata = {"format": FORMAT, "format_version": str(FORMAT_VERSION), "kind": kind}
     if config is not None:
-        from ..config_loader import dump_config
+        from pdo.config.loader import dump_config
 
         metadata |= {"run_id": config.run_id, "method": config.method, "algo": config.learner.algo,
                      "env_id": config.env.id, "config": dump_config(config)}

@@ -28,7 +28,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ..config import RunConfig
+from pdo.config import RunConfig
+
 from .layout import COUNTERS, OBS_NORM, POLICY, REWARD_NORM, RNG_NUMPY, RNG_TORCH, VALUE, is_policy_part, key
 from .sense import check_values
 

@@ -36,14 +36,15 @@ from types import SimpleNamespace
 
 import zenoh
 
-from pdo import __version__, access, protocol
+from pdo import __version__
 from pdo.config import ZenohConfig
-from pdo.config_loader import ConfigError
-from pdo.keys import ANY_RUN_STATUS, RunKeys
-from pdo.protocol import EliteBatchReply
-from pdo.run_dir import CONFIG, RunDir
-from pdo.run_lock import RunDirLocked
-from pdo.transport import RouterStartError, TransportError, open_client, request, request_json
+from pdo.config.loader import ConfigError
+from pdo.records.run_dir import CONFIG, RunDir
+from pdo.records.run_lock import RunDirLocked
+from pdo.wire import access, protocol
+from pdo.wire.keys import ANY_RUN_STATUS, RunKeys
+from pdo.wire.protocol import EliteBatchReply
+from pdo.wire.transport import RouterStartError, TransportError, open_client, request, request_json
 
 from .args import add_config_arguments, commented_yaml, config_from_args, config_sections
 
@@ -225,7 +226,7 @@ def archive(args: argparse.Namespace) -> int:
 
 def _run_config(run_dir: Path | None):
     """The run's config.yaml (what an exported elite embeds), or None where there is none."""
-    from pdo.config_loader import load_config
+    from pdo.config.loader import load_config
 
     path = None if run_dir is None else RunDir(run_dir).config
     return load_config(path) if path is not None and path.exists() else None

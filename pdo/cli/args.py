@@ -47,11 +47,11 @@ def add_config_arguments(parser: argparse.ArgumentParser, optional: bool = True,
 
 def config_from_args(args: argparse.Namespace, default: RunConfig | None = None) -> RunConfig:
     """The validated config the arguments name: the file, else ``default``, else the embedded default
-    (``pdo.defaults.default_config()``), with the ``--set`` overrides applied.
+    (``pdo.config.defaults.default_config()``), with the ``--set`` overrides applied.
 
-    Raises :class:`pdo.config_loader.ConfigError` (a ValueError naming the fields) when it does not validate.
+    Raises :class:`pdo.config.loader.ConfigError` (a ValueError naming the fields) when it does not validate.
     """
-    from pdo.config_loader import resolve_config
+    from pdo.config.loader import resolve_config
 
     source = args.config if args.config else default
     return resolve_config(source, getattr(args, "overrides", []))

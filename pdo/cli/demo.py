@@ -22,10 +22,10 @@ from pdo.agent.evaluation import evaluate_policy
 from pdo.agent.layout import OBS_NORM, POLICY, key
 from pdo.agent.normalization import ObservationNormalizer
 from pdo.agent.policy import build_policy, policy_from_state
+from pdo.algorithms.diversity import surrogate_logdet_bound
 from pdo.archive_service import PriorityArchive
 from pdo.config import RunConfig
 from pdo.diversifier.phase import diversify
-from pdo.diversity import surrogate_logdet_bound
 
 
 def collect_states(env: gym.Env, count: int, seed: int) -> np.ndarray:
@@ -145,7 +145,7 @@ def command(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     args.config = args.config or args.config_option
     config = config_from_args(args, default=demo_config(args.population, args.env, args.steps))
-    from pdo.user_packages import check_task
+    from pdo.config.user_packages import check_task
 
     try:
         check_task(config.env)  # env.packages imported; a missing env or descriptor refused by name

@@ -26,7 +26,7 @@ import numpy as np
 import yaml
 
 from pdo.agent.safetensors_io import AgentFileError, load_agent
-from pdo.run_dir import RunDir
+from pdo.records.run_dir import RunDir
 
 EPILOG = """\
 PATH is an agent file (a learner checkpoint, *.safetensors, or an older *.pdoc; an exported elite)
@@ -321,7 +321,7 @@ def _write_acmi(recordings: list, path: Path) -> list[str]:
 
 
 def command(args: argparse.Namespace) -> int:
-    from pdo.user_packages import TaskError, load_user_packages
+    from pdo.config.user_packages import TaskError, load_user_packages
 
     if args.episodes is not None and args.episodes < 1:
         raise SystemExit("pdo evaluate: --episodes must be at least 1")

@@ -23,10 +23,10 @@ import threading
 import time
 from pathlib import Path
 
-from pdo import access
 from pdo.config import ZenohConfig
-from pdo.run_dir import RunDir
-from pdo.transport import Login, RouterAccess, RouterStartError, open_router
+from pdo.records.run_dir import RunDir
+from pdo.wire import access
+from pdo.wire.transport import Login, RouterAccess, RouterStartError, open_router
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -23,13 +23,13 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from pdo.config import RunConfig
-from pdo.config_loader import save_config
+from pdo.config.loader import save_config
 from pdo.learner.factory import make_learner
 from pdo.learner.ppo import PPOLearner
 from pdo.learner.state import checkpoint_file, learner_state, load_checkpoint, load_learner_state, save_checkpoint
-from pdo.plots import plot_learning_curve
-from pdo.run_dir import TrainDir
-from pdo.runlog import RunLog
+from pdo.records.plots import plot_learning_curve
+from pdo.records.run_dir import TrainDir
+from pdo.records.runlog import RunLog
 
 #: ``log_std``: the policy's mean log std at the evaluation, empty for a discrete policy
 CSV_FIELDS = ("env_steps", "iteration", "wall_time", "eval_return", "eval_return_std", "descriptor", "endings",
@@ -135,7 +135,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def command(args: argparse.Namespace) -> int:
     """``pdo train``: train to the budget, print the final evaluation."""
-    from pdo.user_packages import check_task
+    from pdo.config.user_packages import check_task
 
     from .args import config_from_args
 

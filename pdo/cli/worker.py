@@ -18,10 +18,10 @@ import yaml
 import zenoh
 
 from pdo.coordinator.supervisor import MODULES
-from pdo.keys import RunKeys
-from pdo.protocol import JoinReply, JoinRequest
-from pdo.run_dir import RunDir
-from pdo.transport import RefusedError, TransportError, request
+from pdo.records.run_dir import RunDir
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import JoinReply, JoinRequest
+from pdo.wire.transport import RefusedError, TransportError, request
 
 from .app import _keys, _session
 

@@ -31,12 +31,12 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
-from pdo.config_loader import ConfigError
-from pdo.files import atomic_write_bytes
-from pdo.run_dir import ExperimentDir, RunDir
-from pdo.run_lock import RunDirLocked, RunLock
-from pdo.runlog import read_rows
-from pdo.transport import free_tcp_ports
+from pdo.config.loader import ConfigError
+from pdo.records.files import atomic_write_bytes
+from pdo.records.run_dir import ExperimentDir, RunDir
+from pdo.records.run_lock import RunDirLocked, RunLock
+from pdo.records.runlog import read_rows
+from pdo.wire.transport import free_tcp_ports
 
 from .spec import (
     Plan,

@@ -30,9 +30,9 @@ from pathlib import Path
 from rich.console import Console
 from rich.live import Live
 
-from pdo.files import atomic_write_bytes
-from pdo.run_dir import ExperimentDir
-from pdo.transport import free_tcp_ports
+from pdo.records.files import atomic_write_bytes
+from pdo.records.run_dir import ExperimentDir
+from pdo.wire.transport import free_tcp_ports
 
 from .runner import ExperimentRunner, _command
 from .spec import Plan, PlannedRun, run_dir, run_state

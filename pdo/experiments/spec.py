@@ -27,11 +27,11 @@ import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
 from pdo.config import RunConfig, StrictModel
-from pdo.config_loader import ConfigError, format_validation_error, load_config
-from pdo.methods import method_row
-from pdo.run_dir import ExperimentDir, RunDir
-from pdo.summary import Summary
-from pdo.user_packages import check_task
+from pdo.config.loader import ConfigError, format_validation_error, load_config
+from pdo.config.methods import method_row
+from pdo.config.user_packages import check_task
+from pdo.records.run_dir import ExperimentDir, RunDir
+from pdo.records.summary import Summary
 
 _NAME = r"^[A-Za-z0-9_.-]+$"
 

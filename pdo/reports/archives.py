@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pdo.run_dir import ExperimentDir
+from pdo.records.run_dir import ExperimentDir
 
 from .folder import Context, RunInfo, image_link
 from .tables import farthest_cells, fmt, grid_image, markdown_table, shared_limits

@@ -17,9 +17,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from pdo.protocol import DIAGNOSTICS
-from pdo.run_dir import RunDir
-from pdo.runlog import read_rows
+from pdo.records.run_dir import RunDir
+from pdo.records.runlog import read_rows
+from pdo.wire.protocol import DIAGNOSTICS
 
 from .folder import Context, RunInfo, image_link
 from .tables import aggregate, band, cumulative, fmt_aggregate, last_per_x, markdown_table, number
@@ -75,7 +75,7 @@ def _exploit_curve(info: RunInfo) -> tuple[np.ndarray, np.ndarray]:
 
 def dynamics_panels(ctx: Context, task: str):
     """The figure's panels and the table's rows for ``task`` (pure of matplotlib: Panel and Line only)."""
-    from pdo.methods import method_row
+    from pdo.config.methods import method_row
 
     from .figures import Line, Panel
 

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from pdo.experiments.spec import Plan, PlannedRun, run_dir, run_state
-from pdo.run_dir import RunDir
-from pdo.runlog import read_rows
+from pdo.records.run_dir import RunDir
+from pdo.records.runlog import read_rows
 
 from .paper_results import canonical_method
 from .stats import REPS
@@ -25,7 +25,7 @@ class RunInfo:
     run: PlannedRun
     directory: Path
     state: str  # done, partial, pending (pdo.experiments.spec.run_state)
-    summary: object = None  # pdo.summary.Summary
+    summary: object = None  # pdo.records.summary.Summary
     config: object = None  # the run's RunConfig (its config.yaml, else the plan's)
     curve: tuple[np.ndarray, np.ndarray] = field(default_factory=lambda: (np.asarray([]), np.asarray([])))
 
@@ -50,8 +50,8 @@ def submissions(directory: Path) -> list[tuple[float, float]]:
 
 
 def read_run(experiment_dir: Path, run: PlannedRun) -> RunInfo:
-    from pdo.config_loader import ConfigError, load_config
-    from pdo.summary import Summary
+    from pdo.config.loader import ConfigError, load_config
+    from pdo.records.summary import Summary
 
     directory = run_dir(experiment_dir, run)
     info = RunInfo(run, directory, run_state(directory))

@@ -32,9 +32,9 @@ import numpy as np
 import yaml
 
 from pdo.experiments.spec import run_dir
-from pdo.files import shown_path
-from pdo.run_dir import ExperimentDir, RunDir
-from pdo.runlog import read_rows
+from pdo.records.files import shown_path
+from pdo.records.run_dir import ExperimentDir, RunDir
+from pdo.records.runlog import read_rows
 
 from .archives import archive_seed, archives_section, trajectories_section
 from .dynamics import dynamics_section

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pdo.files import shown_path
+from pdo.records.files import shown_path
 
 from .paper_results import WITH_DIVERSITY, WITHOUT_DIVERSITY, Claim, PaperTable, method_label
 

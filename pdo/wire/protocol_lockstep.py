@@ -1,5 +1,5 @@
-"""The DvD lockstep's wire messages (docs/methods/dvd.md), split from pdo/protocol.py for its size;
-its users import them from :mod:`pdo.protocol`, which registers them on import."""
+"""The DvD lockstep's wire messages (docs/methods/dvd.md), split from pdo/wire/protocol.py for its size;
+its users import them from :mod:`pdo.wire.protocol`, which registers them on import."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from typing import ClassVar
 
 from pydantic import Field, field_validator
 
-from .protocol import Message, _finite
-from .wire_tensor import TensorDict, WireTensor, check_tensor_dict
+from pdo.wire.protocol import Message, _finite
+from pdo.wire.wire_tensor import TensorDict, WireTensor, check_tensor_dict
 
 # ---------------------------------------------------------------- DvD lockstep
 # One minibatch step of the DvD methods, two exchanges (docs/methods/dvd.md): every learner sends

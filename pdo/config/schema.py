@@ -1,7 +1,7 @@
 """Typed configuration of a whole run: one pydantic model per component, composed into RunConfig.
 
 Every model forbids unknown keys, every field has a description and a range, and cross-field
-rules say what they expect. Files are YAML or TOML (see :mod:`pdo.config_loader`); defaults
+rules say what they expect. Files are YAML or TOML (see :mod:`pdo.config.loader`); defaults
 follow the paper's MuJoCo settings and the authors' public code.
 """
 
@@ -15,12 +15,12 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from .methods import METHODS, method_row
+from pdo.config.methods import METHODS, method_row
 
-Method = Literal["ppo", "ppg", "pbt", "pdo", "dvd", "dse_ucb", "edo_cs", "ddes"]  # pdo/methods.py's rows
-#: methods that train one learner alone; the rest are population-based (pdo/methods.py).
+Method = Literal["ppo", "ppg", "pbt", "pdo", "dvd", "dse_ucb", "edo_cs", "ddes"]  # pdo/config/methods.py's rows
+#: methods that train one learner alone; the rest are population-based (pdo/config/methods.py).
 SINGLE_LEARNER_METHODS = tuple(name for name, row in METHODS.items() if not row.population)
-#: methods that add lambda * det(K) to the reward objective, lambda picked by a bandit (pdo/methods.py).
+#: methods that add lambda * det(K) to the reward objective, lambda picked by a bandit (pdo/config/methods.py).
 BANDIT_METHODS = tuple(name for name, row in METHODS.items() if row.lockstep)
 
 _ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
@@ -66,7 +66,7 @@ class EnvConfig(StrictModel):
     @field_validator("descriptor")
     @classmethod
     def _descriptor_reference(cls, descriptor: str | None) -> str | None:
-        # only the form: importing user code is pdo.user_packages' job, not a config validator's
+        # only the form: importing user code is pdo.config.user_packages' job, not a config validator's
         if descriptor is not None and ":" in descriptor and not _REFERENCE.match(descriptor):
             raise ValueError(f"{descriptor!r} is neither a registered name nor module:function "
                              "(e.g. mypkg.descriptors:my_bd)")
@@ -191,7 +191,7 @@ class LearnerConfig(StrictModel):
 
 
 class ArchiveQueriesConfig(StrictModel):
-    """How the archive shares its serving thread between askers (pdo/fair_queue.py; issue 29: one
+    """How the archive shares its serving thread between askers (pdo/wire/fair_queue.py; issue 29: one
     learner's 100 selects of 64 full states held the next submission's acknowledgement for 12.8 s).
     Each asker is the sender its key names (learner i, the diversifier, the coordinator; the bare keys
     of tools and the viewer share one anonymous queue), which the run's ACL ties to its login."""
@@ -349,7 +349,7 @@ class BanditConfig(StrictModel):
 
 
 class LockstepConfig(StrictModel):
-    """The DvD methods' minibatch lockstep (pdo/lockstep.py): the hub's sample and its waits."""
+    """The DvD methods' minibatch lockstep (pdo/algorithms/lockstep.py): the hub's sample and its waits."""
 
     sample_size: int = Field(256, ge=2, le=65536, description="Shared states per step, drawn with replacement "
                              "from the members' raw minibatch observations (the authors' DSE sample size).")

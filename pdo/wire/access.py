@@ -1,7 +1,7 @@
 """Who may do what on a run's router: one identity per role and a Zenoh ACL derived from the wiring.
 
 The coordinator's router enforces :func:`access_control` (Zenoh 1.x ``access_control``, default
-deny). Every permission comes from a port in :data:`pdo.wiring.WIRING`, so the rules cannot drift
+deny). Every permission comes from a port in :data:`pdo.wire.wiring.WIRING`, so the rules cannot drift
 from what the roles declare; the few exchanges outside the wiring (liveliness, ``pdo worker``'s
 join, run discovery) are listed here. Identities: per-run user names (``learner-0`` ...
 ``learner-<max_population - 1>``, ``diversifier``, ``archive``, ``coordinator``, ``viewer``) whose
@@ -42,13 +42,13 @@ from pathlib import Path
 
 import zenoh
 
-from .config import RunConfig
-from .files import atomic_write_bytes
-from .keys import ANY_RUN_STATUS, RunKeys
-from .methods import method_row
-from .run_dir import RunDir
-from .transport import Login, RouterAccess
-from .wiring import WIRING, Port, watched_keys
+from pdo.config import RunConfig
+from pdo.config.methods import method_row
+from pdo.records.files import atomic_write_bytes
+from pdo.records.run_dir import RunDir
+from pdo.wire.keys import ANY_RUN_STATUS, RunKeys
+from pdo.wire.transport import Login, RouterAccess
+from pdo.wire.wiring import WIRING, Port, watched_keys
 
 log = logging.getLogger(__name__)
 ROLES = ("learner", "diversifier", "archive", "coordinator", "viewer")
@@ -65,7 +65,7 @@ RELAYED = ("put", "delete", "declare_subscriber", "query", "reply", "declare_que
 ANY = "*"  # the learner index of a certificate's identity: any learner
 #: the queries a viewer may send: these ports, asked instead of served (the bare keys: the archive gives
 #: them one shared queue; the roles ask on keys naming themselves, archive/select/<role>/<i>, each granted
-#: only its own, so that one learner's flood fills its own queue and budget only, pdo/fair_queue.py)
+#: only its own, so that one learner's flood fills its own queue and budget only, pdo/wire/fair_queue.py)
 VIEWER_READS = (("archive", "stats"), ("archive", "elites"), ("archive", "elite"), ("coordinator", "status"))
 _WILD = "ACLANY"  # a key chunk handed to the wiring's key functions, then made a '*'
 _SUBSCRIBE = ("inbox", "latest")

@@ -57,7 +57,7 @@ class RunKeys:
 
     def archive_submit_from(self, role: str, index: int = 0) -> str:
         """Query: the submissions of one sender (``learner``, ``diversifier``): the key names the
-        sender, so that the router's ACL proves who submitted (pdo/identity.py)."""
+        sender, so that the router's ACL proves who submitted (pdo/wire/identity.py)."""
         return f"{self.archive_submit}/{_actor(role, index)}"
 
     @property
@@ -81,7 +81,7 @@ class RunKeys:
 
     def archive_elite_from(self, elite_id: str, role: str, index: int = 0) -> str:
         """Query: ``archive_elite`` asked by one actor (a learner exploiting): the key names the asker,
-        whose queue and budget at the archive are its own (pdo/fair_queue.py)."""
+        whose queue and budget at the archive are its own (pdo/wire/fair_queue.py)."""
         return f"{self.archive_elite(elite_id)}/{_actor(role, index)}"
 
     @property
@@ -102,7 +102,7 @@ class RunKeys:
 
     def archive_select_from(self, role: str, index: int = 0) -> str:
         """Query: the selects of one actor: the key names the asker, so that the router's ACL proves
-        who asked and the archive queues and budgets each asker apart (pdo/fair_queue.py)."""
+        who asked and the archive queues and budgets each asker apart (pdo/wire/fair_queue.py)."""
         return f"{self.archive_select}/{_actor(role, index)}"
 
     @property

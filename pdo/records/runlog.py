@@ -75,7 +75,7 @@ class RunLog:
     def _open_tb(self) -> None:
         if self._tb_dir is None:
             return
-        from .tb_scalars import ScalarWriter
+        from pdo.records.tb_scalars import ScalarWriter
 
         try:
             self._tb = ScalarWriter(self._tb_dir)

@@ -2,14 +2,14 @@
 
 Two implementations share this interface and its semantics:
 
-* :class:`pdo.transport.ZenohBus`: a Zenoh session (the service, one process per role);
+* :class:`pdo.wire.transport.ZenohBus`: a Zenoh session (the service, one process per role);
 * :class:`LocalBus`: in-process, for the serial runner and for unit tests of the roles. A publish
   to no subscriber is lost; a query nobody serves, or one whose server does not answer in time,
   fails with :class:`TransportError`. Messages are encoded on the way in and decoded on the way
   out, as on the wire, so no role ever shares an object with another.
 
 Every receiving port (inbox, latest, batched queryable) drops and counts a message whose body
-names another sender than its key (:mod:`pdo.identity`): the key, which the run's ACL ties to a
+names another sender than its key (:mod:`pdo.wire.identity`): the key, which the run's ACL ties to a
 login, is the sender's identity.
 
 Queries are answered on the serving role's own thread (``QueryServer.poll``), so the state behind
@@ -28,9 +28,9 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable
 from typing import Generic, Protocol, TypeVar
 
-from . import identity, protocol
-from .fair_queue import FairLimits, Scheduler
-from .protocol import ErrorReply, Message, ProtocolError
+from pdo.wire import identity, protocol
+from pdo.wire.fair_queue import FairLimits, Scheduler
+from pdo.wire.protocol import ErrorReply, Message, ProtocolError
 
 log = logging.getLogger(__name__)
 M = TypeVar("M", bound=Message)
@@ -111,7 +111,7 @@ class QueryServer:
     message never ends a serving loop. Batched queryables hand all their queued queries to one
     call (the archive commits a whole batch with one fsync).
 
-    Fair to every asker (``limits``, pdo/fair_queue.py; issue 29: one learner's flood of selects
+    Fair to every asker (``limits``, pdo/wire/fair_queue.py; issue 29: one learner's flood of selects
     held every submission): each poll answers the batched queries first, then single queries in
     turn per asker (the sender its key names) under a per-poll budget; a single query beyond its
     asker's bound is refused at once ("busy", counted in ``busy``), and one older than
@@ -128,7 +128,7 @@ class QueryServer:
         self._queryables: list[Closeable] = []
         self._entries: list[tuple[str, Handler, bool]] = []
         self._batched: list[tuple[Callable, Callable]] = []
-        self.misattributed = 0  # requests whose body named another sender than their key (pdo/identity.py)
+        self.misattributed = 0  # requests whose body named another sender than their key (pdo/wire/identity.py)
         self.busy = 0  # single queries refused at once: their asker had limits.per_asker queued
         self.expired = 0  # single queries finished uncomputed: older than limits.max_age_s
 
@@ -274,7 +274,7 @@ class Latest(Generic[M]):
     """The newest decoded message per concrete key of a subscription (a ring of one per key).
 
     A message whose body names another sender than its key is dropped and counted in
-    ``misattributed`` (pdo/identity.py): it neither replaces the key's message nor refreshes its age."""
+    ``misattributed`` (pdo/wire/identity.py): it neither replaces the key's message nor refreshes its age."""
 
     def __init__(self, expected: type[M]) -> None:
         self._lock = threading.Lock()
@@ -340,7 +340,8 @@ class Inbox(Generic[M]):
 
 
 class Bus(ABC):
-    """What a role may do with the transport. Keys come from :mod:`pdo.keys`; wiring from :mod:`pdo.wiring`."""
+    """What a role may do with the transport. Keys come from :mod:`pdo.wire.keys`; wiring from
+    :mod:`pdo.wire.wiring`."""
 
     @abstractmethod
     def publisher(self, key: str) -> Publisher: ...

@@ -15,7 +15,7 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
-from .config import RunConfig
+from pdo.config import RunConfig
 
 EXTENDS_KEY = "extends"
 _MAX_DEPTH = 16
@@ -124,7 +124,7 @@ def resolve_config(config: RunConfig | str | Path | dict | None = None, override
     if isinstance(config, (str, Path)):
         return load_config(config, list(overrides))
     if config is None:
-        from .defaults import default_config
+        from pdo.config.defaults import default_config
 
         config, source = default_config(), "embedded default"
     else:

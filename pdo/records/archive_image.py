@@ -3,7 +3,7 @@
 A MAP-Elites grid is a heatmap of each cell's elite fitness, empty cells blank (white); a fitness
 priority queue is a bar chart of its elites' fitness, fittest first, coloured by origin (reward
 learner or diversity phase). The coordinator draws one each round for TensorBoard and
-``archive-live.png`` (``coordinator/live_archive.py``); ``pdo/tb_scalars.py`` writes it.
+``archive-live.png`` (``coordinator/live_archive.py``); ``pdo/records/tb_scalars.py`` writes it.
 
 The figure has a fixed layout (no ``tight_layout``, which draws it twice), so one picture costs
 a single Agg draw and a PNG encode.

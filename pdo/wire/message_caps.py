@@ -1,12 +1,12 @@
 """This process's byte cap per kind of message, checked before a message is parsed (issue 29, item 3).
 
 The defaults of ``zenoh.message_caps``; each process of a run sets its config's
-(``pdo.process.apply_message_caps``). Process state, apart from the message schemas in pdo/protocol.py.
+(``pdo.wire.process.apply_message_caps``). Process state, apart from the message schemas in pdo/wire/protocol.py.
 """
 
 from __future__ import annotations
 
-from . import codec
+from pdo.wire import codec
 
 _SMALL = 1 << 20
 #: the most bytes a message of each kind may take, checked before it is parsed when the receiver names

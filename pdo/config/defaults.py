@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .config import RunConfig
+from pdo.config import RunConfig
 
 
 def default_config() -> RunConfig:

@@ -17,9 +17,8 @@ from gymnasium import error as gym_error
 from gymnasium.envs import registration
 
 import pdo.envs  # noqa: F401  (registers the dogfight, so that its id counts as registered)
+from pdo.config import EnvConfig
 from pdo.envs.descriptors import get_descriptor
-
-from .config import EnvConfig
 
 
 class TaskError(ValueError):

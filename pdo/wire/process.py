@@ -10,14 +10,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from . import access
-from .bus import Bus
-from .config import RunConfig
-from .config_loader import load_config
-from .keys import RunKeys
-from .message_caps import set_message_caps
-from .transport import ZenohBus, open_client
-from .wiring import hold_liveliness, watch_liveliness
+from pdo.config import RunConfig
+from pdo.config.loader import load_config
+from pdo.wire import access
+from pdo.wire.bus import Bus
+from pdo.wire.keys import RunKeys
+from pdo.wire.message_caps import set_message_caps
+from pdo.wire.transport import ZenohBus, open_client
+from pdo.wire.wiring import hold_liveliness, watch_liveliness
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +65,7 @@ class CoordinatorWatch:
 
 
 def apply_message_caps(config: RunConfig) -> None:
-    """The run's ``zenoh.message_caps`` for every port of this process (pdo/protocol.py)."""
+    """The run's ``zenoh.message_caps`` for every port of this process (pdo/wire/protocol.py)."""
     caps = config.zenoh.message_caps
     set_message_caps(*(int(mib * (1 << 20)) for mib in (caps.small_mib, caps.state_sample_mib,
                                                                   caps.lockstep_mib)))
@@ -75,7 +75,7 @@ def run_worker(args: argparse.Namespace, role: str, index: int,
                body: Callable[[RunConfig, Path, Bus, threading.Event], None]) -> None:
     """Load the config, stop cleanly on SIGTERM/SIGINT, hold a liveliness token while ``body`` runs.
 
-    The role's ``body`` gets the process's :class:`pdo.bus.Bus` on Zenoh, never the session."""
+    The role's ``body`` gets the process's :class:`pdo.wire.bus.Bus` on Zenoh, never the session."""
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {role} {index} %(levelname)s %(message)s")
     config = load_config(args.config)
     apply_message_caps(config)
@@ -87,7 +87,7 @@ def run_worker(args: argparse.Namespace, role: str, index: int,
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())
     run_dir = args.run_dir or args.config.parent
-    # the coordinator's per-run credentials, where it wrote them (pdo.access); none: certificates or no ACL
+    # the coordinator's per-run credentials, where it wrote them (pdo.wire.access); none: certificates or no ACL
     credentials = access.login(run_dir, role, index) if config.zenoh.access_control else None
     bus = ZenohBus(open_client(config.zenoh, args.connect, credentials))
     keys = RunKeys(config.run_id)

@@ -11,7 +11,7 @@ computes it, split so that no weights travel (docs/methods/dvd.md):
 3. *gather outputs*: every member sends its actor's outputs on those rows, each through its own
    observation normaliser (``LockstepOutputs``); again until all or the timeout;
 4. the hub computes d(-lambda det(beta K + (1 - beta) I)) / d(outputs) over the members that
-   answered (:func:`pdo.joint_diversity.joint_output_gradients`) and sends each its slice
+   answered (:func:`pdo.algorithms.joint_diversity.joint_output_gradients`) and sends each its slice
    (``LockstepGrads``); a member that did not answer in time, or sent outputs that do not fit,
    is left out of the determinant and gets an empty reply.
 
@@ -31,8 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from .joint_diversity import OUTPUT_NAMES, joint_output_gradients
-from .protocol import LockstepGrads, LockstepObs, LockstepOutputs, LockstepStates, WireTensor, tensor_dict
+from pdo.algorithms.joint_diversity import OUTPUT_NAMES, joint_output_gradients
+from pdo.wire.protocol import LockstepGrads, LockstepObs, LockstepOutputs, LockstepStates, WireTensor, tensor_dict
 
 
 @dataclass(frozen=True)

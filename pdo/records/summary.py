@@ -13,12 +13,12 @@ from typing import TYPE_CHECKING, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from .files import atomic_write_bytes
-from .protocol import ArchiveStatsReply
-from .run_dir import RunDir
+from pdo.records.files import atomic_write_bytes
+from pdo.records.run_dir import RunDir
+from pdo.wire.protocol import ArchiveStatsReply
 
 if TYPE_CHECKING:
-    from .config import RunConfig
+    from pdo.config import RunConfig
 
 log = logging.getLogger(__name__)
 #: distributions whose versions a summary records (what decides the numbers a run produces)
@@ -76,7 +76,7 @@ class Summary(BaseModel):
     @classmethod
     def of_run(cls, config: RunConfig, learner_env_steps: list[int], **fields) -> Summary:
         """A summary with the derived fields (totals, completeness, hash, versions) filled in; the
-        runners pass ``source_revision`` (``pdo.provenance``: it asks git, which a pure module must not)."""
+        runners pass ``source_revision`` (``pdo.records.provenance``: it asks git, which a pure module must not)."""
         budget = config.budget.env_steps_per_learner
         complete = bool(learner_env_steps) and min(learner_env_steps) >= budget
         return cls(run_id=config.run_id, method=config.method, learner_env_steps=learner_env_steps,

@@ -1,11 +1,11 @@
 """Zenoh under the roles' bus (:class:`ZenohBus`): sessions, typed queries, queryables, publishers.
 
-All payloads are :mod:`pdo.protocol` messages (msgpack) or their JSON form; nothing else goes on
+All payloads are :mod:`pdo.wire.protocol` messages (msgpack) or their JSON form; nothing else goes on
 the wire. Facts (zenoh-python 1.10): a session in ``mode: router`` routes between clients, so
 no zenohd is needed; multicast scouting is off and endpoints are explicit; large payloads go
 with ``CongestionControl.BLOCK``; a ``Query`` must be dropped (``with query:``) or the caller
 waits for its timeout; every session must be closed or interpreter exit can hang. A run's
-access control (pdo.access) reaches Zenoh here: the router loads its ACL and usrpwd dictionary,
+access control (pdo.wire.access) reaches Zenoh here: the router loads its ACL and usrpwd dictionary,
 clients log in with their role's user and password.
 """
 
@@ -21,13 +21,13 @@ from typing import TypeVar
 
 import zenoh
 
-from . import protocol
-from .bus import Bus, Closeable, Inbox, Latest, Publisher, QueryServer, first_json, first_valid
-from .bus import RefusedError as RefusedError  # re-exported: clients catch them from here
-from .bus import TransportError as TransportError
-from .config import ZenohConfig
-from .fair_queue import FairLimits
-from .protocol import Message
+from pdo.config import ZenohConfig
+from pdo.wire import protocol
+from pdo.wire.bus import Bus, Closeable, Inbox, Latest, Publisher, QueryServer, first_json, first_valid
+from pdo.wire.bus import RefusedError as RefusedError  # re-exported: clients catch them from here
+from pdo.wire.bus import TransportError as TransportError
+from pdo.wire.fair_queue import FairLimits
+from pdo.wire.protocol import Message
 
 log = logging.getLogger(__name__)
 M = TypeVar("M", bound=Message)
@@ -135,7 +135,7 @@ def request_json(session: zenoh.Session, key: str, timeout: float = 5.0) -> dict
 
 
 class _ZenohQuery:
-    """A zenoh.Query seen through :class:`pdo.bus.IncomingQuery`."""
+    """A zenoh.Query seen through :class:`pdo.wire.bus.IncomingQuery`."""
 
     def __init__(self, query: zenoh.Query) -> None:
         self._query = query

@@ -3,14 +3,14 @@
 Each learner publishes on keys of its own index (``pdo/<run>/learner/<i>/...``) and submits on a
 key of its own (``pdo/<run>/archive/submit/learner/<i>``; the diversifier on
 ``.../archive/submit/diversifier/0``); with the run's ACL the router lets login ``learner-<i>``
-use only those (pdo/access.py), so the key is what the credentials prove. A message's body may
+use only those (pdo/wire/access.py), so the key is what the credentials prove. A message's body may
 repeat the index (``LearnerStatus.learner``, ``AgentSubmission.info.learner``): a body that names
-someone else than its key is refused by every receiver (pdo/bus.py), and counted, for a learner
+someone else than its key is refused by every receiver (pdo/wire/bus.py), and counted, for a learner
 that may write its own keys could otherwise speak for learner 2 and hold every round for it.
 
 Queries to the archive name their asker the same way (``.../archive/select/<role>/<i>``,
 ``.../archive/elite/<id>/<role>/<i>``): the archive gives each asker a queue and a budget of its
-own (pdo/fair_queue.py), so one learner's flood cannot hold another's queries.
+own (pdo/wire/fair_queue.py), so one learner's flood cannot hold another's queries.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import TypeVar
 
-from .keys import ROLES
-from .protocol import AgentSubmission, Message
+from pdo.wire.keys import ROLES
+from pdo.wire.protocol import AgentSubmission, Message
 
 T = TypeVar("T")
 Sender = tuple[str, int]  # (role, index)

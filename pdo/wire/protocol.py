@@ -1,6 +1,6 @@
 """Versioned wire messages: every value that crosses a process boundary is one of these.
 
-A message is a pydantic model encoded as a frame (:mod:`pdo.frame`): a msgpack header, a map that
+A message is a pydantic model encoded as a frame (:mod:`pdo.wire.frame`): a msgpack header, a map that
 carries its ``type`` and its ``schema_version``, then the raw bytes of its tensors at aligned
 offsets, which the receiver reads in place. Tensors (weights, optimiser state, normaliser
 statistics, observations) are :class:`WireTensor`: dtype, shape and little-endian raw bytes,
@@ -28,12 +28,12 @@ from pydantic import (
     model_validator,
 )
 
-from . import codec, frame
-from .keys import key_safe
-from .message_caps import MESSAGE_BYTE_CAPS, set_message_caps  # noqa: F401  (decode's caps; re-exported)
+from pdo.wire import codec, frame
+from pdo.wire.keys import key_safe
+from pdo.wire.message_caps import MESSAGE_BYTE_CAPS, set_message_caps  # noqa: F401  (decode's caps; re-exported)
 
 # the tensor types live in wire_tensor; messages' users import them from here as well
-from .wire_tensor import (  # noqa: F401
+from pdo.wire.wire_tensor import (  # noqa: F401
     MAX_TENSORS_PER_DICT,
     TensorDict,
     WireTensor,
@@ -48,7 +48,7 @@ from .wire_tensor import (  # noqa: F401
 #: 3: agent_submission.state_version removed (it was stored, never read); older senders' value is dropped.
 #: 4: the DvD lockstep (lockstep_obs, lockstep_states, lockstep_outputs, lockstep_grads) and the
 #: learner_status lockstep counters
-#: 5: framed (pdo/frame.py): tensors out of the msgpack, read in place; unframed payloads refused
+#: 5: framed (pdo/wire/frame.py): tensors out of the msgpack, read in place; unframed payloads refused
 SCHEMA_VERSION = 5
 FIRST_FRAMED_VERSION = 5
 #: fields a version no longer has: ``(type, field) -> last version that had it``, dropped on decode
@@ -166,8 +166,8 @@ class ArchiveStatsReply(Message):
     num_submissions: int = Field(0, ge=0)
     num_inserted: int = Field(0, ge=0)
     num_misattributed: int = Field(0, ge=0, description="Submissions refused because their body named another "
-                                   "sender than their key (pdo/identity.py).")
-    # the archive's fair queues (archive.queries, pdo/fair_queue.py); 0 from older senders
+                                   "sender than their key (pdo/wire/identity.py).")
+    # the archive's fair queues (archive.queries, pdo/wire/fair_queue.py); 0 from older senders
     num_queries_busy: int = Field(0, ge=0, description="Queries refused at once: their asker already had "
                                   "archive.queries.per_asker queued.")
     num_queries_expired: int = Field(0, ge=0, description="Queries finished uncomputed: queued longer than "
@@ -349,7 +349,7 @@ class DiversifierStatus(Message):
     grad_norm: float | None = Field(None, description="The objective's gradient norm, mean over the phase's steps.")
     distance_after: float | None = Field(None, description="Mean pairwise action distance after the phase.")
     misattributed: int = Field(0, ge=0, description="State samples dropped because their body named another "
-                               "learner than their key (pdo/identity.py).")
+                               "learner than their key (pdo/wire/identity.py).")
 
 
 # ---------------------------------------------------------------- coordinator
@@ -393,7 +393,7 @@ class ActorInfo(BaseModel):
 
 
 class BanditInfo(BaseModel):
-    """The DvD methods' bandit over lambda (pdo/bandits.py state)."""
+    """The DvD methods' bandit over lambda (pdo/algorithms/bandits.py state)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     algorithm: Literal["thompson", "ucb"]
@@ -443,7 +443,7 @@ class RunStatus(Message):
     lockstep: LockstepInfo | None = None
     misattributed: int = Field(0, ge=0, description="Per-learner messages (statuses, exploit reports, state "
                                "samples, submissions, lockstep) dropped because their body named another learner "
-                               "than their key and login (pdo/identity.py).")
+                               "than their key and login (pdo/wire/identity.py).")
     archive_image: ArchiveImageInfo | None = None
 
 
@@ -543,7 +543,7 @@ def from_json(text: str | bytes, expected: type[M] | None = None) -> M:
 
 
 # the DvD lockstep's messages, registered with the others; at the end: they subclass Message above
-from .protocol_lockstep import (  # noqa: E402, F401
+from pdo.wire.protocol_lockstep import (  # noqa: E402, F401
     MAX_LOCKSTEP_ROWS,
     LockstepGrads,
     LockstepObs,

@@ -2,8 +2,8 @@
 
 Like Sample Factory's ``connect_components``: a role never declares a publisher or a queryable of
 its own; it calls :func:`connect` with its role name and gets its :class:`Ports`, built on any
-:class:`pdo.bus.Bus` (Zenoh in the service, in-process in the serial runner and in unit tests).
-``python -m pdo.wiring`` prints the table (docs/architecture.md shows it).
+:class:`pdo.wire.bus.Bus` (Zenoh in the service, in-process in the serial runner and in unit tests).
+``python -m pdo.wire.wiring`` prints the table (docs/architecture.md shows it).
 
 Port kinds:
 * ``publish``: the role sends ``message`` on ``key``; ``per_learner`` ports make one publisher
@@ -24,11 +24,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from . import protocol
-from .bus import Bus, Closeable, Inbox, Latest, Publisher, QueryServer
-from .fair_queue import FairLimits
-from .keys import RunKeys
-from .protocol import (
+from pdo.wire import protocol
+from pdo.wire.bus import Bus, Closeable, Inbox, Latest, Publisher, QueryServer
+from pdo.wire.fair_queue import FairLimits
+from pdo.wire.keys import RunKeys
+from pdo.wire.protocol import (
     AgentSubmission,
     ArchiveStatsReply,
     Command,
@@ -83,7 +83,7 @@ WIRING: dict[str, tuple[Port, ...]] = {
         # each sender submits on a key of its own: the key (and the login) is its identity
         Port("submit", "ask", _learner(lambda k, i: k.archive_submit_from("learner", i)), AgentSubmission,
              SubmitReply),
-        # and asks on keys of its own: the archive queues and budgets each asker apart (pdo/fair_queue.py)
+        # and asks on keys of its own: the archive queues and budgets each asker apart (pdo/wire/fair_queue.py)
         Port("select", "ask", _learner(lambda k, i: k.archive_select_from("learner", i)), SelectRequest,
              EliteBatchReply),
         Port("elite", "ask", lambda keys, index, elite_id: keys.archive_elite_from(elite_id, "learner", index), None,
@@ -141,9 +141,9 @@ _SERVE = ("serve", "serve_json", "serve_batched", "serve_now")
 
 
 #: whose liveliness token each role watches ("*": every role's). Every worker stops when its
-#: coordinator's has been gone a while (pdo/process.py); a learner also waits out the archive's at
+#: coordinator's has been gone a while (pdo/wire/process.py); a learner also waits out the archive's at
 #: the end of a run (learner/worker.py); the coordinator follows every worker's (joins, restarts).
-#: pdo/access.py grants exactly these watches.
+#: pdo/wire/access.py grants exactly these watches.
 WATCHES: dict[str, tuple[str, ...]] = {"coordinator": ("*",), "learner": ("archive", "coordinator"),
                                        "diversifier": ("coordinator",), "archive": ("coordinator",)}
 
@@ -167,7 +167,7 @@ def watch_liveliness(bus: Bus, role: str, keys: RunKeys, on_change: Callable[[st
     """Watch what :data:`WATCHES` gives ``role``, or only the token of role ``of`` (one of them);
     ``on_change(token_key, alive)`` as :meth:`Bus.watch` calls it. Closing it ends every watch."""
     if of is not None and of not in WATCHES[role]:
-        raise ValueError(f"role {role} does not watch {of}'s liveliness (pdo.wiring.WATCHES)")
+        raise ValueError(f"role {role} does not watch {of}'s liveliness (pdo.wire.wiring.WATCHES)")
     wanted = watched_keys(role, keys) if of is None else [keys.alive(of)]
     return _Watches([bus.watch(key, on_change) for key in wanted])
 
@@ -231,7 +231,7 @@ class Ports:
 def connect(bus: Bus, role: str, keys: RunKeys, index: int = 0,
             handlers: Mapping[str, Callable] | None = None, limits: FairLimits | None = None) -> Ports:
     """Declare every port of ``role`` on ``bus``. ``handlers`` answer the role's serve ports, by name;
-    ``limits``: how its query server shares its thread between askers (pdo/fair_queue.py).
+    ``limits``: how its query server shares its thread between askers (pdo/wire/fair_queue.py).
 
     A ``serve`` handler takes ``(request, key)`` (request decoded, or None when the port takes no
     payload); a ``serve_batched`` handler takes a list of decoded requests and returns the replies.

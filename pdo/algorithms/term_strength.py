@@ -2,7 +2,7 @@
 
 On one minibatch, for each of M Gaussian actors: the norm over the actor's parameters of the
 gradient of ``lambda * det(beta K + (1 - beta) I)`` (the joint term, through the hub's output
-gradients, :func:`pdo.joint_diversity.joint_output_gradients`) over that of ``(1 - lambda)`` times
+gradients, :func:`pdo.algorithms.joint_diversity.joint_output_gradients`) over that of ``(1 - lambda)`` times
 the PPO actor loss. The PPO loss is the clipped objective at ratio 1 with advantages drawn from
 N(0, 1) (normalised per minibatch, as the learner does) and actions from the policy: at the
 start of an update its minibatch gradient is mostly noise, which is what the floor is about.
@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import torch
 
-from .agent.nets import GaussianPolicy
-from .joint_diversity import joint_output_gradients
+from pdo.agent.nets import GaussianPolicy
+from pdo.algorithms.joint_diversity import joint_output_gradients
 
 
 def ratio_floor(batch_size: int, minibatch_size: int, update_epochs: int, eval_interval: int) -> float:

@@ -1,7 +1,7 @@
 """A tensor as it crosses a process boundary: dtype name, shape and little-endian raw bytes.
 
 :class:`WireTensor` is the field type of every message that carries weights, optimiser state,
-normaliser statistics or observations (:mod:`pdo.protocol`); every check of its bytes is
+normaliser statistics or observations (:mod:`pdo.wire.protocol`); every check of its bytes is
 ``codec.tensor_view``'s. A received frame's tensors are checked once, as the frame is read
 (:func:`checked_tensor`), and a message then takes them as they are.
 """
@@ -14,7 +14,7 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, model_validator
 
-from . import codec
+from pdo.wire import codec
 
 MAX_TENSORS_PER_DICT = 4096
 

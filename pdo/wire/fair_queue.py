@@ -4,7 +4,7 @@ Issue 29, item 5: logged in as learner-0, 100 selects (top, k = 64, full states)
 submission's acknowledgement for 12.8 s. The queue was unbounded, single queries were answered
 before the submission batch, and queries whose asker had given up were still computed. So here:
 
-* every asker (the sender its key names, :func:`pdo.identity.asker_of_key`) has a queue of its
+* every asker (the sender its key names, :func:`pdo.wire.identity.asker_of_key`) has a queue of its
   own, bounded (``per_asker``): a query beyond the bound is refused at once and costs nothing;
 * a poll takes every batched entry first (submissions are never behind selects), then single
   queries round-robin across askers under a count and a time budget, and ends early once a

@@ -26,7 +26,7 @@ import struct
 from collections.abc import Callable
 from typing import Any
 
-from . import codec
+from pdo.wire import codec
 
 MAGIC = b"PDOF"
 FRAME_VERSION = 1

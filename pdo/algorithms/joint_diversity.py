@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .diversity import mean_pairwise_distance, population_kernel, surrogate_logdet
+from pdo.algorithms.diversity import mean_pairwise_distance, population_kernel, surrogate_logdet
 
 OUTPUT_NAMES = {"w2": ("means", "stds"), "jsd": ("probs",)}
 
