@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import math
 import shutil
 import socket
 import threading
@@ -34,7 +33,7 @@ from pdo.records.files import DISK_WAIT_S, shown_path
 from pdo.records.provenance import source_revision
 from pdo.records.run_dir import RunDir
 from pdo.records.run_lock import RunLock
-from pdo.records.runlog import RunLog, read_rows
+from pdo.records.runlog import RunLog
 from pdo.records.summary import Summary
 from pdo.wire import access
 from pdo.wire.bus import TransportError
@@ -42,11 +41,8 @@ from pdo.wire.identity import by_learner
 from pdo.wire.keys import RunKeys
 from pdo.wire.process import apply_message_caps
 from pdo.wire.protocol import (
-    DIAGNOSTICS,
     ActorInfo,
-    ArchiveStatsReply,
     Command,
-    DiversifierStatus,
     JoinReply,
     JoinRequest,
     LearnerStatus,
@@ -55,60 +51,13 @@ from pdo.wire.protocol import (
 from pdo.wire.transport import ZenohBus, open_router
 from pdo.wire.wiring import connect, hold_liveliness, watch_liveliness
 
-from .figures import archive_heatmap, metric_curves
 from .joins import JoinBook
 from .live_archive import LiveArchive
 from .round_keeper import EVENTS, RoundKeeper, write_event
+from .run_records import finish_figures, metrics_row, open_metrics, phase_diagnostics, previous_elapsed, summary_table
 from .supervisor import Supervisor
 
 log = logging.getLogger(__name__)
-METRICS = ("elapsed_s", "num_elites", "coverage", "qd_score", "qd_score_raw", "qd_score_min", "max_fitness",
-           "mean_fitness", "min_fitness", "num_submissions", "num_inserted", "min_learner_steps", "rounds",
-           "exploitations", "diversity_phases", "lambda", "bandit_reward", *DIAGNOSTICS)
-ARCHIVE_SCALARS = ("num_elites", "coverage", "qd_score", "qd_score_raw", "qd_score_min", "max_fitness", "mean_fitness",
-                   "min_fitness")
-
-
-def open_metrics(config: RunConfig, run_dir: Path) -> RunLog:
-    """metrics.csv, and the archive's figures as TensorBoard scalars keyed by the slowest learner's env steps."""
-    paths = RunDir(run_dir)
-    return RunLog(paths.metrics, METRICS, paths.tb if config.logging.tensorboard else None,
-                  scalars=ARCHIVE_SCALARS, tb_prefix="archive")
-
-
-def previous_elapsed(metrics_csv: Path) -> float:
-    """The elapsed seconds of the last row of an earlier session's metrics.csv (0 if none)."""
-    rows = read_rows(metrics_csv)
-    try:
-        return max(0.0, float(rows[-1]["elapsed_s"])) if rows else 0.0
-    except (KeyError, ValueError, TypeError):  # TypeError: a torn last row reads None
-        return 0.0
-
-
-def phase_diagnostics(status: DiversifierStatus | None) -> dict[str, float]:
-    """Issue 25's diagnostic for PDO: the last diversity phase's det, log det (after), action distance
-    (after) and mean gradient norm; PDO has no reward term in its phase, so no reward_grad_norm."""
-    if status is None or status.logdet_after is None:
-        return {}
-    row = {"det": math.exp(status.logdet_after), "logdet": status.logdet_after}
-    if status.distance_after is not None:
-        row["action_distance"] = status.distance_after
-    if status.grad_norm is not None:
-        row["diversity_grad_norm"] = status.grad_norm
-    return row
-
-
-def metrics_row(started: float, steps: dict[int, int], rounds: int, exploitations: int, phases: int,
-                stats: ArchiveStatsReply | None, bandit: dict | None = None,
-                diagnostics: dict[str, float] | None = None) -> dict:
-    """One row of metrics.csv; ``bandit``: the DvD methods' ``lambda`` and ``bandit_reward``;
-    ``diagnostics``: the lockstep hub's means since the last row, or the last phase's."""
-    return {"elapsed_s": f"{time.time() - started:.3f}", "min_learner_steps": min(steps.values(), default=0),
-            "rounds": rounds, "exploitations": exploitations, "diversity_phases": phases, **(bandit or {}),
-            **(stats.model_dump() if stats else {}),
-            **{k: f"{v:.6g}" for k, v in (diagnostics or {}).items()}}
-
-
 def check_free_space(run_dir: Path, min_free_mb: float, console: Console) -> bool:
     """Warn at the start when the run directory's disk is nearly full; True if it is."""
     free_mb = shutil.disk_usage(run_dir).free / 2**20
@@ -128,41 +77,6 @@ def _progress(status: LearnerStatus | None) -> dict:
     return {"env_steps": status.env_steps, "fitness": status.fitness, "lockstep_steps": status.lockstep_steps,
             "lockstep_missed": status.lockstep_missed, "lockstep_wait_s": status.lockstep_wait_s,
             "disk_error": status.disk_error}
-
-
-def finish_figures(run_dir: Path, listing: dict | None) -> list[str]:
-    """The run's figures that were saved; one that cannot be (a full disk) is logged and left out, so
-    the summary is written all the same."""
-    paths = RunDir(run_dir)
-    figures = [_figure(metric_curves, paths.metrics, paths.metrics_png)]
-    if listing is not None:
-        figures.append(_figure(archive_heatmap, listing, paths.archive_png))
-    return [shown_path(f) for f in figures if f is not None]
-
-
-def _figure(draw, *args) -> Path | None:
-    try:
-        return draw(*args)
-    except OSError as exc:
-        log.warning("figure %s not saved: %s", args[-1], exc)
-        return None
-
-
-def summary_table(summary: Summary) -> Table:
-    table = Table(title=f"PDO run {summary.run_id} ({summary.mode}) finished in {summary.wall_s:.0f} s")
-    table.add_column("metric")
-    table.add_column("value", justify="right")
-    stats = summary.stats.model_dump() if summary.stats else {}
-    for key in ("num_elites", "coverage", "qd_score", "qd_score_raw", "qd_score_min", "max_fitness", "num_submissions",
-                "num_inserted"):
-        value = stats.get(key)
-        table.add_row(key, "-" if value is None else f"{value:.3f}" if isinstance(value, float) else str(value))
-    for key in ("rounds", "exploitations", "diversity_phases_due", "diversity_phases"):
-        table.add_row(key, str(getattr(summary, key)))
-    table.add_row("run directory", summary.run_dir)
-    for figure in summary.figures:
-        table.add_row("figure", figure)
-    return table
 
 
 class Coordinator:

@@ -36,7 +36,7 @@ from pdo.wire.protocol import ErrorReply, SelectRequest
 
 from .round_keeper import round_row
 from .rounds import LearnerReport, Round, RoundSchedule, exploit_plan
-from .run import finish_figures, summary_table
+from .run_records import finish_figures, summary_table
 from .serial_records import SerialRecords
 
 log = logging.getLogger(__name__)

@@ -19,7 +19,7 @@ from pdo.wire.protocol import ArchiveStatsReply, EliteInfo
 from .live_archive import LiveArchive
 from .round_keeper import EVENTS, ROUNDS, write_event
 from .rounds import RoundSchedule
-from .run import metrics_row, open_metrics, phase_diagnostics
+from .run_records import metrics_row, open_metrics, phase_diagnostics
 
 
 class SerialRecords:

@@ -50,6 +50,7 @@ def test_role_packages_import_from_any_directory_without_loading_zenoh(tmp_path)
     code = (
         "import sys, pdo, pdo.learner, pdo.diversifier, pdo.archive_service, pdo.coordinator, pdo.envs\n"
         "import pdo.algorithms.diversity, pdo.wire.protocol, pdo.config.loader\n"
+        "import pdo.coordinator.serial  # serial mode moves no bytes: no Zenoh in its process\n"
         "print(pdo.learner.__name__, 'zenoh' in sys.modules)"
     )
     assert _run(code, tmp_path).strip() == "pdo.learner False"
