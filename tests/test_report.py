@@ -540,3 +540,25 @@ def test_the_dynamics_figure_draws_the_diversity_terms_diagnostics(tmp_path):
     assert "| diversity / reward gradient (run mean) |" in text
     assert (out / "figures" / "dynamics-pendulum.png").stat().st_size > 1000
 
+
+
+VARIANT_SPEC = {**ABLATION_SPEC, "name": "fab-variant",
+                "methods": [*ABLATION_SPEC["methods"],
+                            {"name": "pdo-e20-pooled", "config": "pdo-pendulum.yaml", "value": 20,
+                             "set": ["diversity.normalization=pooled", "diversity.objective=logdet"]}]}
+VARIANT_RUNS = {**ABLATION_RUNS,  # min fitness far above the series: it would turn seed 0's slope around
+                "dogfight-pdo-e20-pooled-s0": {"stats": _stats(0.0, 9, 0.0, 0.0, min_fitness=50.0), "metrics": METRICS},
+                "dogfight-pdo-e20-pooled-s1": {"stats": _stats(0.0, 9, 0.0, 0.0, min_fitness=50.0), "metrics": METRICS}}
+
+
+def test_an_ablation_variant_at_a_shared_value_is_tabled_but_kept_out_of_the_slope(tmp_path):
+    """Issue 25's ablation runs 20 epochs with two objectives: the second is not another point of the series."""
+    out = tmp_path / "fab"
+    _fabricate(out, VARIANT_SPEC, VARIANT_RUNS)
+    assert report.main([str(out), "--no-trajectories", *FAST]) == 0
+    text = (out / "report.md").read_text()
+    assert _table_row(text, "pdo-e20-pooled (20)")[:3] == ["2", "0.0 ± 0.0", "50.0 ± 0.0"]
+    # the same slope as without the variant: it is not averaged into the value 20's point
+    assert ("min fitness falls with diversity epochs (least-squares slope of that sign) in 1 of 2 seeds (not in "
+            "seed 1); slope of the means over seeds: -0.227") in text
+    assert "the slope is over pbt, pdo-e5, pdo-e20; pdo-e20-pooled share a value" in text

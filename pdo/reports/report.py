@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -58,7 +59,6 @@ from .stats import (
 )
 from .tables import (
     TABLE1_METRICS,
-    Aggregate,
     aggregate,
     band,
     by_seed,
@@ -308,35 +308,49 @@ def _metric_curve(info: RunInfo, metric: str) -> tuple[np.ndarray, np.ndarray]:
     return last_per_x([r.get("min_learner_steps") for r in rows], [r.get(metric) for r in rows])
 
 
+def ablation_variants(entries: Sequence[str], values: Mapping[str, float]) -> tuple[list[str], list[str]]:
+    """The entries in value order split in two: the first the spec lists at each value (the ablation's
+    series and its slopes), and the variants that share a value with it (another objective at the same
+    epochs, say), drawn and tabled beside the series but left out of its slopes."""
+    primary, variants, seen = [], [], set()
+    for entry in sorted(entries, key=lambda e: values[e]):  # stable: the spec's order within a value
+        (variants if values[entry] in seen else primary).append(entry)
+        seen.add(values[entry])
+    return primary, variants
+
+
 def ablation_section(ctx: Context) -> str:
     from .figures import Line, Panel, panels_figure
 
     axis = ctx.plan.spec.ablation or "value"
     out = [f"## The ablation: against {axis}", ""]
-    ordered = sorted(ctx.entries, key=lambda e: ctx.values[e])
+    primary, variants = ablation_variants(ctx.entries, ctx.values)
+
+    def label(entry: str) -> str:
+        return f"{axis} {ctx.values[entry]:g}" if entry in primary else f"{entry} ({ctx.values[entry]:g})"
+
     for task in ctx.plan.spec.tasks:
         finals, overtime = [], []
         for metric in ABLATION_METRICS:
-            xs, means, stds = [], [], []
-            for e in ordered:
-                agg: Aggregate = aggregate(by_seed(ctx.results, task, e, metric).values())
-                if agg.n:
-                    xs.append(ctx.values[e])
-                    means.append(agg.mean)
-                    stds.append(agg.std)
-            lines = [Line("mean ± std over seeds", xs, means, stds, steps=False)] if xs else []
+            series = {e: aggregate(by_seed(ctx.results, task, e, metric).values()) for e in primary + variants}
+            shown = [e for e in primary if series[e].n]
+            lines = ([Line("mean ± std over seeds", [ctx.values[e] for e in shown], [series[e].mean for e in shown],
+                           [series[e].std for e in shown], steps=False)] if shown else [])
+            lines += [Line(e, [ctx.values[e]], [series[e].mean], [series[e].std], steps=False)
+                      for e in variants if series[e].n]
             finals.append(Panel(f"final {metric_label(metric)}", axis, metric_label(metric), lines,
                                 note="no finished run"))
             lines = []
-            for e in ordered:
+            for e in primary + variants:
                 b = band([_metric_curve(i, metric) for i in ctx.task_infos(task) if i.run.method == e and i.finished])
                 if len(b.x):
-                    lines.append(Line(f"{axis} {ctx.values[e]:g}", b.x, b.mean, b.std))
+                    lines.append(Line(label(e), b.x, b.mean, b.std, dashed=e in variants))
             overtime.append(Panel(metric_label(metric), "env steps per learner (slowest learner)",
                                   metric_label(metric), lines, note="no finished run"))
         final = panels_figure(finals, ctx.figures / f"ablation-final-{task}.png", title=f"{task}: final archive")
         curves = panels_figure(overtime, ctx.figures / f"ablation-curves-{task}.png",
                                title=f"{task}: archive metrics over env steps (mean ± 1 std over seeds)")
+        ordered = sorted(ctx.entries, key=lambda e: ctx.values[e])
         out += [f"### {task}", "", image_link(ctx, final, "final metrics against the ablation value"), "",
                 "The paper's version, the four metrics over env steps for each value (metrics.csv against "
                 "min_learner_steps):", "", image_link(ctx, curves, "metric curves per ablation value"), "",
@@ -347,7 +361,10 @@ def ablation_section(ctx: Context) -> str:
         for claim in ABLATION_CLAIMS:
             if claim.kind == "trend":
                 out += [f"- *\"{claim.text}\"* (the ablation's text):",
-                        f"  - {trend_sentence(check_trend(claim, ctx.results, task, ordered, ctx.values), axis)}"]
+                        f"  - {trend_sentence(check_trend(claim, ctx.results, task, primary, ctx.values), axis)}"]
+                if variants:
+                    out.append(f"  - the slope is over {', '.join(primary)}; {', '.join(variants)} share a value "
+                               "with one of them and are compared in the table instead")
         out.append("")
     return "\n".join(out)
 
