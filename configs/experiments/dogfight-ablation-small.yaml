@@ -1,7 +1,6 @@
 # The ablation's twin for a 2-core machine: 0, 5 and 20 diversity epochs (the authors' per-state det), and 20
 # epochs of the pooled log det (issue 25: the ablation reports both objectives), 3 seeds,
-# M = 3 (the paper: 5), 102,400 steps per learner (about 55 minutes, scaled from the measured wall
-# times of docs/experiments.md), with
+# M = 3 (the paper: 5), 102,400 steps per learner (measured: 86 minutes for the 12 runs, 2026-12-22), with
 # the scaled rhythm of dogfight-table1-small.yaml (a round every 20,480 steps).
 name: dogfight-ablation-small
 description: >-
