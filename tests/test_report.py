@@ -462,6 +462,17 @@ def test_the_source_revision_is_the_checkouts_commit_and_says_when_it_was_change
     assert source_revision(tmp_path / "sub") == ""  # inside a repository, not a checkout of its own
 
 
+def test_the_default_source_revision_is_this_checkouts():
+    """Without a root, the checkout the package runs from (the summary's): it went blank when the module
+    moved a folder down (issue 27), and every run recorded "" as its source."""
+    root = Path(__file__).resolve().parents[1]
+    if not (root / ".git").exists():
+        pytest.skip("not a git checkout (an unpacked sdist)")
+    head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+    assert source_revision().removesuffix("-dirty") == head
+
+
 # ---------------------------------------------------------------------- the diversity term's diagnostics
 
 def _diagnostic_rows(steps, **columns):

@@ -5,6 +5,9 @@ from __future__ import annotations
 import subprocess
 from pathlib import Path
 
+#: the source tree this module runs from: pdo/records/provenance.py -> the checkout's root
+CHECKOUT = Path(__file__).resolve().parents[2]
+
 
 def _git(root: Path, *args: str) -> str:
     return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10,
@@ -15,7 +18,7 @@ def source_revision(root: Path | None = None) -> str:
     """The git commit of the source tree that ran (``root``: this checkout), with ``-dirty`` when
     tracked files differ from it; "" where it is not a git checkout (an installed wheel) or git is
     missing."""
-    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
+    root = CHECKOUT if root is None else Path(root)
     try:
         if Path(_git(root, "rev-parse", "--show-toplevel")).resolve() != root.resolve():
             return ""  # root is inside some other repository, not a checkout of its own
