@@ -372,6 +372,7 @@ SEEDS_RUNS = {f"pendulum-{m}-s{k}": {"stats": _stats(100.0 + 7.3 * k ** 1.5 + 11
               for m in ("pbt", "pdo") for k in range(6)}
 
 
+@pytest.mark.long  # 13 s: in `pytest -m long` (CI runs it), to keep the default suite under 10 minutes
 def test_the_report_is_the_same_when_generated_twice(tmp_path):
     """Six seeds of spread values: bootstrap CIs that move with the draws, so only the seeding keeps them."""
     out = tmp_path / "fab"

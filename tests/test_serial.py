@@ -59,7 +59,7 @@ def test_serial_mode_follows_the_public_codes_rhythm(tmp_path):
     assert pdo.load_run(tmp_path).summary == summary
 
 
-@pytest.mark.slow
+@pytest.mark.long  # 17 s: in `pytest -m long` (CI runs it); tests/test_methods_e2e.py runs processes mode by default
 def test_serial_and_process_modes_give_archives_of_the_same_kind_and_size(tmp_path, free_port):
     """A priority archive of 4 fills in both modes (2 learners x 3 evaluations), whatever
     the timing."""

@@ -143,6 +143,7 @@ def _check_rounds_agree(run: Path, output: str) -> None:
     assert f"{len(rounds)}" in output.split("rounds", 1)[1].split("\n", 1)[0]
 
 
+@pytest.mark.long  # 32 s: in `pytest -m long` (CI runs it), to keep the default suite under 10 minutes
 def test_status_join_kill_and_restart_lose_nothing(tmp_path, free_port):
     port = free_port
     run = tmp_path / "run"
