@@ -17,6 +17,7 @@ import numpy as np
 from pdo.agent.layout import LOG_STD
 from pdo.agent.schema import AgentSchema
 from pdo.config import RunConfig
+from pdo.records.cpu_clock import PARTS
 from pdo.records.run_dir import RunDir
 from pdo.records.runlog import RunLog
 from pdo.wire import protocol
@@ -29,7 +30,9 @@ log = logging.getLogger(__name__)
 #: ``log_std``, here and in PROGRESS: the policy's mean log std (here the submitted agent's, there the
 #: policy's after the iteration); empty for a discrete policy
 SUBMISSIONS = ("id", "env_steps", "fitness", "inserted", "cell", "log_std")
-PROGRESS = ("time", "env_steps", "lockstep_wait_s", "log_std")  # the wait: DvD methods only (learner/joint_term.py)
+#: the wait: DvD methods only (learner/joint_term.py); cpu_*: thread CPU seconds so far by part, and the
+#: process's (pdo/records/cpu_clock.py)
+PROGRESS = ("time", "env_steps", "lockstep_wait_s", "log_std", *(f"cpu_{part}_s" for part in PARTS), "cpu_s")
 EXPLOITS = ("time", "env_steps", "elite")
 
 
@@ -88,7 +91,7 @@ class LocalLearner:
         term, log_std = self.learner.joint_term, self.learner.mean_log_std()
         self.progress.write({"time": f"{time.time():.3f}", "env_steps": self.learner.env_steps,
                              "lockstep_wait_s": "" if term is None else f"{term.counters.wait_s:.4f}",
-                             "log_std": None if log_std is None else f"{log_std:.6f}"})
+                             "log_std": None if log_std is None else f"{log_std:.6f}"} | self.learner.cpu.columns())
 
     def train_round(self) -> list[np.ndarray]:
         """The reward phase of one round: policy iterations up to the next evaluation (or the budget).

@@ -22,6 +22,7 @@ from pdo.agent.nets import ValueNet, project_log_std_after_steps
 from pdo.agent.normalization import ObservationNormalizer, RewardScaler
 from pdo.agent.policy import build_policy
 from pdo.config import RunConfig
+from pdo.records.cpu_clock import CpuClock
 
 from .batches import minibatches
 from .compiled import CompiledOrEager
@@ -100,6 +101,7 @@ class PPOLearner:
             config.env.num_envs, ppo.gamma, ppo.reward_clip, ppo.normalize_reward
         )
         self.env_steps = 0
+        self.cpu = CpuClock()  # thread CPU per part, in progress.csv (bench/run_efficiency.py)
         self.iteration = 0
         self._episode_return = np.zeros(config.env.num_envs)
         self._raw_obs, _ = self.envs.reset(seed=seed)
@@ -117,11 +119,17 @@ class PPOLearner:
         steps, n = ppo.num_steps, self.config.env.num_envs
         obs_buf, raw_buf, act_buf, logp_buf, val_buf, rew_buf, done_buf = [], [], [], [], [], [], []
         finished: list[float] = []
+        clock = self.cpu
+        started = clock.now()
         for _ in range(steps):
             obs = torch.as_tensor(self.obs_normalizer(self._raw_obs, update=True))
+            since = clock.now()
             action, logprob = self.policy.sample(obs)
             value = self.value(obs)
-            next_raw, reward, terminated, truncated, info = self.envs.step(self._env_action(action))
+            env_action = self._env_action(action)
+            since = clock.charge("policy", since)
+            next_raw, reward, terminated, truncated, info = self.envs.step(env_action)
+            clock.charge("env", since)
             self._episode_return += reward
             ended = terminated | truncated
             scaled = torch.as_tensor(self.reward_scaler(reward, ended))
@@ -146,6 +154,7 @@ class PPOLearner:
         advantages, returns = compute_gae(
             torch.stack(rew_buf), values, torch.stack(done_buf), next_value, ppo.gamma, ppo.gae_lambda
         )
+        clock.charge("rollout", started)
         return Rollout(
             torch.stack(obs_buf), torch.stack(act_buf), torch.stack(logp_buf), values, advantages, returns,
             np.stack(raw_buf), finished,
@@ -293,7 +302,9 @@ class PPOLearner:
         """One policy iteration: anneal, collect, update."""
         self._anneal()
         rollout = self.collect_rollout()
+        since = self.cpu.now()
         stats = self.update(rollout)
+        self.cpu.charge("update", since)
         self.iteration += 1
         return rollout, stats
 
@@ -305,7 +316,11 @@ class PPOLearner:
         The default seeds are the run's evaluation seeds, shared by every learner and the
         diversifier, so that archive comparisons are between policies, not between luck."""
         seed = self.config.seed_for("eval") if seed is None else seed
-        return evaluate_policy(self.config, self.policy, self.obs_normalizer, episodes, seed)
+        since = self.cpu.now()
+        try:
+            return evaluate_policy(self.config, self.policy, self.obs_normalizer, episodes, seed)
+        finally:
+            self.cpu.charge("eval", since)
 
     def close(self) -> None:
         self.envs.close()

@@ -430,3 +430,13 @@ def test_the_line_of_sight_direction_is_a_signed_unit_vector_in_body_axes():
     default = DogfightEnv()
     assert default.observation_space.shape == (len(OBSERVATION_NAMES),) == (38,)  # saved agents unchanged
     assert len(default.reset(seed=0)[0]) == 38
+
+
+@pytest.mark.parametrize("block", [1, 3, 256])
+def test_the_experts_block_draws_are_the_generators_own_uniform_draws(block):
+    from pdo.envs.dogfight.expert import UniformDraws
+
+    bounds = [(-0.1, 0.1), (0.0, 1.0), (-3.0, 7.5)] * 200
+    draws = UniformDraws(np.random.default_rng(5), block)
+    scalar = np.random.default_rng(5)
+    assert [draws.uniform(lo, hi) for lo, hi in bounds] == [scalar.uniform(lo, hi) for lo, hi in bounds]

@@ -65,8 +65,10 @@ def controls_from_action(action) -> tuple[float, float, float, float, float]:
     Volumes 1-3 go straight to the elevator (negative pulls the nose up), aileron (a roll-rate
     command) and rudder.
     """
-    a = [min(1.0, max(-1.0, float(v))) for v in action]
-    return 0.5 * (a[0] + 1.0), 1.0 if a[0] < BRAKE_THRESHOLD else 0.0, a[1], a[2], a[3]
+    v0, v1, v2, v3 = action  # unrolled: this runs twice an env step (issue 30)
+    a0 = min(1.0, max(-1.0, float(v0)))
+    return (0.5 * (a0 + 1.0), 1.0 if a0 < BRAKE_THRESHOLD else 0.0, min(1.0, max(-1.0, float(v1))),
+            min(1.0, max(-1.0, float(v2))), min(1.0, max(-1.0, float(v3))))
 
 
 class Aircraft:
@@ -119,10 +121,14 @@ class Aircraft:
                 fdm[f"propulsion/tank[{tank}]/contents-lbs"] = fraction * contents * 100.0 / percent
             tank += 1
 
-    def apply(self, action: np.ndarray) -> None:
-        for node, value in zip(self._control_nodes, controls_from_action(action), strict=True):
-            node.set_double_value(value)
-
+    def apply(self, action) -> None:
+        throttle, brake, elevator, aileron, rudder = controls_from_action(action)
+        n_throttle, n_brake, n_elevator, n_aileron, n_rudder = self._control_nodes
+        n_throttle.set_double_value(throttle)
+        n_brake.set_double_value(brake)
+        n_elevator.set_double_value(elevator)
+        n_aileron.set_double_value(aileron)
+        n_rudder.set_double_value(rudder)
 
     def run(self) -> None:
         self.fdm.run()

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 
 from .aircraft import Aircraft, InitialCondition
-from .expert import ExpertParams, expert_action
+from .expert import ExpertParams, UniformDraws, expert_commands
 from .geometry import Engagement, Kinematics
 from .observation import Arena, observation_names, observe
 from .recording import EpisodeRecording
@@ -248,7 +248,7 @@ class DogfightEnv(gym.Env):
             blue_ic = InitialCondition.from_options(options["blue"], "blue")
         self._red = Aircraft(red_ic, self.origin, self.sim_hz, fuel_fraction=self.fuel_fraction)
         self._blue = Aircraft(blue_ic, self.origin, self.sim_hz, fuel_fraction=self.fuel_fraction)
-        self._expert_rng = np.random.default_rng(int(self.np_random.integers(2**63)))
+        self._expert_rng = UniformDraws(np.random.default_rng(int(self.np_random.integers(2**63))))
         self._step = 0
         self._red_locks = self._blue_locks = 0  # counts: red locking blue, blue locking red
         self._action_sum = [0.0, 0.0, 0.0, 0.0]
@@ -265,11 +265,11 @@ class DogfightEnv(gym.Env):
         return observe(e, self._red_locks, self._blue_locks, self._step, self.arena, self.lock_limit, self.max_steps,
                        self.los_direction)
 
-    def _blue_action(self, e: Engagement) -> np.ndarray:
+    def _blue_action(self, e: Engagement) -> tuple[float, float, float, float] | np.ndarray:
         blue_view = e.flipped()
         if self.opponent is None:
-            return expert_action(blue_view, self._expert_rng, self.arena.floor_m, self.arena.ceiling_m, self.expert,
-                                 self.arena.half_width_m)
+            return expert_commands(blue_view, self._expert_rng, self.arena.floor_m, self.arena.ceiling_m, self.expert,
+                                   self.arena.half_width_m)
         blue_obs = observe(blue_view, self._blue_locks, self._red_locks, self._step, self.arena, self.lock_limit,
                            self.max_steps, self.los_direction)
         return np.asarray(self.opponent(blue_obs), np.float64)
@@ -317,9 +317,11 @@ class DogfightEnv(gym.Env):
         if self._red is None:
             raise RuntimeError("call reset() before step()")
         values = np.asarray(action, np.float64)
-        if values.shape != (4,) or not np.isfinite(values).all():
+        # math.isfinite on the 4 floats: np.isfinite(...).all() alone costs 4 us a step (issue 30)
+        floats = values.tolist() if values.shape == (4,) else ()
+        if not floats or not all(map(math.isfinite, floats)):
             raise ValueError(f"action must be 4 finite numbers, got {action!r}")
-        clipped = [min(1.0, max(-1.0, v)) for v in values.tolist()]
+        clipped = [min(1.0, max(-1.0, v)) for v in floats]
         self._red.apply(clipped)
         self._blue.apply(self._blue_action(self._engagement))
         red_run, blue_run = self._red.fdm.run, self._blue.fdm.run
@@ -356,9 +358,11 @@ class DogfightEnv(gym.Env):
         truncated = not terminated and self._step >= self.max_steps
         if truncated:
             cause = "time_limit"
-        potential = 0.0 if terminated else self._phi(e)
-        shaping = self.shaping_gamma * potential - self._potential if self.reward_mode == "shaped" else 0.0
-        dense = self._dense(e) if self.reward_mode == "shaped" and any(self.dense_weights) else 0.0
+        shaped = self.reward_mode == "shaped"
+        # the potential only in shaped mode (evaluation envs skip it: it would be unused)
+        potential = 0.0 if terminated or not shaped else self._phi(e)
+        shaping = self.shaping_gamma * potential - self._potential if shaped else 0.0
+        dense = self._dense(e) if shaped and any(self.dense_weights) else 0.0
         shaping += dense
         self._potential = potential
         if self.recording is not None:

@@ -71,6 +71,28 @@ class ExpertParams:
             raise ValueError(f"expert rule must be 'bank_to_turn' or 'literal', not {self.rule!r}")
 
 
+class UniformDraws:
+    """The expert's noise: the values ``np.random.Generator.uniform`` would give, drawn in blocks.
+
+    ``Generator.uniform(low, high)`` is ``low + (high - low) * u`` with ``u`` the generator's next
+    double, so a block of ``random()`` yields the same numbers in the same order, at a tenth of a
+    scalar call's 2-4 us (issue 30; ``tests/test_dogfight.py`` checks them equal)."""
+
+    __slots__ = ("_block", "_next", "_rng", "_size")
+
+    def __init__(self, rng: np.random.Generator, block: int = 256) -> None:
+        self._rng, self._size = rng, block
+        self._block: list[float] = []
+        self._next = 0
+
+    def uniform(self, low: float = 0.0, high: float = 1.0) -> float:
+        if self._next == len(self._block):
+            self._block, self._next = self._rng.random(self._size).tolist(), 0
+        u = self._block[self._next]
+        self._next += 1
+        return low + (high - low) * u
+
+
 def expert_action(
     e: Engagement,
     rng: np.random.Generator,
@@ -82,8 +104,20 @@ def expert_action(
     """The 4-D action (brake-and-throttle, elevator, roll, rudder) for ``e.own`` chasing ``e.other``.
 
     ``half_width_m``: the arena's square half-width, for the wall guard (None: no wall guard)."""
+    return np.array(expert_commands(e, rng, floor_m, ceiling_m, params, half_width_m))
+
+
+def expert_commands(
+    e: Engagement,
+    rng: np.random.Generator,
+    floor_m: float,
+    ceiling_m: float,
+    params: ExpertParams = ExpertParams(),
+    half_width_m: float | None = None,
+) -> tuple[float, float, float, float]:
+    """:func:`expert_action` as a tuple of floats: the env's path, which needs no array (issue 30)."""
     if params.rule == "literal":
-        return literal_action(e, rng, floor_m, ceiling_m, params, half_width_m)
+        return literal_commands(e, rng, floor_m, ceiling_m, params, half_width_m)
     own, c = e.own, params.command
     x, y, z = own.to_body(e.los)
     off_boresight = math.atan2(math.hypot(y, z), x)
@@ -105,7 +139,7 @@ def expert_action(
 
     throttle, elevator, aileron = _guarded(own, (throttle, elevator, aileron), floor_m, ceiling_m, params,
                                            half_width_m)
-    return np.array([min(c, max(-c, v)) for v in (throttle, elevator, aileron, rudder)])
+    return (min(c, max(-c, throttle)), min(c, max(-c, elevator)), min(c, max(-c, aileron)), min(c, max(-c, rudder)))
 
 
 def _guarded(own, commands: tuple[float, float, float], floor_m: float, ceiling_m: float,
@@ -168,6 +202,12 @@ def _braking(e: Engagement, params: ExpertParams) -> bool:
 
 def literal_action(e: Engagement, rng: np.random.Generator, floor_m: float, ceiling_m: float,
                    params: ExpertParams = ExpertParams(), half_width_m: float | None = None) -> np.ndarray:
+    return np.array(literal_commands(e, rng, floor_m, ceiling_m, params, half_width_m))
+
+
+def literal_commands(e: Engagement, rng: np.random.Generator, floor_m: float, ceiling_m: float,
+                     params: ExpertParams = ExpertParams(),
+                     half_width_m: float | None = None) -> tuple[float, float, float, float]:
     """The paper's expert word for word: elevator and rudder at the definite value 0.9, each
     towards the line of sight (shrinking the antenna train angle); decelerate and brake (-0.9)
     when the aspect angle is below 30 degrees inside 3 km; the remaining volumes (throttle
@@ -183,4 +223,4 @@ def literal_action(e: Engagement, rng: np.random.Generator, floor_m: float, ceil
     if params.literal_guards:
         throttle, elevator, aileron = _guarded(e.own, (throttle, elevator, aileron), floor_m, ceiling_m, params,
                                                half_width_m)
-    return np.array([min(c, max(-c, v)) for v in (throttle, elevator, aileron, rudder)])
+    return (min(c, max(-c, throttle)), min(c, max(-c, elevator)), min(c, max(-c, aileron)), min(c, max(-c, rudder)))

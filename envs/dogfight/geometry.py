@@ -12,7 +12,7 @@ per-call overhead would cost more than the flight dynamics.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 Vector = tuple[float, float, float]
@@ -20,9 +20,13 @@ Vector = tuple[float, float, float]
 _A, _E2 = 6378137.0, 6.69437999014e-3
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Kinematics:
-    """What either aircraft reveals: position and velocity (NED, m and m/s), attitude, body rates."""
+    """What either aircraft reveals: position and velocity (NED, m and m/s), attitude, body rates.
+
+    Treated as immutable. Not frozen, and its rotation is cached on first use: a step reads each
+    aircraft's rotation three to four times (nose, line of sight, relative velocity, the expert),
+    and a frozen dataclass costs a microsecond more to build (issue 30)."""
 
     position: Vector
     velocity: Vector
@@ -30,6 +34,9 @@ class Kinematics:
     pitch: float
     heading: float
     body_rates: Vector  # p, q, r (rad/s)
+    _rotation: tuple[Vector, Vector, Vector] | None = field(default=None, init=False, repr=False, compare=False)
+    _sincos: tuple[float, float, float, float, float, float] | None = field(default=None, init=False, repr=False,
+                                                                          compare=False)
 
     @property
     def altitude(self) -> float:
@@ -37,26 +44,39 @@ class Kinematics:
 
     @property
     def speed(self) -> float:
-        return math.sqrt(_dot(self.velocity, self.velocity))
+        v = self.velocity
+        return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
     def body_to_ned(self) -> tuple[Vector, Vector, Vector]:
         """Rows of ``R`` with ``v_ned = R v_body`` (aerospace z-y-x rotation sequence)."""
-        cr, sr = math.cos(self.roll), math.sin(self.roll)
-        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
-        ch, sh = math.cos(self.heading), math.sin(self.heading)
-        return (
-            (cp * ch, sr * sp * ch - cr * sh, cr * sp * ch + sr * sh),
-            (cp * sh, sr * sp * sh + cr * ch, cr * sp * sh - sr * ch),
-            (-sp, sr * cp, cr * cp),
-        )
+        rotation = self._rotation
+        if rotation is None:
+            sr, cr, sp, cp, sh, ch = self.sincos()
+            rotation = self._rotation = (
+                (cp * ch, sr * sp * ch - cr * sh, cr * sp * ch + sr * sh),
+                (cp * sh, sr * sp * sh + cr * ch, cr * sp * sh - sr * ch),
+                (-sp, sr * cp, cr * cp),
+            )
+        return rotation
+
+    def sincos(self) -> tuple[float, float, float, float, float, float]:
+        """sin and cos of roll, pitch and heading, in that order (cached)."""
+        values = self._sincos
+        if values is None:
+            roll, pitch, heading = self.roll, self.pitch, self.heading
+            values = self._sincos = (math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch),
+                                     math.sin(heading), math.cos(heading))
+        return values
 
     def nose(self) -> Vector:
-        cp = math.cos(self.pitch)
-        return (cp * math.cos(self.heading), cp * math.sin(self.heading), -math.sin(self.pitch))
+        """The body x axis in NED: the rotation's first column."""
+        r = self.body_to_ned()
+        return (r[0][0], r[1][0], r[2][0])
 
     def to_body(self, v: Vector) -> Vector:
-        r = self.body_to_ned()
-        return tuple(r[0][i] * v[0] + r[1][i] * v[1] + r[2][i] * v[2] for i in range(3))
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self.body_to_ned()
+        v0, v1, v2 = v
+        return (r00 * v0 + r10 * v1 + r20 * v2, r01 * v0 + r11 * v1 + r21 * v2, r02 * v0 + r12 * v1 + r22 * v2)
 
 
 def _dot(a: Vector, b: Vector) -> float:
@@ -72,7 +92,7 @@ def _angle(a: Vector, b: Vector) -> float:
     return 0.0 if norm == 0.0 else math.acos(max(-1.0, min(1.0, _dot(a, b) / norm)))
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Engagement:
     """Everything an observation, a lock check, a reward or the expert needs, computed once."""
 
@@ -86,9 +106,12 @@ class Engagement:
 
     @classmethod
     def of(cls, own: Kinematics, other: Kinematics) -> Engagement:
-        los = _sub(other.position, own.position)
-        rng = math.sqrt(_dot(los, los))
-        closing = 0.0 if rng == 0.0 else -_dot(_sub(other.velocity, own.velocity), los) / rng
+        # _sub and _dot written out (the same operations in the same order): this runs every env step
+        (px, py, pz), (qx, qy, qz) = other.position, own.position
+        los = (px - qx, py - qy, pz - qz)
+        rng = math.sqrt(los[0] * los[0] + los[1] * los[1] + los[2] * los[2])
+        (ux, uy, uz), (wx, wy, wz) = other.velocity, own.velocity
+        closing = 0.0 if rng == 0.0 else -((ux - wx) * los[0] + (uy - wy) * los[1] + (uz - wz) * los[2]) / rng
         back = (-los[0], -los[1], -los[2])
         return cls(own, other, los, rng, _angle(own.nose(), los), _angle(other.nose(), back), closing)
 

@@ -62,19 +62,22 @@ def observe(
     rel_velocity = own.to_body(relative)
     rel_heading = other.heading - own.heading
     p, q, r = own.body_rates
+    sin_roll, cos_roll, sin_pitch, cos_pitch, sin_heading, cos_heading = own.sincos()
+    other_sin_roll, other_cos_roll, other_sin_pitch, other_cos_pitch, _, _ = other.sincos()
+    ata, threat_ata = e.ata, e.threat_ata
+    aspect = math.pi - threat_ata
     return np.array([
         arena.height(own), own.position[0] / arena.half_width_m, own.position[1] / arena.half_width_m,
         own.speed / SPEED_SCALE,
-        math.sin(own.roll), math.cos(own.roll), math.sin(own.pitch), math.cos(own.pitch),
-        math.sin(own.heading), math.cos(own.heading),
+        sin_roll, cos_roll, sin_pitch, cos_pitch, sin_heading, cos_heading,
         p / math.pi, q / math.pi, r / math.pi, -own.velocity[2] / SPEED_SCALE,
         los[0] / RANGE_SCALE, los[1] / RANGE_SCALE, los[2] / RANGE_SCALE,
         rel_velocity[0] / SPEED_SCALE, rel_velocity[1] / SPEED_SCALE, rel_velocity[2] / SPEED_SCALE,
         e.range_m / RANGE_SCALE,
-        math.cos(e.ata), math.sin(e.ata), math.cos(e.aspect), math.sin(e.aspect),
-        math.cos(e.threat_ata), math.sin(e.threat_ata),
+        math.cos(ata), math.sin(ata), math.cos(aspect), math.sin(aspect),
+        math.cos(threat_ata), math.sin(threat_ata),
         arena.height(other), other.speed / SPEED_SCALE,
-        math.sin(other.roll), math.cos(other.roll), math.sin(other.pitch), math.cos(other.pitch),
+        other_sin_roll, other_cos_roll, other_sin_pitch, other_cos_pitch,
         math.sin(rel_heading), math.cos(rel_heading),
         own_locks / lock_limit, other_locks / lock_limit, step / max_steps,
         *((los[0] / max(e.range_m, 1.0), los[1] / max(e.range_m, 1.0), los[2] / max(e.range_m, 1.0))
