@@ -5,7 +5,9 @@
 Bare: the same number of paired (red + blue) JSBSim ``run()`` calls, nothing else. Env: full
 ``step`` with random red actions and the expert flying blue, at decimation 6. Target: the env
 reaches at least 0.85 of (bare paired rate / decimation). A reset builds two JSBSim FDMs (an FDM
-reset in place does not replay bit for bit), so the table also shows the rate without them.
+reset in place does not replay bit for bit), so the table also shows the rate without them, and the
+env's own Python a step: inferred from the two rates, and measured directly (the step's time less
+the time inside JSBSim's ``run()``), for the evaluation env and the training env. Target: under 30 us.
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ from rich.table import Table
 
 from pdo.envs.dogfight.aircraft import Aircraft, InitialCondition
 from pdo.envs.dogfight.env import DogfightEnv
+
+#: the training env's kwargs of configs/dogfight/_base.yaml
+TRAINING = {"reward_mode": "shaped", "w_attack": 1.0, "w_defend": 1.0, "w_boundary": 1.0, "offensive_start_share": 0.25}
 
 
 def bare_paired_rate(calls: int) -> float:
@@ -50,6 +55,60 @@ def env_rate(steps: int, decimation: int) -> tuple[float, float, int]:
     return steps / elapsed, steps / (elapsed - in_reset), resets, in_reset
 
 
+class _TimedRun:
+    """An FDM whose ``run`` is timed: the env's step reads ``aircraft.fdm.run`` once a step."""
+
+    def __init__(self, fdm, spent: list[float]) -> None:
+        self._fdm, self._spent = fdm, spent
+
+    def run(self) -> bool:
+        start = time.perf_counter()
+        result = self._fdm.run()
+        self._spent[0] += time.perf_counter() - start
+        return result
+
+    def __getattr__(self, name: str):
+        return getattr(self._fdm, name)
+
+
+def _wrapper_cost(calls: int = 200_000) -> float:
+    """Seconds a timed ``run`` adds outside its own timing window (the call, the attribute lookups)."""
+    class Idle:
+        def run(self) -> bool:
+            return True
+
+    spent = [0.0]
+    run = _TimedRun(Idle(), spent).run
+    start = time.perf_counter()
+    for _ in range(calls):
+        run()
+    return (time.perf_counter() - start - spent[0]) / calls
+
+
+def python_us_per_step(steps: int, decimation: int, **kwargs) -> float:
+    """The env's own Python a step, measured: step time less the time inside JSBSim's ``run()`` (and
+    less the timing wrapper's own cost), resets not counted. Random red at a third of full
+    deflection, so that episodes last."""
+    env = DogfightEnv(decimation=decimation, **kwargs)
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, (steps, 4)) * 0.3
+    spent, stepping = [0.0], 0.0
+
+    def timed_reset() -> None:
+        env.reset(seed=0) if not stepping else env.reset()
+        for aircraft in (env._red, env._blue):
+            aircraft.fdm = _TimedRun(aircraft.fdm, spent)
+
+    timed_reset()
+    for action in actions:
+        start = time.perf_counter()
+        _, _, terminated, truncated, _ = env.step(action)
+        stepping += time.perf_counter() - start
+        if terminated or truncated:
+            timed_reset()
+    overhead = 2 * decimation * _wrapper_cost()
+    return 1e6 * ((stepping - spent[0]) / steps - overhead)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000)
@@ -70,6 +129,12 @@ def main() -> None:
     table.add_row("the same, without the time in reset", f"{rate_stepping:.0f}", f"{rate_stepping / limit:.2f}", "")
     table.add_row(f"reset: ms each ({resets}), share of the time", f"{1e3 * in_reset / max(resets, 1):.1f}",
                   f"{in_reset * rate / args.steps:.2f}", "")
+    table.add_row("the env's Python a step, inferred: 1 / (the rate without reset) - decimation / bare",
+                  f"{1e6 * (1 / rate_stepping - args.decimation / bare):.1f} us", "", "")
+    for label, kwargs in (("evaluation (reward_mode eval)", {"reward_mode": "eval"}),
+                          ("training (configs/dogfight: shaped, dense terms)", TRAINING)):
+        measured = min(python_us_per_step(args.steps, args.decimation, **kwargs) for _ in range(args.repeats))
+        table.add_row(f"the env's Python a step, measured, {label}", f"{measured:.1f} us", "", "< 30 us")
     Console().print(table)
 
 

@@ -29,6 +29,7 @@ from rich.table import Table
 from pdo.config import RunConfig
 from pdo.config.loader import save_config
 from pdo.config.methods import method_row
+from pdo.records.cpu_clock import process_tree_cpu_s
 from pdo.records.files import DISK_WAIT_S, shown_path
 from pdo.records.provenance import source_revision
 from pdo.records.run_dir import RunDir
@@ -386,7 +387,8 @@ class Coordinator:
             self.config, [steps.get(i, 0) for i in range(self.population)], mode="processes",
             run_dir=shown_path(self.run_dir), stats=self.keeper.stats, rounds=self.keeper.schedule.number,
             exploitations=self.keeper.exploitations, diversity_phases_due=self.keeper.schedule.phases_due,
-            diversity_phases=self._phases(), wall_s=time.time() - self.started, figures=figures,
+            diversity_phases=self._phases(), wall_s=time.time() - self.started, cpu_s=process_tree_cpu_s(),
+            figures=figures,
             source_revision=source_revision())
         summary.save_retrying(self.run_dir)  # a full disk: logged and retried, never a traceback
         self.console.print(summary_table(summary))

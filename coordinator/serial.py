@@ -27,6 +27,7 @@ from pdo.config.loader import save_config
 from pdo.config.methods import method_row
 from pdo.diversifier.local import DiversityLearner
 from pdo.learner.local import LocalLearner
+from pdo.records.cpu_clock import process_tree_cpu_s
 from pdo.records.files import shown_path
 from pdo.records.provenance import source_revision
 from pdo.records.run_dir import RunDir
@@ -166,7 +167,7 @@ def run_serial(config: RunConfig, run_dir: Path, stop: threading.Event | None = 
             run_dir=shown_path(run_dir), stats=records.stats, rounds=schedule.number,
             exploitations=records.exploitations, diversity_phases_due=schedule.phases_due,
             diversity_phases=diversity.phase if diversity else 0, wall_s=time.time() - started,
-            figures=finish_figures(run_dir, listing), source_revision=source_revision())
+            cpu_s=process_tree_cpu_s(), figures=finish_figures(run_dir, listing), source_revision=source_revision())
     finally:
         for part in reversed(closing):
             if part is not None:

@@ -122,10 +122,20 @@ class Aircraft:
             tank += 1
 
     def apply(self, action) -> None:
+        """The 4-volume action, clipped to [-1, 1] (see :func:`controls_from_action`)."""
         throttle, brake, elevator, aileron, rudder = controls_from_action(action)
         n_throttle, n_brake, n_elevator, n_aileron, n_rudder = self._control_nodes
         n_throttle.set_double_value(throttle)
         n_brake.set_double_value(brake)
+        n_elevator.set_double_value(elevator)
+        n_aileron.set_double_value(aileron)
+        n_rudder.set_double_value(rudder)
+
+    def apply_clipped(self, brake_throttle: float, elevator: float, aileron: float, rudder: float) -> None:
+        """:meth:`apply` for four floats already in [-1, 1] (the env's path: it clipped them)."""
+        n_throttle, n_brake, n_elevator, n_aileron, n_rudder = self._control_nodes
+        n_throttle.set_double_value(0.5 * (brake_throttle + 1.0))
+        n_brake.set_double_value(1.0 if brake_throttle < BRAKE_THRESHOLD else 0.0)
         n_elevator.set_double_value(elevator)
         n_aileron.set_double_value(aileron)
         n_rudder.set_double_value(rudder)

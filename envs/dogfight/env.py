@@ -265,14 +265,15 @@ class DogfightEnv(gym.Env):
         return observe(e, self._red_locks, self._blue_locks, self._step, self.arena, self.lock_limit, self.max_steps,
                        self.los_direction)
 
-    def _blue_action(self, e: Engagement) -> tuple[float, float, float, float] | np.ndarray:
+    def _fly_blue(self, e: Engagement) -> None:
         blue_view = e.flipped()
-        if self.opponent is None:
-            return expert_commands(blue_view, self._expert_rng, self.arena.floor_m, self.arena.ceiling_m, self.expert,
-                                   self.arena.half_width_m)
+        if self.opponent is None:  # the expert's commands lie in [-command, command], inside [-1, 1]
+            self._blue.apply_clipped(*expert_commands(blue_view, self._expert_rng, self.arena.floor_m,
+                                                      self.arena.ceiling_m, self.expert, self.arena.half_width_m))
+            return
         blue_obs = observe(blue_view, self._blue_locks, self._red_locks, self._step, self.arena, self.lock_limit,
                            self.max_steps, self.los_direction)
-        return np.asarray(self.opponent(blue_obs), np.float64)
+        self._blue.apply(np.asarray(self.opponent(blue_obs), np.float64))
 
     def _phi(self, e: Engagement) -> float:
         """Red's shaping potential: pointing at blue, sitting on its tail, out of its cone, in range."""
@@ -322,8 +323,8 @@ class DogfightEnv(gym.Env):
         if not floats or not all(map(math.isfinite, floats)):
             raise ValueError(f"action must be 4 finite numbers, got {action!r}")
         clipped = [min(1.0, max(-1.0, v)) for v in floats]
-        self._red.apply(clipped)
-        self._blue.apply(self._blue_action(self._engagement))
+        self._red.apply_clipped(*clipped)
+        self._fly_blue(self._engagement)
         red_run, blue_run = self._red.fdm.run, self._blue.fdm.run
         for _ in range(self.decimation):
             red_run()

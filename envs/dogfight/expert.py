@@ -69,6 +69,14 @@ class ExpertParams:
     def __post_init__(self) -> None:
         if self.rule not in ("bank_to_turn", "literal"):
             raise ValueError(f"expert rule must be 'bank_to_turn' or 'literal', not {self.rule!r}")
+        if not 0.0 < self.command <= 1.0:  # the env applies the commands unclipped
+            raise ValueError(f"expert command must lie in (0, 1], got {self.command!r}")
+        # the angles every step needs, converted once (not fields: eq, repr and replace ignore them)
+        for name, value in (("level_cone", math.radians(self.level_cone_deg)),
+                            ("rudder_cone", math.radians(self.rudder_cone_deg)),
+                            ("brake_aspect", math.radians(self.brake_aspect_deg)),
+                            ("wall_bank_tan", math.tan(math.radians(self.wall_bank_deg)))):
+            object.__setattr__(self, f"_{name}", value)
 
 
 class UniformDraws:
@@ -122,11 +130,11 @@ def expert_commands(
     x, y, z = own.to_body(e.los)
     off_boresight = math.atan2(math.hypot(y, z), x)
     # bank error: the roll that puts the line of sight in the plane of symmetry above the nose
-    bank_error = math.atan2(y, -z) if off_boresight > math.radians(params.level_cone_deg) else -own.roll * 0.5
+    bank_error = math.atan2(y, -z) if off_boresight > params._level_cone else -own.roll * 0.5
     aileron = params.roll_gain * bank_error - params.roll_damping * own.body_rates[0]
     elevation = math.atan2(-z, math.hypot(x, y)) if x > 0 else math.pi / 2  # behind: pull hard
     elevator = -params.pitch_gain * elevation * max(0.0, math.cos(bank_error))
-    if off_boresight < math.radians(params.rudder_cone_deg):
+    if off_boresight < params._rudder_cone:
         rudder = params.yaw_gain * math.atan2(y, x)
     else:
         rudder = rng.uniform(-params.noise, params.noise)
@@ -177,7 +185,7 @@ def _heading_out(own, half_width_m: float, params: ExpertParams) -> bool:
     level-turn radii at ``wall_bank_deg`` if farther (2 radii: 3.6 km at 250 m/s, 8.6 km at 350)."""
     north, east, _ = own.position
     v_north, v_east, _ = own.velocity
-    radius = (v_north * v_north + v_east * v_east) / (9.81 * math.tan(math.radians(params.wall_bank_deg)))
+    radius = (v_north * v_north + v_east * v_east) / (9.81 * params._wall_bank_tan)
     guard = max(params.wall_guard_m, params.wall_radii * radius)
     return ((abs(north) > half_width_m - guard and north * v_north > 0)
             or (abs(east) > half_width_m - guard and east * v_east > 0))
@@ -197,7 +205,7 @@ def _turn_to_centre(own, params: ExpertParams, bank_deg: float) -> tuple[float, 
 
 
 def _braking(e: Engagement, params: ExpertParams) -> bool:
-    return e.aspect < math.radians(params.brake_aspect_deg) and e.range_m < params.brake_range_m
+    return e.aspect < params._brake_aspect and e.range_m < params.brake_range_m
 
 
 def literal_action(e: Engagement, rng: np.random.Generator, floor_m: float, ceiling_m: float,

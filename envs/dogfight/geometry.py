@@ -20,13 +20,14 @@ Vector = tuple[float, float, float]
 _A, _E2 = 6378137.0, 6.69437999014e-3
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, init=False)
 class Kinematics:
     """What either aircraft reveals: position and velocity (NED, m and m/s), attitude, body rates.
 
-    Treated as immutable. Not frozen, and its rotation is cached on first use: a step reads each
-    aircraft's rotation three to four times (nose, line of sight, relative velocity, the expert),
-    and a frozen dataclass costs a microsecond more to build (issue 30)."""
+    Treated as immutable. Not frozen, so that the altitude, the speed and (on first use) the
+    rotation are computed once and then read as attributes: an env step reads each aircraft's
+    rotation three to four times (nose, line of sight, relative velocity, the expert), and a
+    frozen dataclass costs a microsecond more to build (issue 30)."""
 
     position: Vector
     velocity: Vector
@@ -34,18 +35,19 @@ class Kinematics:
     pitch: float
     heading: float
     body_rates: Vector  # p, q, r (rad/s)
-    _rotation: tuple[Vector, Vector, Vector] | None = field(default=None, init=False, repr=False, compare=False)
-    _sincos: tuple[float, float, float, float, float, float] | None = field(default=None, init=False, repr=False,
-                                                                          compare=False)
+    altitude: float  # -position[2]
+    speed: float  # |velocity|
+    _rotation: tuple[Vector, Vector, Vector] | None = field(repr=False, compare=False)
+    _sincos: tuple[float, float, float, float, float, float] | None = field(repr=False, compare=False)
 
-    @property
-    def altitude(self) -> float:
-        return -self.position[2]
-
-    @property
-    def speed(self) -> float:
-        v = self.velocity
-        return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    def __init__(self, position: Vector, velocity: Vector, roll: float, pitch: float, heading: float,
+                 body_rates: Vector) -> None:
+        self.position, self.velocity, self.body_rates = position, velocity, body_rates
+        self.roll, self.pitch, self.heading = roll, pitch, heading
+        self.altitude = -position[2]
+        v0, v1, v2 = velocity
+        self.speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        self._rotation = self._sincos = None
 
     def body_to_ned(self) -> tuple[Vector, Vector, Vector]:
         """Rows of ``R`` with ``v_ned = R v_body`` (aerospace z-y-x rotation sequence)."""
@@ -88,8 +90,9 @@ def _sub(a: Vector, b: Vector) -> Vector:
 
 
 def _angle(a: Vector, b: Vector) -> float:
-    norm = math.sqrt(_dot(a, a) * _dot(b, b))
-    return 0.0 if norm == 0.0 else math.acos(max(-1.0, min(1.0, _dot(a, b) / norm)))
+    (a0, a1, a2), (b0, b1, b2) = a, b  # _dot written out: twice an env step
+    norm = math.sqrt((a0 * a0 + a1 * a1 + a2 * a2) * (b0 * b0 + b1 * b1 + b2 * b2))
+    return 0.0 if norm == 0.0 else math.acos(max(-1.0, min(1.0, (a0 * b0 + a1 * b1 + a2 * b2) / norm)))
 
 
 @dataclass(slots=True)
@@ -103,6 +106,11 @@ class Engagement:
     ata: float  # own on other
     threat_ata: float  # other on own
     closing_mps: float  # positive while the range shrinks
+    #: aspect angle of the other aircraft seen from own (0: own on its tail): pi - threat_ata
+    aspect: float = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self.aspect = math.pi - self.threat_ata
 
     @classmethod
     def of(cls, own: Kinematics, other: Kinematics) -> Engagement:
@@ -114,11 +122,6 @@ class Engagement:
         closing = 0.0 if rng == 0.0 else -((ux - wx) * los[0] + (uy - wy) * los[1] + (uz - wz) * los[2]) / rng
         back = (-los[0], -los[1], -los[2])
         return cls(own, other, los, rng, _angle(own.nose(), los), _angle(other.nose(), back), closing)
-
-    @property
-    def aspect(self) -> float:
-        """Aspect angle of the other aircraft seen from own (0: own on its tail)."""
-        return math.pi - self.threat_ata
 
     def flipped(self) -> Engagement:
         return Engagement(self.other, self.own, (-self.los[0], -self.los[1], -self.los[2]), self.range_m,

@@ -71,6 +71,7 @@ class Progress:
     state: dict[str, str] = field(default_factory=dict)
     attempts: dict[str, int] = field(default_factory=dict)
     exits: dict[str, list[int]] = field(default_factory=dict)
+    cores: dict[str, list[int]] = field(default_factory=dict)  # the latest attempt's, for the report's core-hours
 
     @classmethod
     def load(cls, path: Path, states: dict[str, str]) -> Progress:
@@ -81,10 +82,13 @@ class Progress:
                 if name in states:
                     progress.attempts[name] = int(entry.get("attempts", 0))
                     progress.exits[name] = [int(code) for code in entry.get("exits", [])]
+                    if entry.get("cores"):
+                        progress.cores[name] = [int(core) for core in entry["cores"]]
         return progress
 
     def save(self, path: Path) -> None:
-        data = {name: {"state": state, "attempts": self.attempts.get(name, 0), "exits": self.exits.get(name, [])}
+        data = {name: {"state": state, "attempts": self.attempts.get(name, 0), "exits": self.exits.get(name, []),
+                       **({"cores": self.cores[name]} if name in self.cores else {})}
                 for name, state in self.state.items()}
         atomic_write_bytes(path, (json.dumps(data, indent=2) + "\n").encode())
 
@@ -202,6 +206,7 @@ class ExperimentRunner:
         self.console.print(f"{time.strftime('%H:%M:%S')} start {run.name} on cores {slot.cores}{resumed}")
         self.progress.state[run.name] = "running"
         self.progress.attempts[run.name] = self.progress.attempts.get(run.name, 0) + 1
+        self.progress.cores[run.name] = list(slot.cores)
         self.progress.save(self.paths.status)
 
     def _finished(self, slot: Slot) -> None:

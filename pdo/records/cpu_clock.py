@@ -8,6 +8,7 @@ clock reads a part, a few microseconds an env step of 16 envs.
 
 from __future__ import annotations
 
+import resource
 import time
 
 #: the parts, in progress.csv's order: env steps, policy and value forwards while acting, the whole
@@ -37,3 +38,10 @@ class CpuClock:
         """progress.csv's ``cpu_<part>_s`` columns, and ``cpu_s``: the whole process (every thread)."""
         return {f"cpu_{part}_s": f"{value:.4f}" for part, value in self.seconds.items()} | {
             "cpu_s": f"{time.process_time():.4f}"}
+
+
+def process_tree_cpu_s() -> float:
+    """CPU seconds (user + system) of this process and of every child it has waited for: at a run's
+    end, its coordinator and the local workers it started and stopped (summary.json's ``cpu_s``)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime

@@ -67,6 +67,9 @@ class Summary(BaseModel):
     env_steps: int = Field(0, ge=0, description="Training env steps of all learners together.")
     complete: bool = Field(False, description="Every learner reached its budget: the run was not stopped early.")
     wall_s: float = Field(0.0, ge=0, description="Seconds the run ran; a resumed run adds its earlier sessions.")
+    cpu_s: float = Field(0.0, ge=0, description="CPU seconds of the run's process and the local workers it started "
+                         "(workers on other hosts not counted; a resumed run: its last session only); 0: not "
+                         "recorded (older runs).")
     config_hash: str = Field("", description="sha256 of the resolved config without its id, folder and endpoints.")
     versions: dict[str, str] = Field(default_factory=dict, description="Python and the packages that shape results.")
     source_revision: str = Field("", description="git commit of the source that ran (-dirty: with uncommitted "

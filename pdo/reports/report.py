@@ -38,6 +38,7 @@ from pdo.records.run_dir import ExperimentDir, RunDir
 from pdo.records.runlog import read_rows
 
 from .archives import archive_seed, archives_section, trajectories_section
+from .compute import compute_section
 from .dynamics import dynamics_section
 from .folder import Context, RunInfo, image_link, read_experiment
 from .paper_results import (
@@ -399,6 +400,7 @@ def write_report(experiment_dir: Path, trajectories: bool = True, seed: int | No
             else:
                 parts.append(f"## Trajectories: {task}\n\nNot flown (--no-trajectories).\n")
         parts.append(dynamics_section(ctx, task))
+    parts.append(compute_section(ctx))
     parts.append("## Definitions\n\n" + DEFINITIONS + "\n")
     if ctx.notes:
         parts.append("## Notes\n\n" + "\n".join(f"- {n}" for n in ctx.notes) + "\n")
