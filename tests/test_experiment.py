@@ -2,6 +2,7 @@
 that repeats no finished run, and specs refused before anything starts."""
 
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -176,6 +177,29 @@ def test_a_folder_of_another_plan_is_refused(tmp_path):
     assert [r.seed for r in Plan.read(out).runs] == [0, 1]  # the folder's plan is unchanged
 
 
+def test_the_same_experiment_from_another_checkout_resumes(tmp_path):
+    """A frozen worktree rebuilt at another path (a new machine) holds the same spec and configs: the
+    plan's absolute config paths differ, the experiment does not."""
+    from pdo.experiments.runner import prepare
+
+    checkouts = []
+    for name in ("checkout-a", "checkout-b"):
+        folder = tmp_path / name / "experiments"
+        folder.mkdir(parents=True)
+        shutil.copy(SMOKE / "pdo-pendulum.yaml", folder / "pdo-pendulum.yaml")
+        (folder / "smoke.yaml").write_text("name: smoke\nmode: serial\ntasks: [pendulum]\nseeds: [0]\n"
+                                           "methods: [{name: pdo, config: pdo-pendulum.yaml}]\n")
+        checkouts.append(folder / "smoke.yaml")
+    out = tmp_path / "out"
+    prepare(checkouts[0], out)
+    prepare(checkouts[1], out)  # the same runs, configs elsewhere: resumes
+    assert Plan.read(out).runs[0].config == str((checkouts[1].parent / "pdo-pendulum.yaml").resolve())
+    (checkouts[1].parent / "pdo-pendulum.yaml").rename(checkouts[1].parent / "other.yaml")
+    checkouts[1].write_text(checkouts[1].read_text().replace("pdo-pendulum.yaml", "other.yaml"))
+    with pytest.raises(ConfigError, match="holds another plan"):
+        prepare(checkouts[1], out)  # another config file: another experiment
+
+
 EXPERIMENTS = ROOT / "configs" / "experiments"
 
 
@@ -183,7 +207,7 @@ EXPERIMENTS = ROOT / "configs" / "experiments"
     ("dogfight-table1", 30, 3_000_000, 5), ("dogfight-table1-small", 18, 61_440, 3),
     ("mujoco-curves", 120, 1_000_000, 5), ("mujoco-curves-small", 18, 81_920, 3),
     ("dogfight-ablation", 30, 3_000_000, 5), ("dogfight-ablation-small", 12, 102_400, 3),
-    ("pendulum-rliable-smoke", 15, 4_096, 2),
+    ("pendulum-rliable-smoke", 15, 4_096, 2), ("mujoco-hopper-medium", 18, 532_480, 3),
 ])
 def test_every_experiment_file_plans_at_its_budget(name, runs, budget, population):
     the_plan = plan(load_spec(EXPERIMENTS / f"{name}.yaml"), EXPERIMENTS)

@@ -23,7 +23,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import yaml
@@ -256,6 +256,16 @@ class ExperimentRunner:
         return table
 
 
+def _same_runs(old: Plan, new: Plan) -> bool:
+    """The same runs, whichever checkout holds the configs: a plan records each config's absolute path,
+    and a frozen worktree rebuilt elsewhere (a new machine) must resume its experiment. So the spec's
+    methods (their configs relative to the spec) and each run but its absolute path are compared."""
+    def portable(the_plan: Plan) -> tuple:
+        return the_plan.spec.methods, tuple(replace(r, config=Path(r.config).name) for r in the_plan.runs)
+
+    return portable(old) == portable(new)
+
+
 def prepare(spec_path: Path, out: Path | None) -> tuple[Plan, Path]:
     """Validate the spec and every run config; refuse a folder that holds another experiment's plan."""
     the_plan = plan(load_spec(spec_path), spec_path.resolve().parent)
@@ -266,7 +276,7 @@ def prepare(spec_path: Path, out: Path | None) -> tuple[Plan, Path]:
             old = Plan.from_json(existing.read_text())
         except (ValueError, TypeError, KeyError) as exc:
             raise ConfigError(f"{existing} does not read ({exc}): give another --out, or remove the folder") from None
-        if old.runs != the_plan.runs or old.spec.mode != the_plan.spec.mode:
+        if not _same_runs(old, the_plan) or old.spec.mode != the_plan.spec.mode:
             raise ConfigError(f"{out} holds another plan of experiment {old.spec.name!r} (its runs or mode differ): "
                               "give another --out, or remove the folder")
     out.mkdir(parents=True, exist_ok=True)
