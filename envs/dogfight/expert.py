@@ -165,9 +165,8 @@ def _guarded(own, commands: tuple[float, float, float], floor_m: float, ceiling_
     if turning_back and not climbing_out:
         elevator, aileron = _turn_to_centre(own, params, params.wall_ceiling_bank_deg if near_ceiling
                                             else params.wall_bank_deg)
-    climb_angle = -math.asin(max(-1.0, min(1.0, own.velocity[2] / max(own.speed, 1.0))))
     if altitude < floor_m + params.floor_guard_m or (
-        altitude < floor_m + 2 * params.floor_guard_m and climb_angle < -math.radians(params.max_dive_deg)
+        altitude < floor_m + 2 * params.floor_guard_m and _climb_angle(own) < -math.radians(params.max_dive_deg)
     ):
         aileron = -params.roll_gain * own.roll - params.roll_damping * own.body_rates[0]
         elevator = -c if abs(own.roll) < math.radians(60) else 0.0
@@ -178,6 +177,10 @@ def _guarded(own, commands: tuple[float, float, float], floor_m: float, ceiling_
         aileron = -params.roll_gain * own.roll - params.roll_damping * own.body_rates[0]
         elevator = 0.5 * c if abs(own.roll) < math.radians(60) else 0.0
     return throttle, elevator, aileron
+
+
+def _climb_angle(own) -> float:
+    return -math.asin(max(-1.0, min(1.0, own.velocity[2] / max(own.speed, 1.0))))
 
 
 def _heading_out(own, half_width_m: float, params: ExpertParams) -> bool:

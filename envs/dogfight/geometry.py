@@ -81,16 +81,8 @@ class Kinematics:
         return (r00 * v0 + r10 * v1 + r20 * v2, r01 * v0 + r11 * v1 + r21 * v2, r02 * v0 + r12 * v1 + r22 * v2)
 
 
-def _dot(a: Vector, b: Vector) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _sub(a: Vector, b: Vector) -> Vector:
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-
 def _angle(a: Vector, b: Vector) -> float:
-    (a0, a1, a2), (b0, b1, b2) = a, b  # _dot written out: twice an env step
+    (a0, a1, a2), (b0, b1, b2) = a, b  # the dot products written out: twice an env step
     norm = math.sqrt((a0 * a0 + a1 * a1 + a2 * a2) * (b0 * b0 + b1 * b1 + b2 * b2))
     return 0.0 if norm == 0.0 else math.acos(max(-1.0, min(1.0, (a0 * b0 + a1 * b1 + a2 * b2) / norm)))
 
@@ -114,7 +106,7 @@ class Engagement:
 
     @classmethod
     def of(cls, own: Kinematics, other: Kinematics) -> Engagement:
-        # _sub and _dot written out (the same operations in the same order): this runs every env step
+        # the differences and dot products written out: this runs every env step
         (px, py, pz), (qx, qy, qz) = other.position, own.position
         los = (px - qx, py - qy, pz - qz)
         rng = math.sqrt(los[0] * los[0] + los[1] * los[1] + los[2] * los[2])
