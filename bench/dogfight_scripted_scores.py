@@ -15,6 +15,7 @@ pilot, so the score an equal opponent gets).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from collections import Counter
 
 import numpy as np
@@ -33,7 +34,7 @@ REDS = ("straight and level", "constant-bank turn (45 deg)", "uniformly random",
 def red_pilot(name: str, env: DogfightEnv):
     red, _ = env.kinematics()
     if name == "bank-to-turn expert":
-        params = ExpertParams(**env.expert.__dict__) if env.expert.rule == "bank_to_turn" else ExpertParams()
+        params = dataclasses.replace(env.expert) if env.expert.rule == "bank_to_turn" else ExpertParams()
         arena = env.arena
         return lambda rng: expert_action(env.engagement, rng, arena.floor_m, arena.ceiling_m, params,
                                          arena.half_width_m)

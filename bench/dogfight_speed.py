@@ -87,7 +87,8 @@ def _wrapper_cost(calls: int = 200_000) -> float:
 
 def python_us_per_step(steps: int, decimation: int, **kwargs) -> float:
     """The env's own Python a step, measured: step time less the time inside JSBSim's ``run()`` (and
-    less the timing wrapper's own cost), resets not counted. Random red at a third of full
+    less the timing wrapper's cost outside its window; the lookup inside it counts as JSBSim's, so
+    this reads up to about 1 us low), resets not counted. Random red at a third of full
     deflection, so that episodes last."""
     env = DogfightEnv(decimation=decimation, **kwargs)
     actions = np.random.default_rng(0).uniform(-1.0, 1.0, (steps, 4)) * 0.3

@@ -1,5 +1,5 @@
 """What one evaluation of a trained dogfight agent costs: the paper's 10 deterministic episodes,
-side by side, timed without the process start-up, against the env alone on the same steps.
+side by side, timed without the process start-up.
 
     python bench/evaluation_cost.py [CHECKPOINT ...] [--repeats 2]
 

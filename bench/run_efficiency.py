@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ROLES = {"pdo.learner.worker": "learner", "pdo.diversifier.worker": "diversifier",
          "pdo.archive_service.worker": "archive"}
 ARMS = {"pdo3": ("pdo.yaml", 3), "pbt3": ("pbt.yaml", 3), "ppo1": ("ppo.yaml", 1)}
+ITERATION_STEPS = 16 * 256  # configs/dogfight: 16 envs x 256 steps a policy iteration
 PARTS = ("env", "policy", "rollout rest", "update", "eval", "learner rest", "diversifier", "coordinator", "archive",
          "idle")
 
@@ -120,6 +121,10 @@ def main() -> None:
     parser.add_argument("--bare-calls", type=int, default=60_000)
     parser.add_argument("--json", type=Path, help="also write the results here")
     args = parser.parse_args()
+    if args.steps % (args.eval_interval * ITERATION_STEPS):
+        # a learner's last progress row comes before the evaluation it makes at its budget: off a round's
+        # end, that evaluation's CPU would count as "learner rest"
+        parser.error(f"--steps must be a multiple of a round, {args.eval_interval} x {ITERATION_STEPS} env steps")
     cores = len(os.sched_getaffinity(0))
     limit = max(bare_paired_rate(args.bare_calls) for _ in range(3)) / 6  # the dogfight's decimation
     console = Console()

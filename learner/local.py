@@ -30,8 +30,8 @@ log = logging.getLogger(__name__)
 #: ``log_std``, here and in PROGRESS: the policy's mean log std (here the submitted agent's, there the
 #: policy's after the iteration); empty for a discrete policy
 SUBMISSIONS = ("id", "env_steps", "fitness", "inserted", "cell", "log_std")
-#: the wait: DvD methods only (learner/joint_term.py); cpu_*: thread CPU seconds so far by part, and the
-#: process's (pdo/records/cpu_clock.py)
+#: the wait: DvD methods only (learner/joint_term.py); cpu_*: thread CPU seconds by part, and the process's, since
+#: this process started (pdo/records/cpu_clock.py; a resumed or restarted learner counts from 0 again)
 PROGRESS = ("time", "env_steps", "lockstep_wait_s", "log_std", *(f"cpu_{part}_s" for part in PARTS), "cpu_s")
 EXPLOITS = ("time", "env_steps", "elite")
 

@@ -11,37 +11,45 @@ from .folder import Context
 from .tables import markdown_table
 
 
-def run_cores(ctx: Context) -> dict[str, int]:
-    """Run name -> the number of cores the runner pinned its latest attempt to (status.json; older
-    runners did not record it)."""
+def run_status(ctx: Context) -> dict[str, dict]:
+    """Run name -> its status.json entry: attempts, and the cores the runner pinned its latest attempt
+    to (older runners did not record them)."""
     with contextlib.suppress(OSError, ValueError, TypeError, AttributeError):
         entries = json.loads(ExperimentDir(ctx.out).status.read_text())
-        return {name: len(entry["cores"]) for name, entry in entries.items() if entry.get("cores")}
+        return {name: entry for name, entry in entries.items() if isinstance(entry, dict)}
     return {}
 
 
 def compute_section(ctx: Context) -> str:
     """The finished runs' wall time, the CPU their processes used (summary.json's ``cpu_s``) and the
-    cores they held (wall time x the cores they were pinned to), per method and in all."""
-    cores = run_cores(ctx)
+    cores they held (wall time x the cores they were pinned to), per method and in all. A number
+    that some run cannot give is '–', in its method's row and in the total."""
+    status = run_status(ctx)
     head = ["method", "runs", "wall h", "CPU core-h", "held core-h (wall x cores)"]
-    rows, totals = [], [0, 0.0, 0.0, 0.0]
+    rows, totals = [], {"runs": 0, "wall": 0.0, "cpu": 0.0, "held": 0.0}
+    complete = {"cpu": True, "held": True}
     for method in ctx.entries:
         done = [i for i in ctx.infos if i.run.method == method and i.finished and i.summary is not None]
+        entries = [status.get(i.run.name, {}) for i in done]
+        # cpu_s is the last session's: only a run that ran in one attempt has its whole CPU there
+        cpu_known = all(i.summary.cpu_s > 0 and e.get("attempts") == 1 for i, e in zip(done, entries, strict=True))
+        held_known = all(e.get("cores") for e in entries)
         wall = sum(i.summary.wall_s for i in done) / 3600
         cpu = sum(i.summary.cpu_s for i in done) / 3600
-        held_runs = [i for i in done if i.run.name in cores]
-        held = sum(i.summary.wall_s * cores[i.run.name] for i in held_runs) / 3600
-        rows.append([method, str(len(done)), f"{wall:.2f}",
-                     f"{cpu:.2f}" if all(i.summary.cpu_s for i in done) and done else "–",
-                     f"{held:.2f}" if done and len(held_runs) == len(done) else "–"])
-        totals = [totals[0] + len(done), totals[1] + wall, totals[2] + cpu, totals[3] + held]
-    rows.append(["all", str(totals[0]), f"{totals[1]:.2f}", f"{totals[2]:.2f}" if totals[2] else "–",
-                 f"{totals[3]:.2f}" if totals[3] else "–"])
+        held = sum(i.summary.wall_s * len(e.get("cores") or ()) for i, e in zip(done, entries, strict=True)) / 3600
+        rows.append([method, str(len(done)), f"{wall:.2f}", f"{cpu:.2f}" if done and cpu_known else "–",
+                     f"{held:.2f}" if done and held_known else "–"])
+        totals = {"runs": totals["runs"] + len(done), "wall": totals["wall"] + wall, "cpu": totals["cpu"] + cpu,
+                  "held": totals["held"] + held}
+        complete = {"cpu": complete["cpu"] and cpu_known, "held": complete["held"] and held_known}
+    rows.append(["all", str(totals["runs"]), f"{totals['wall']:.2f}",
+                 f"{totals['cpu']:.2f}" if complete["cpu"] and totals["runs"] else "–",
+                 f"{totals['held']:.2f}" if complete["held"] and totals["runs"] else "–"])
     return "\n".join([
         "## Compute", "",
         markdown_table(head, rows, [False] + [True] * 4), "",
         "Finished runs only. CPU core-hours: user + system CPU of each run's coordinator and the local workers it "
-        "started (`summary.json`'s `cpu_s`; a resumed run counts its last session; '–' where a run did not record "
-        "it). Held core-hours: each run's wall time times the cores the experiment runner pinned it to "
-        "(`status.json`); the gap between the two is what the held cores spent idle.", ""])
+        "started (`summary.json`'s `cpu_s`), given only where every run of the row ran in one attempt (a resumed "
+        "run records its last session's CPU only). Held core-hours: each run's wall time, all sessions, times the "
+        "cores the experiment runner pinned its latest attempt to (`status.json`). '–': some run of the row "
+        "cannot give the number. Where both are given, their gap is what the held cores spent idle.", ""])
