@@ -101,18 +101,9 @@ class UniformDraws:
         return low + (high - low) * u
 
 
-def expert_action(
-    e: Engagement,
-    rng: np.random.Generator,
-    floor_m: float,
-    ceiling_m: float,
-    params: ExpertParams = ExpertParams(),
-    half_width_m: float | None = None,
-) -> np.ndarray:
-    """The 4-D action (brake-and-throttle, elevator, roll, rudder) for ``e.own`` chasing ``e.other``.
-
-    ``half_width_m``: the arena's square half-width, for the wall guard (None: no wall guard)."""
-    return np.array(expert_commands(e, rng, floor_m, ceiling_m, params, half_width_m))
+def expert_action(*args, **kwargs) -> np.ndarray:
+    """:func:`expert_commands` as an array (the benches' and scripted pilots' form)."""
+    return np.array(expert_commands(*args, **kwargs))
 
 
 def expert_commands(
@@ -123,7 +114,10 @@ def expert_commands(
     params: ExpertParams = ExpertParams(),
     half_width_m: float | None = None,
 ) -> tuple[float, float, float, float]:
-    """:func:`expert_action` as a tuple of floats: the env's path, which needs no array (issue 30)."""
+    """The 4 commands (brake-and-throttle, elevator, roll, rudder) for ``e.own`` chasing ``e.other``,
+    as floats: the env's path, which needs no array (issue 30).
+
+    ``half_width_m``: the arena's square half-width, for the wall guard (None: no wall guard)."""
     if params.rule == "literal":
         return literal_commands(e, rng, floor_m, ceiling_m, params, half_width_m)
     own, c = e.own, params.command
