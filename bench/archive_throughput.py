@@ -145,8 +145,10 @@ def main() -> None:
                        logging={"snapshot_interval_s": 5})  # no coordinator here: the archive must not time out
     keys = RunKeys(config.run_id)
     rng0 = np.random.default_rng(0)
-    example = AgentSchema.for_run(config).example()  # the run's layout, filled with noise
-    state = protocol.tensor_dict({k: (rng0.standard_normal(v.shape).astype(v.dtype) if v.dtype.kind == "f" else v)
+    # the run's layout, filled with noise in (0, 1]: inside every bound of pdo/agent/sense.py (counts and
+    # learning rates > 0, second moments >= 0), so that the archive admits it on its merit
+    example = AgentSchema.for_run(config).example()
+    state = protocol.tensor_dict({k: (rng0.uniform(1e-3, 1.0, v.shape).astype(v.dtype) if v.dtype.kind == "f" else v)
                                   for k, v in example.items()})
     megabytes = sum(len(t.data) for t in state.values()) / 2**20
     rng = np.random.default_rng(1)

@@ -56,7 +56,10 @@ def descendants(pid: int) -> list[int]:
     while todo:
         current = todo.pop()
         found.append(current)
-        todo += children(current)
+        try:
+            todo += children(current)
+        except OSError:  # it exited while we looked
+            continue
     return found
 
 
@@ -134,6 +137,8 @@ def main() -> None:
         for arm in args.arms:
             console.print(f"[bold]{arm}[/]: pdo run, {args.steps} steps per learner ...")
             results.append(run_arm(arm, args.steps, args.eval_interval, args.start, Path(tmp)))
+            if args.json:  # as each arm ends: a later arm's failure loses nothing measured
+                args.json.write_text(json.dumps(results, indent=2, default=str) + "\n")
     table = Table(title=f"Whole dogfight runs, {args.steps} steps per learner, {cores} cores; "
                         f"the limit: {limit:.0f} steps/s per core")
     for column in ("arm", "steps", "wall s", "phases", "steps / core-s", "ratio to limit", "busy ratio",
