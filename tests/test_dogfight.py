@@ -440,3 +440,13 @@ def test_the_experts_block_draws_are_the_generators_own_uniform_draws(block):
     draws = UniformDraws(np.random.default_rng(5), block)
     scalar = np.random.default_rng(5)
     assert [draws.uniform(lo, hi) for lo, hi in bounds] == [scalar.uniform(lo, hi) for lo, hi in bounds]
+
+
+@pytest.mark.parametrize("command", [0.0, -0.5, 1.2])
+def test_an_expert_command_outside_the_action_range_is_refused(command):
+    from pdo.envs.dogfight.expert import ExpertParams
+
+    with pytest.raises(ValueError, match=r"expert command must lie in \(0, 1\]"):
+        ExpertParams(command=command)
+    with pytest.raises(ValueError, match="expert command"):
+        DogfightEnv(expert={"command": command})
