@@ -65,10 +65,19 @@ def controls_from_action(action) -> tuple[float, float, float, float, float]:
     Volumes 1-3 go straight to the elevator (negative pulls the nose up), aileron (a roll-rate
     command) and rudder.
     """
+    return _controls(*_clipped(action))
+
+
+def _clipped(action) -> tuple[float, float, float, float]:
     v0, v1, v2, v3 = action  # unrolled: this runs twice an env step (issue 30)
-    a0 = min(1.0, max(-1.0, float(v0)))
-    return (0.5 * (a0 + 1.0), 1.0 if a0 < BRAKE_THRESHOLD else 0.0, min(1.0, max(-1.0, float(v1))),
-            min(1.0, max(-1.0, float(v2))), min(1.0, max(-1.0, float(v3))))
+    return (min(1.0, max(-1.0, float(v0))), min(1.0, max(-1.0, float(v1))), min(1.0, max(-1.0, float(v2))),
+            min(1.0, max(-1.0, float(v3))))
+
+
+def _controls(brake_throttle: float, elevator: float, aileron: float,
+              rudder: float) -> tuple[float, float, float, float, float]:
+    return (0.5 * (brake_throttle + 1.0), 1.0 if brake_throttle < BRAKE_THRESHOLD else 0.0, elevator, aileron,
+            rudder)
 
 
 class Aircraft:
@@ -123,22 +132,13 @@ class Aircraft:
 
     def apply(self, action) -> None:
         """The 4-volume action, clipped to [-1, 1] (see :func:`controls_from_action`)."""
-        throttle, brake, elevator, aileron, rudder = controls_from_action(action)
-        n_throttle, n_brake, n_elevator, n_aileron, n_rudder = self._control_nodes
-        n_throttle.set_double_value(throttle)
-        n_brake.set_double_value(brake)
-        n_elevator.set_double_value(elevator)
-        n_aileron.set_double_value(aileron)
-        n_rudder.set_double_value(rudder)
+        self.apply_clipped(*_clipped(action))
 
     def apply_clipped(self, brake_throttle: float, elevator: float, aileron: float, rudder: float) -> None:
         """:meth:`apply` for four floats already in [-1, 1] (the env's path: it clipped them)."""
-        n_throttle, n_brake, n_elevator, n_aileron, n_rudder = self._control_nodes
-        n_throttle.set_double_value(0.5 * (brake_throttle + 1.0))
-        n_brake.set_double_value(1.0 if brake_throttle < BRAKE_THRESHOLD else 0.0)
-        n_elevator.set_double_value(elevator)
-        n_aileron.set_double_value(aileron)
-        n_rudder.set_double_value(rudder)
+        for node, value in zip(self._control_nodes, _controls(brake_throttle, elevator, aileron, rudder),
+                               strict=True):
+            node.set_double_value(value)
 
     def run(self) -> None:
         self.fdm.run()
