@@ -6,7 +6,7 @@ import json
 
 from test_report import CURVES_RUNS, CURVES_SPEC, FAST, _fabricate, _table_row
 
-from pdo.experiments.runner import Progress
+from pdo.experiments.status import Progress
 from pdo.records.summary import Summary
 from pdo.reports import report
 

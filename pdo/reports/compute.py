@@ -2,22 +2,17 @@
 
 from __future__ import annotations
 
-import contextlib
-import json
-
+from pdo.experiments.status import Progress
 from pdo.records.run_dir import ExperimentDir
 
 from .folder import Context
 from .tables import markdown_table
 
 
-def run_status(ctx: Context) -> dict[str, dict]:
-    """Run name -> its status.json entry: attempts, and the cores the runner pinned its latest attempt
-    to (older runners did not record them)."""
-    with contextlib.suppress(OSError, ValueError, TypeError, AttributeError):
-        entries = json.loads(ExperimentDir(ctx.out).status.read_text())
-        return {name: entry for name, entry in entries.items() if isinstance(entry, dict)}
-    return {}
+def run_status(ctx: Context) -> Progress:
+    """The runner's status.json: each run's attempts, and the cores it pinned the latest attempt to
+    (older runners did not record them)."""
+    return Progress.load(ExperimentDir(ctx.out).status, {i.run.name: i.state for i in ctx.infos})
 
 
 def compute_section(ctx: Context) -> str:
@@ -30,13 +25,12 @@ def compute_section(ctx: Context) -> str:
     complete = {"cpu": True, "held": True}
     for method in ctx.entries:
         done = [i for i in ctx.infos if i.run.method == method and i.finished and i.summary is not None]
-        entries = [status.get(i.run.name, {}) for i in done]
         # cpu_s is the last session's: only a run that ran in one attempt has its whole CPU there
-        cpu_known = all(i.summary.cpu_s > 0 and e.get("attempts") == 1 for i, e in zip(done, entries, strict=True))
-        held_known = all(e.get("cores") for e in entries)
+        cpu_known = all(i.summary.cpu_s > 0 and status.attempts.get(i.run.name) == 1 for i in done)
+        held_known = all(status.cores.get(i.run.name) for i in done)
         wall = sum(i.summary.wall_s for i in done) / 3600
         cpu = sum(i.summary.cpu_s for i in done) / 3600
-        held = sum(i.summary.wall_s * len(e.get("cores") or ()) for i, e in zip(done, entries, strict=True)) / 3600
+        held = sum(i.summary.wall_s * len(status.cores.get(i.run.name, ())) for i in done) / 3600
         rows.append([method, str(len(done)), f"{wall:.2f}", f"{cpu:.2f}" if done and cpu_known else "–",
                      f"{held:.2f}" if done and held_known else "–"])
         totals = {"runs": totals["runs"] + len(done), "wall": totals["wall"] + wall, "cpu": totals["cpu"] + cpu,
