@@ -8,6 +8,8 @@ reaches at least 0.85 of (bare paired rate / decimation). A reset builds two JSB
 reset in place does not replay bit for bit), so the table also shows the rate without them, and the
 env's own Python a step: inferred from the two rates, and measured directly (the step's time less
 the time inside JSBSim's ``run()``), for the evaluation env and the training env. Target: under 30 us.
+The same Python with ``run()`` a no-op (warm caches) shows how much of it is cache misses left by the
+flight dynamics; a bare row with each FDM's runs in a row shows what the env's order gains.
 """
 
 from __future__ import annotations
@@ -26,14 +28,20 @@ from pdo.envs.dogfight.env import DogfightEnv
 TRAINING = {"reward_mode": "shaped", "w_attack": 1.0, "w_defend": 1.0, "w_boundary": 1.0, "offensive_start_share": 0.25}
 
 
-def bare_paired_rate(calls: int) -> float:
+def bare_paired_rate(calls: int, in_a_row: int = 1) -> float:
+    """Paired run() calls per second: red and blue in turn (the limit), or each FDM ``in_a_row``
+    times before the other (how the env steps them since issue 30: decimation in a row)."""
     red = Aircraft(InitialCondition(0.0, 0.0, 6000.0, 0.0, 250.0), (0.0, 0.0))
     blue = Aircraft(InitialCondition(3000.0, 0.0, 6000.0, 180.0, 250.0), (0.0, 0.0))
+    red_run, blue_run = red.fdm.run, blue.fdm.run
+    rounds = calls // in_a_row
     start = time.perf_counter()
-    for _ in range(calls):
-        red.run()
-        blue.run()
-    return calls / (time.perf_counter() - start)
+    for _ in range(rounds):
+        for _ in range(in_a_row):
+            red_run()
+        for _ in range(in_a_row):
+            blue_run()
+    return rounds * in_a_row / (time.perf_counter() - start)
 
 
 def env_rate(steps: int, decimation: int) -> tuple[float, float, int]:
@@ -110,6 +118,36 @@ def python_us_per_step(steps: int, decimation: int, **kwargs) -> float:
     return 1e6 * ((stepping - spent[0]) / steps - overhead)
 
 
+class _IdleRun:
+    def run(self) -> bool:
+        return True
+
+
+def warm_python_us_per_step(steps: int, decimation: int, **kwargs) -> float:
+    """The env's Python a step with JSBSim's ``run()`` a no-op: the same code on a frozen state, with
+    nothing between two steps to evict it from the caches. Against :func:`python_us_per_step` this
+    shows how much of the env's Python is its code and how much the cache misses that the flight
+    dynamics' runs cause. 100 real steps first, so the state is mid-flight."""
+    env = DogfightEnv(decimation=decimation, max_steps=100 + steps + 1, **kwargs)
+    env.reset(seed=0)
+    action = np.array([0.05, -0.1, 0.1, 0.0])
+    for _ in range(100):
+        env.step(action)
+    env._red.fdm, env._blue.fdm = _IdleRun(), _IdleRun()
+    start = time.perf_counter()
+    for _ in range(steps):
+        env.step(action)
+    return 1e6 * (time.perf_counter() - start) / steps - 2 * decimation * 1e6 * _idle_call_cost()
+
+
+def _idle_call_cost(calls: int = 200_000) -> float:
+    run = _IdleRun().run
+    start = time.perf_counter()
+    for _ in range(calls):
+        run()
+    return (time.perf_counter() - start) / calls
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000)
@@ -125,6 +163,9 @@ def main() -> None:
         table.add_column(column, justify="right")
     table.add_row("bare paired JSBSim run() calls (baseline)", f"{bare:.0f}", "", "")
     table.add_row("bare / decimation (the physical limit)", f"{limit:.0f}", "1.00", "")
+    in_a_row = max(bare_paired_rate(args.steps * args.decimation, args.decimation) for _ in range(args.repeats))
+    table.add_row(f"bare, each FDM {args.decimation} runs in a row (the env's order), / decimation",
+                  f"{in_a_row / args.decimation:.0f}", f"{in_a_row / bare:.2f}", "")
     table.add_row(f"env steps, random red, expert blue ({resets} resets)", f"{rate:.0f}", f"{rate / limit:.2f}",
                   ">= 0.85")
     table.add_row("the same, without the time in reset", f"{rate_stepping:.0f}", f"{rate_stepping / limit:.2f}", "")
@@ -136,6 +177,8 @@ def main() -> None:
                           ("training (configs/dogfight: shaped, dense terms)", TRAINING)):
         measured = min(python_us_per_step(args.steps, args.decimation, **kwargs) for _ in range(args.repeats))
         table.add_row(f"the env's Python a step, measured, {label}", f"{measured:.1f} us", "", "< 30 us")
+        warm = min(warm_python_us_per_step(args.steps, args.decimation, **kwargs) for _ in range(args.repeats))
+        table.add_row(f"  the same code with run() a no-op (warm caches), {label}", f"{warm:.1f} us", "", "")
     Console().print(table)
 
 

@@ -67,9 +67,10 @@ def bare_rate(n: int, calls: int) -> float:
     rounds = max(1, calls // (6 * n))
     start = time.perf_counter()
     for _ in range(rounds):
-        for red_run, blue_run in runs:  # one env step of each: decimation 6
+        for red_run, blue_run in runs:  # one env step of each, as the env steps it: decimation 6, each FDM in a row
             for _ in range(6):
                 red_run()
+            for _ in range(6):
                 blue_run()
     return rounds * 6 * n / (time.perf_counter() - start)
 

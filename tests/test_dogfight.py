@@ -193,6 +193,31 @@ def test_bad_actions_and_arguments_are_refused():
         DogfightEnv(reward_mode="dense")
 
 
+@pytest.mark.parametrize("action", [
+    np.array([0.0, np.inf, 0.0, 0.0], np.float32), [0.0, 0.0, np.nan, 0.0], np.zeros(5), np.zeros((1, 4)),
+    np.zeros(4, np.float16) + np.float16(np.inf), "abcd", [0.0, 0.0, 0.0],
+])
+def test_an_action_that_is_not_four_finite_numbers_is_refused_and_changes_nothing(action):
+    env = DogfightEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="4 finite"):
+        env.step(action)
+    after, _, _, _, _ = env.step(np.zeros(4))
+    again = DogfightEnv()
+    again.reset(seed=0)
+    np.testing.assert_array_equal(after, again.step(np.zeros(4))[0])
+
+
+@pytest.mark.parametrize("action", [np.array([0.3, -2.0, 0.7, 5.0], np.float32), [0.3, -2.0, 0.7, 5.0],
+                                    np.array([0.3, -2.0, 0.7, 5.0]), np.array([0, -2, 1, 5])])
+def test_every_form_of_an_action_steps_as_its_float64_values_clipped(action):
+    env, reference = DogfightEnv(), DogfightEnv()
+    env.reset(seed=0)
+    reference.reset(seed=0)
+    values = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
+    np.testing.assert_array_equal(env.step(action)[0], reference.step(values)[0])
+
+
 def test_expert_chases_and_locks_a_straight_and_level_red_without_crashing():
     env = DogfightEnv(reward_mode="eval", lock_limit=10**6, max_steps=900, half_width_m=100_000.0)
     behind = -2500 * math.sqrt(0.5)  # 2.5 km behind red, 30 degrees off its heading, 500 m lower

@@ -112,8 +112,10 @@ class Aircraft:
         self._fill_tanks(fdm, fuel_fraction)
         self.fdm = fdm
         manager = fdm.get_property_manager()
-        self._state_nodes = [manager.get_node(name) for name in self._STATE]
-        self._control_nodes = [manager.get_node(name) for name in self._CONTROLS]
+        # bound methods, unpacked where they are called: a list comprehension over the nodes costs
+        # 0.4 us more a read (issue 30)
+        self._read_state = tuple(manager.get_node(name).get_double_value for name in self._STATE)
+        self._write_controls = tuple(manager.get_node(name).set_double_value for name in self._CONTROLS)
         self.apply(np.array([0.0, 0.0, 0.0, 0.0]))
 
     @staticmethod
@@ -136,14 +138,18 @@ class Aircraft:
 
     def apply_clipped(self, brake_throttle: float, elevator: float, aileron: float, rudder: float) -> None:
         """:meth:`apply` for four floats already in [-1, 1] (the env's path: it clipped them)."""
-        for node, value in zip(self._control_nodes, _controls(brake_throttle, elevator, aileron, rudder),
-                               strict=True):
-            node.set_double_value(value)
+        throttle, speedbrake, elevator, aileron, rudder = _controls(brake_throttle, elevator, aileron, rudder)
+        set_throttle, set_speedbrake, set_elevator, set_aileron, set_rudder = self._write_controls
+        set_throttle(throttle)
+        set_speedbrake(speedbrake)
+        set_elevator(elevator)
+        set_aileron(aileron)
+        set_rudder(rudder)
 
     def run(self) -> None:
         self.fdm.run()
 
     def kinematics(self) -> Kinematics:
-        lat, lon, alt, vn, ve, vd, phi, theta, psi, p, q, r = [n.get_double_value() for n in self._state_nodes]
-        return Kinematics(geodetic_to_ned(lat, lon, alt, self.origin), (vn * FT, ve * FT, vd * FT), phi, theta, psi,
-                          (p, q, r))
+        lat, lon, alt, v_north, v_east, v_down, roll, pitch, heading, p, q, r = self._read_state
+        return Kinematics(geodetic_to_ned(lat(), lon(), alt(), self.origin), (v_north() * FT, v_east() * FT,
+                          v_down() * FT), roll(), pitch(), heading(), (p(), q(), r()))

@@ -317,21 +317,19 @@ class DogfightEnv(gym.Env):
     def step(self, action):
         if self._red is None:
             raise RuntimeError("call reset() before step()")
-        values = np.asarray(action, np.float64)
-        # math.isfinite on the 4 floats: np.isfinite(...).all() alone costs 4 us a step (issue 30)
-        floats = values.tolist() if values.shape == (4,) else ()
-        if not floats or not all(map(math.isfinite, floats)):
-            raise ValueError(f"action must be 4 finite numbers, got {action!r}")
-        clipped = [min(1.0, max(-1.0, v)) for v in floats]
-        self._red.apply_clipped(*clipped)
+        brake_throttle, elevator, aileron, rudder = _four_finite(action)
+        self._red.apply_clipped(brake_throttle, elevator, aileron, rudder)
         self._fly_blue(self._engagement)
+        # each FDM's physics steps in a row: the two never interact inside a decision, so the order is
+        # free, and the second FDM's runs do not evict the first's working set between its steps
         red_run, blue_run = self._red.fdm.run, self._blue.fdm.run
         for _ in range(self.decimation):
             red_run()
+        for _ in range(self.decimation):
             blue_run()
         self._step += 1
-        self._action_sum[1] += clipped[1]
-        self._action_sum[2] += clipped[2]
+        self._action_sum[1] += elevator
+        self._action_sum[2] += aileron
         e = self._engagement = Engagement.of(self._red.kinematics(), self._blue.kinematics())
         red, blue = e.own, e.other
         red_locks = e.own_locks(self.lock_cone, self.lock_range_m)
@@ -392,3 +390,23 @@ class DogfightEnv(gym.Env):
     def engagement(self) -> Engagement:
         """Red's view of the current geometry."""
         return self._engagement
+
+
+def _four_finite(action) -> tuple[float, float, float, float]:
+    """The action as four floats clipped to [-1, 1]; anything but four finite numbers is refused.
+
+    A float array of shape (4,), the learners' action, skips ``np.asarray`` (a float32 value widens
+    to the same float64 either way); ``math.isfinite`` on the four floats: ``np.isfinite(...).all()``
+    alone costs 4 us a step (issue 30)."""
+    if type(action) is np.ndarray and action.shape == (4,) and action.dtype.char in "fd":
+        floats = action.tolist()
+    else:
+        try:
+            values = np.asarray(action, np.float64)
+        except (TypeError, ValueError):  # not numbers: refused below with the one-line reason
+            values = np.empty(0)
+        floats = values.tolist() if values.shape == (4,) else ()
+    if not floats or not all(map(math.isfinite, floats)):
+        raise ValueError(f"action must be 4 finite numbers, got {action!r}")
+    v0, v1, v2, v3 = floats
+    return min(1.0, max(-1.0, v0)), min(1.0, max(-1.0, v1)), min(1.0, max(-1.0, v2)), min(1.0, max(-1.0, v3))
