@@ -33,7 +33,9 @@ SUBMISSIONS = ("id", "env_steps", "fitness", "inserted", "cell", "log_std")
 #: the wait: DvD methods only (learner/joint_term.py); cpu_*: thread CPU seconds by part, and the process's, since
 #: this process started (pdo/records/cpu_clock.py; a resumed or restarted learner counts from 0 again)
 PROGRESS = ("time", "env_steps", "lockstep_wait_s", "log_std", *(f"cpu_{part}_s" for part in PARTS), "cpu_s")
-EXPLOITS = ("time", "env_steps", "elite")
+#: ``origin``: the phase that made the elite (reward or diversity), so a run shows whether its learners went on from
+#: diversified agents; ``fitness``: the elite's
+EXPLOITS = ("time", "env_steps", "elite", "origin", "fitness")
 
 
 class LocalLearner:
@@ -140,8 +142,8 @@ class LocalLearner:
         self.schema.check_state(state)
         load_learner_state(self.learner, state, exploit=True)
         self.fitness = elite.info.fitness
-        self.exploits.write({"time": f"{time.time():.3f}", "env_steps": self.learner.env_steps,
-                             "elite": elite.info.id})
+        self.exploits.write({"time": f"{time.time():.3f}", "env_steps": self.learner.env_steps, "elite": elite.info.id,
+                             "origin": elite.info.origin, "fitness": f"{elite.info.fitness:.6f}"})
         log.info("learner %d exploited elite %s", self.index, elite.info.id)
 
     def close(self) -> None:

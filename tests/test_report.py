@@ -524,8 +524,24 @@ def test_the_dynamics_figure_draws_the_diversity_terms_diagnostics(tmp_path):
         for row in rows:
             log.write({"elapsed_s": 0, **row})
         log.close()
+    # pdo: phases that admitted 3 + 1 and 2 of their agents; exploitations of a submitted agent (l0-0) and of
+    # agents no learner submitted (d0-a, d1-b): a phase's
+    for name, admitted, taken in (("pendulum-pdo-s0", [3, 1], ["l0-0", "d0-a"]),
+                                  ("pendulum-pdo-s1", [2], ["d0-a", "d1-b", "l0-0"])):
+        run = out / "runs" / name
+        phases = RunLog(run / "diversifier" / "phases.csv", ("phase", "round", "agents", "inserted"))
+        for k, inserted in enumerate(admitted):
+            phases.write({"phase": k, "round": k + 3, "agents": 3, "inserted": inserted})
+        phases.close()
+        (run / "learners" / "0").mkdir(parents=True)
+        (run / "learners" / "0" / "submissions.csv").write_text("id,env_steps,fitness,inserted,cell\nl0-0,0,1.0,1,\n")
+        (run / "learners" / "0" / "exploits.csv").write_text(
+            "time,env_steps,elite\n" + "".join(f"0,{k},{e}\n" for k, e in enumerate(taken)))
     the_plan, infos = read_experiment(out)
     panels, rows = dynamics_panels(Context(the_plan, infos, out, out), "pendulum")
+    table = {row[0]: row for row in rows}
+    assert table["pdo"][5] == "3.0 ± 1.4" and table["pdo"][7] == "1.5 ± 0.7"  # admitted 4 and 2; taken 1 and 2
+    assert table["dse-ucb"][5] == "–" and table["dse-ucb"][7] == "0.0 ± 0.0"  # no phase; no exploit file
     by_title = {p.title: p for p in panels}
     det = {line.label: line for line in by_title["det(beta K + (1 - beta) I)"].lines}
     assert det["pdo"].x.tolist() == [128, 256] and det["pdo"].y.tolist() == pytest.approx([0.3, 0.4])
@@ -540,12 +556,11 @@ def test_the_dynamics_figure_draws_the_diversity_terms_diagnostics(tmp_path):
     assert lines["dse-ucb reward"].dashed and not lines["dse-ucb diversity"].dashed
     # seed 1's row at 128 has no reward norm: its 1.0 at 0 holds; seed 0's 4.0 -> mean 2.5
     assert lines["dse-ucb reward"].y.tolist() == pytest.approx([1.5, 2.5, 0.5])
-    table = {row[0]: row for row in rows}
     # pdo: det run means 0.25 and 0.45, last distances 0.4 and 0.6, no reward term so no ratio
-    assert table["pdo"][7:] == ["0.35 ± 0.14", "0.500 ± 0.141", "–"]
+    assert table["pdo"][9:] == ["0.35 ± 0.14", "0.500 ± 0.141", "–"]
     # dse-ucb: det run means 5.33e-8 and 5e-8; ratios s0 (1e-3 + 1e-4) / 2 = 5.5e-4 (reward 0 left out),
     # s1 (1e-3 + 3e-3) / 2 = 2e-3 (the row without a reward norm left out): 1.275e-3 ± 1.03e-3
-    assert table["dse-ucb"][7:] == ["5.2e-08 ± 2.4e-09", "0.025 ± 0.007", "0.0013 ± 0.001"]
+    assert table["dse-ucb"][9:] == ["5.2e-08 ± 2.4e-09", "0.025 ± 0.007", "0.0013 ± 0.001"]
 
     assert report.main([str(out), *FAST]) == 0
     text = (out / "report.md").read_text()

@@ -56,6 +56,11 @@ def test_serial_mode_follows_the_public_codes_rhythm(tmp_path):
     assert [e["detail"].split(":")[0] for e in exploits] == [f"round {n}" for n in range(3, 9)]
     assert (summary.rounds, summary.exploitations, summary.diversity_phases) == (8, 6, 6)
     assert summary.learner_env_steps == [1024, 1024]
+    # each exploitation names the phase its elite came from: a reward agent is one a learner submitted
+    submitted = {r["id"] for i in range(2) for r in read_rows(tmp_path / "learners" / str(i) / "submissions.csv")}
+    taken = [r for i in range(2) for r in read_rows(tmp_path / "learners" / str(i) / "exploits.csv")]
+    assert len(taken) == 6 and {r["origin"] for r in taken} <= {"reward", "diversity"}
+    assert all((r["origin"] == "reward") == (r["elite"] in submitted) for r in taken)
     assert pdo.load_run(tmp_path).summary == summary
 
 

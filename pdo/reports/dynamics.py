@@ -1,7 +1,8 @@
 """The report's learning dynamics: how each run's population moved, not in the paper.
 
 - the diversity phases' log det before and after each phase (diversifier/phases.csv, by round);
-- the exploitations the learners carried out (learners/*/exploits.csv);
+- the diversified agents the archive admitted on merit (phases.csv's ``inserted``);
+- the exploitations the learners carried out (learners/*/exploits.csv), and how many took a diversified agent;
 - the bandit's lambda per round (rounds.csv; DvD, DSE-UCB, EDO-CS);
 - issue 25's diagnostics of the diversity term, from metrics.csv against the slowest learner's env
   steps: det and log det of ``beta K + (1 - beta) I``, the mean pairwise action distance of the M
@@ -73,6 +74,15 @@ def _exploit_curve(info: RunInfo) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(xs), np.asarray(ys)
 
 
+def _diversified_exploits(info: RunInfo) -> int:
+    """Exploitations that took an agent of a diversity phase: one no learner of the run submitted (the
+    archive holds the learners' submissions and the phases' agents only). Reads the submissions rather
+    than exploits.csv's ``origin``, which runs before that column lack."""
+    learners = RunDir(info.directory).learner_dirs()
+    submitted = {r.get("id") for learner in learners for r in read_rows(learner.submissions)}
+    return sum(r.get("elite") not in submitted for learner in learners for r in read_rows(learner.exploits))
+
+
 def dynamics_panels(ctx: Context, task: str):
     """The figure's panels and the table's rows for ``task`` (pure of matplotlib: Panel and Line only)."""
     from pdo.config.methods import method_row
@@ -87,10 +97,11 @@ def dynamics_panels(ctx: Context, task: str):
         if not infos:
             continue
         phase_curves: dict[str, list] = {"before": [], "after": []}
-        gains, counts = [], []
+        gains, counts, admitted = [], [], []
         for i in infos:
             phases = _phases(i)
             counts.append(len(phases))
+            admitted.append(sum(number(p.get("inserted")) for p in phases) if phases else math.nan)
             for key, curves in phase_curves.items():
                 curves.append(last_per_x([p.get("round") for p in phases], [p.get(f"logdet_{key}") for p in phases]))
             gains += [number(p.get("logdet_after")) - number(p.get("logdet_before")) for p in phases]
@@ -124,7 +135,9 @@ def dynamics_panels(ctx: Context, task: str):
                      fmt_aggregate(aggregate(s.rounds for s in summaries), 1),
                      fmt_aggregate(aggregate(counts), 1),
                      fmt_aggregate(aggregate(gains), 3),
+                     fmt_aggregate(aggregate(admitted), 1),
                      fmt_aggregate(aggregate(s.exploitations for s in summaries), 1),
+                     fmt_aggregate(aggregate(_diversified_exploits(i) for i in infos), 1),
                      "yes" if bandit else "no",
                      _sci(aggregate(_mean_of(m, "det") for m in metrics)),
                      fmt_aggregate(aggregate(_last_of(m, "action_distance") for m in metrics), 3),
@@ -154,13 +167,15 @@ def dynamics_section(ctx: Context, task: str) -> str:
     path = panels_figure(panels, ctx.figures / f"dynamics-{task}.png", columns=4,
                          title=f"{task}: learning dynamics (mean ± 1 std over seeds)")
     table = markdown_table(["method", "seeds", "rounds", "diversity phases", "log det gain per phase",
-                            "exploitations", "bandit", "det (run mean)", "action distance (last)",
-                            "diversity / reward gradient (run mean)"], rows,
-                           [False, True, True, True, True, True, False, True, True, True])
+                            "diversified agents admitted", "exploitations", "of a diversified agent", "bandit",
+                            "det (run mean)", "action distance (last)", "diversity / reward gradient (run mean)"],
+                           rows, [False, True, True, True, True, True, True, True, False, True, True, True])
     return "\n".join([f"## Learning dynamics: {task}", "",
                       "Not in the paper: the diversity phases' log det of the kernel over the M agents before and "
-                      "after each phase (diversifier/phases.csv), the exploitations the learners carried out "
-                      "(learners/*/exploits.csv, against the exploited learner's env steps), the bandit's lambda "
+                      "after each phase (diversifier/phases.csv) and how many of the phases' agents the archive "
+                      "admitted on merit, the exploitations the learners carried out (learners/*/exploits.csv, "
+                      "against the exploited learner's env steps) and how many took a phase's agent (one no "
+                      "learner submitted), the bandit's lambda "
                       "per round (rounds.csv; DvD, DSE-UCB, EDO-CS), and the diversity term's diagnostics "
                       "(metrics.csv: PDO's last phase, or the bandit methods' lockstep means since the previous "
                       "row): det and log det of beta K + (1 - beta) I, the mean pairwise action distance of the M "
