@@ -524,10 +524,11 @@ def test_the_dynamics_figure_draws_the_diversity_terms_diagnostics(tmp_path):
         for row in rows:
             log.write({"elapsed_s": 0, **row})
         log.close()
-    # pdo: phases that admitted 3 + 1 and 2 of their agents; exploitations of a submitted agent (l0-0) and of
-    # agents no learner submitted (d0-a, d1-b): a phase's
+    # pdo: phases that admitted 3 + 1 and 2 of their agents. Seed 0's exploits.csv predates the origin column: a
+    # submitted agent (l0-0) and one no learner submitted (d0-a), a phase's. Seed 1's names the origin, which
+    # counts even for an agent whose learner's folder is elsewhere (r-other, another host's)
     for name, admitted, taken in (("pendulum-pdo-s0", [3, 1], ["l0-0", "d0-a"]),
-                                  ("pendulum-pdo-s1", [2], ["d0-a", "d1-b", "l0-0"])):
+                                  ("pendulum-pdo-s1", [2], ["d0-a,diversity", "r-other,reward", "l0-0,reward"])):
         run = out / "runs" / name
         phases = RunLog(run / "diversifier" / "phases.csv", ("phase", "round", "agents", "inserted"))
         for k, inserted in enumerate(admitted):
@@ -535,12 +536,13 @@ def test_the_dynamics_figure_draws_the_diversity_terms_diagnostics(tmp_path):
         phases.close()
         (run / "learners" / "0").mkdir(parents=True)
         (run / "learners" / "0" / "submissions.csv").write_text("id,env_steps,fitness,inserted,cell\nl0-0,0,1.0,1,\n")
-        (run / "learners" / "0" / "exploits.csv").write_text(
-            "time,env_steps,elite\n" + "".join(f"0,{k},{e}\n" for k, e in enumerate(taken)))
+        header = "time,env_steps,elite,origin\n" if "," in taken[0] else "time,env_steps,elite\n"
+        lines = "".join(f"0,{k},{e}\n" for k, e in enumerate(taken))
+        (run / "learners" / "0" / "exploits.csv").write_text(header + lines)
     the_plan, infos = read_experiment(out)
     panels, rows = dynamics_panels(Context(the_plan, infos, out, out), "pendulum")
     table = {row[0]: row for row in rows}
-    assert table["pdo"][5] == "3.0 ± 1.4" and table["pdo"][7] == "1.5 ± 0.7"  # admitted 4 and 2; taken 1 and 2
+    assert table["pdo"][5] == "3.0 ± 1.4" and table["pdo"][7] == "1.0 ± 0.0"  # admitted 4 and 2; taken 1 and 1
     assert table["dse-ucb"][5] == "–" and table["dse-ucb"][7] == "0.0 ± 0.0"  # no phase; no exploit file
     by_title = {p.title: p for p in panels}
     det = {line.label: line for line in by_title["det(beta K + (1 - beta) I)"].lines}

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from pdo.archive_service.elite import ORIGINS
 from pdo.records.run_dir import RunDir
 from pdo.records.runlog import read_rows
 from pdo.wire.protocol import DIAGNOSTICS
@@ -75,12 +76,15 @@ def _exploit_curve(info: RunInfo) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _diversified_exploits(info: RunInfo) -> int:
-    """Exploitations that took an agent of a diversity phase: one no learner of the run submitted (the
-    archive holds the learners' submissions and the phases' agents only). Reads the submissions rather
-    than exploits.csv's ``origin``, which runs before that column lack."""
+    """Exploitations that took an agent of a diversity phase: exploits.csv's ``origin``, or in a row without
+    one (runs before the column), an elite no learner of the run submitted (the archive holds the learners'
+    submissions and the phases' agents only)."""
     learners = RunDir(info.directory).learner_dirs()
-    submitted = {r.get("id") for learner in learners for r in read_rows(learner.submissions)}
-    return sum(r.get("elite") not in submitted for learner in learners for r in read_rows(learner.exploits))
+    rows = [r for learner in learners for r in read_rows(learner.exploits)]
+    if any(r.get("origin") not in ORIGINS for r in rows):
+        submitted = {r.get("id") for learner in learners for r in read_rows(learner.submissions)}
+    return sum(r["origin"] == "diversity" if r.get("origin") in ORIGINS else r.get("elite") not in submitted
+               for r in rows)
 
 
 def dynamics_panels(ctx: Context, task: str):
