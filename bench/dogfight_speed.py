@@ -79,14 +79,15 @@ class _TimedRun:
         return getattr(self._fdm, name)
 
 
+class _IdleRun:
+    def run(self) -> bool:
+        return True
+
+
 def _wrapper_cost(calls: int = 200_000) -> float:
     """Seconds a timed ``run`` adds outside its own timing window (the call, the attribute lookups)."""
-    class Idle:
-        def run(self) -> bool:
-            return True
-
     spent = [0.0]
-    run = _TimedRun(Idle(), spent).run
+    run = _TimedRun(_IdleRun(), spent).run
     start = time.perf_counter()
     for _ in range(calls):
         run()
@@ -116,11 +117,6 @@ def python_us_per_step(steps: int, decimation: int, **kwargs) -> float:
             timed_reset()
     overhead = 2 * decimation * _wrapper_cost()
     return 1e6 * ((stepping - spent[0]) / steps - overhead)
-
-
-class _IdleRun:
-    def run(self) -> bool:
-        return True
 
 
 def warm_python_us_per_step(steps: int, decimation: int, **kwargs) -> float:

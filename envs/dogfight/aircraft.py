@@ -65,10 +65,11 @@ def controls_from_action(action) -> tuple[float, float, float, float, float]:
     Volumes 1-3 go straight to the elevator (negative pulls the nose up), aileron (a roll-rate
     command) and rudder.
     """
-    return _controls(*_clipped(action))
+    return _controls(*clip_volumes(action))
 
 
-def _clipped(action) -> tuple[float, float, float, float]:
+def clip_volumes(action) -> tuple[float, float, float, float]:
+    """The four volumes as floats clipped to [-1, 1] (no check: the env checks an action first)."""
     v0, v1, v2, v3 = action  # unrolled: this runs twice an env step (issue 30)
     return (min(1.0, max(-1.0, float(v0))), min(1.0, max(-1.0, float(v1))), min(1.0, max(-1.0, float(v2))),
             min(1.0, max(-1.0, float(v3))))
@@ -134,7 +135,7 @@ class Aircraft:
 
     def apply(self, action) -> None:
         """The 4-volume action, clipped to [-1, 1] (see :func:`controls_from_action`)."""
-        self.apply_clipped(*_clipped(action))
+        self.apply_clipped(*clip_volumes(action))
 
     def apply_clipped(self, brake_throttle: float, elevator: float, aileron: float, rudder: float) -> None:
         """:meth:`apply` for four floats already in [-1, 1] (the env's path: it clipped them)."""

@@ -9,7 +9,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from .aircraft import Aircraft, InitialCondition
+from .aircraft import Aircraft, InitialCondition, clip_volumes
 from .expert import ExpertParams, UniformDraws, expert_commands
 from .geometry import Engagement, Kinematics
 from .observation import Arena, observation_names, observe
@@ -408,5 +408,4 @@ def _four_finite(action) -> tuple[float, float, float, float]:
         floats = values.tolist() if values.shape == (4,) else ()
     if not floats or not all(map(math.isfinite, floats)):
         raise ValueError(f"action must be 4 finite numbers, got {action!r}")
-    v0, v1, v2, v3 = floats
-    return min(1.0, max(-1.0, v0)), min(1.0, max(-1.0, v1)), min(1.0, max(-1.0, v2)), min(1.0, max(-1.0, v3))
+    return clip_volumes(floats)

@@ -81,8 +81,7 @@ def _diversified_exploits(info: RunInfo) -> int:
     submissions and the phases' agents only)."""
     learners = RunDir(info.directory).learner_dirs()
     rows = [r for learner in learners for r in read_rows(learner.exploits)]
-    if any(r.get("origin") not in ORIGINS for r in rows):
-        submitted = {r.get("id") for learner in learners for r in read_rows(learner.submissions)}
+    submitted = {r.get("id") for learner in learners for r in read_rows(learner.submissions)}
     return sum(r["origin"] == "diversity" if r.get("origin") in ORIGINS else r.get("elite") not in submitted
                for r in rows)
 
